@@ -1,0 +1,48 @@
+# Parameter set "platform" (docs/controller.md decision 6): the paper's physical arm (link masses and
+# lengths FOUND) driven by quasi-direct-drive MIT-mode joint motors whose reflected rotor inertia,
+# friction and torque limits are CHOSEN to be those of a realistic AK80-9 / DM-J4310-class motor.
+# Gains are RETUNED for 1 kHz on this arm (CHOSEN, stated as such): the paper's observer gain 456 gives
+# D_NL eigenvalues up to ~1e5 1/s here, which only an L-stable discretization survives, and its
+# sliding-mode gains are sized for 40 N m disturbances on a 1.5 kg arm.
+
+arm:
+  note: "Physical 3-DOF platform of the paper; masses and lengths FOUND, the rest CHOSEN."
+  link_masses: [0.20, 0.52, 0.10]    # kg, FOUND
+  link_lengths: [0.080, 0.190, 0.140]  # m, FOUND
+  yaw_inertia: 1.0e-4                # kg m^2, CHOSEN: link 1 about its axis (0.2 kg, ~30 mm radius)
+  gravity: 9.81
+  rotor_inertia: [4.9e-3, 4.9e-3, 2.5e-3]  # kg m^2 reflected, CHOSEN: AK80-9 (60.7 g cm^2 x 9^2) / DM-J4310-class
+  friction:
+    viscous: [0.05, 0.05, 0.03]      # N m s/rad, CHOSEN (QDD joint)
+    coulomb: [0.20, 0.20, 0.10]      # N m, CHOSEN (QDD joint)
+
+model_error:
+  hbar: 0.98                         # FOUND
+
+controller:
+  name: ndo-bgftsmc
+  rate_hz: 1000                      # FOUND
+  torque_limit: [18.0, 18.0, 7.0]    # N m: the motors' peak torque (motor table)
+  observer:
+    gain: 1.5                        # RETUNED (CHOSEN): D_NL eigenvalues ~1e2..1e3 1/s at 1 kHz
+    structure: lower-triangular
+  gftsm: {alpha: 7, beta: 2, p: 9, o: 5, eps: 1.0e-3}
+  reaching: {mu1: 0.5, mu2: 0.5, k1: [0.3, 0.3, 0.1], k2: [0.6, 0.6, 0.3], z: 0.5}  # RETUNED (CHOSEN)
+  impfal: {b: 0.5, c: 0.02, d: 1.0, f1: 1.0, f2: 1.0}
+  lsmc: {lam: 5}
+  nftsmc: {alpha: 7, beta: 2, gamma: 2, p: 9, q: 5}
+  ctpd: {kp: 400, kd: 40}
+
+joints:
+  - {name: yaw, motor: ak80-9}
+  - {name: shoulder, motor: ak80-9}
+  - {name: elbow, motor: dm-j4310}
+
+scenario:
+  duration: 10.0
+  q0: [0.5, 0.5, 0.5]
+  trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}
+  disturbance_step: {time: 1.57, torque: [0.3, 0.3, 0.1]}
+  plant_rate_hz: 10000
+  continuous_dt: 1.0e-4
+  use_motor_torque_limits: true
