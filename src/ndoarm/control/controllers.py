@@ -108,7 +108,10 @@ class Controller(ABC):
         return tau, obs.derivative(t, cqd, qd, tau, z), dhat
 
     def law(self, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3:
-        """The unsaturated torque law, pure apart from recording ``last_s``."""
+        """The unsaturated torque law, pure apart from recording ``last_s``. Controllers without an
+        observer ignore ``dhat``."""
+        if self.observer is None:
+            dhat = _ZERO
         t = terms(self.k, state.q[1], state.q[2])
         return self._law(t, coriolis_times(t, state.qd, state.qd), state, ref, dhat)
 
