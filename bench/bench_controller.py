@@ -27,7 +27,8 @@ def bench(name: str, setup) -> tuple[float, float]:
     refs = [traj.at(i * 1e-3) for i in range(N)]
     states = [
         ArmState(
-            (r.q[0] + 1e-3 * math.sin(i), r.q[1] - 2e-3, r.q[2] + 1e-3), (r.qd[0] + 0.01, r.qd[1], r.qd[2] - 0.01)
+            (r.q[0] + 1e-3 * math.sin(i), r.q[1] - 2e-3, r.q[2] + 1e-3),
+            (r.qd[0] + 0.01, r.qd[1], r.qd[2] - 0.01),
         )
         for i, r in enumerate(refs)
     ]

@@ -53,7 +53,9 @@ def doc_model(arm, hbar, q, qd):
 def impfal(s, b, c, d, f1, f2):
     a = np.abs(s)
     return np.where(
-        a <= c, f1 * s / c ** (1 - b), np.where(a <= d, f1 * a**b * np.sign(s), (f1 * d**b + f2 * (a - d)) * np.sign(s))
+        a <= c,
+        f1 * s / c ** (1 - b),
+        np.where(a <= d, f1 * a**b * np.sign(s), (f1 * d**b + f2 * (a - d)) * np.sign(s)),
     )
 
 
@@ -138,7 +140,9 @@ def test_torque_finite_as_error_vanishes_with_nonzero_rate(name, paper_cfg, pape
 
 
 def test_saturation_is_applied_and_fed_to_the_observer(paper_cfg, paper_arm):
-    cfg = replace(paper_cfg, torque_limit=(1.0, 2.0, 3.0), observer=replace(paper_cfg.observer, feedback_delay=0))
+    cfg = replace(
+        paper_cfg, torque_limit=(1.0, 2.0, 3.0), observer=replace(paper_cfg.observer, feedback_delay=0)
+    )
     ctrl = make_controller(cfg, paper_arm, "ndo-bgftsmc")
     ctrl.reset(STATE)
     tau = ctrl.step(STATE, REF)

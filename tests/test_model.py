@@ -79,7 +79,10 @@ def test_gravity_is_gradient_of_potential(paper_arm, platform_arm):
             q = RNG.uniform(-np.pi, np.pi, 3)
             grad = np.array(
                 [
-                    (potential_energy(arm, q + h * np.eye(3)[i]) - potential_energy(arm, q - h * np.eye(3)[i]))
+                    (
+                        potential_energy(arm, q + h * np.eye(3)[i])
+                        - potential_energy(arm, q - h * np.eye(3)[i])
+                    )
                     / (2 * h)
                     for i in range(3)
                 ]
@@ -96,7 +99,10 @@ def test_coriolis_is_the_christoffel_form(paper_arm):
         Mdot = (mass_matrix(paper_arm, q + h * qd) - mass_matrix(paper_arm, q - h * qd)) / (2 * h)
         dT = np.array(
             [
-                (qd @ mass_matrix(paper_arm, q + h * np.eye(3)[i]) @ qd - qd @ mass_matrix(paper_arm, q - h * np.eye(3)[i]) @ qd)
+                (
+                    qd @ mass_matrix(paper_arm, q + h * np.eye(3)[i]) @ qd
+                    - qd @ mass_matrix(paper_arm, q - h * np.eye(3)[i]) @ qd
+                )
                 / (4 * h)
                 for i in range(3)
             ]
@@ -113,7 +119,8 @@ def test_fused_forward_dynamics_matches_public_functions(paper_arm, platform_arm
             qd[RNG.integers(0, 3)] = 0.0  # exercise sgn(0) = 0
             tau = RNG.uniform(-20, 20, 3)
             want = np.linalg.solve(
-                mass_matrix(arm, q), tau - coriolis_matrix(arm, q, qd) @ qd - gravity(arm, q) - friction(arm, qd)
+                mass_matrix(arm, q),
+                tau - coriolis_matrix(arm, q, qd) @ qd - gravity(arm, q) - friction(arm, qd),
             )
             got = forward_dynamics(arm, k, tuple(q), tuple(qd), tuple(tau))
             assert np.allclose(got, want, rtol=1e-10, atol=1e-10)
@@ -156,7 +163,9 @@ def test_load_arm_names_the_bad_key(tmp_path):
     p.write_text("arm:\n  link_masses: [1, 2, x]\n  link_lengths: [1, 1, 1]\n  yaw_inertia: 0.1\n")
     with pytest.raises(ConfigError, match=r"arm\.link_masses\[2\]: expected a number >= 0, got 'x'"):
         load_arm(str(p))
-    p.write_text("arm:\n  link_masses: [1, 2, 3]\n  link_lengths: [1, 1, 1]\n  yaw_inertia: 0.1\n  colour: red\n")
+    p.write_text(
+        "arm:\n  link_masses: [1, 2, 3]\n  link_lengths: [1, 1, 1]\n  yaw_inertia: 0.1\n  colour: red\n"
+    )
     with pytest.raises(ConfigError, match=r"arm\.colour: unknown key"):
         load_arm(str(p))
     p.write_text("arm:\n  link_masses: [1, 2, 3]\n  link_lengths: [1, 1]\n  yaw_inertia: 0.1\n")

@@ -35,7 +35,9 @@ def _run_observer(arm, gain, structure, seconds, dt=1e-3, sub=20):
         # torque that cancels gravity and most of D (the observer does not know that), plus an
         # excitation sized to the arm's inertia: the arm swings ~0.3 rad, so C, G, M vary
         e = 0.3 * 9.0 * np.sin(3.0 * t) * np.array([tt.m11, tt.m22, tt.m33])
-        tau = tuple(float(v) for v in (e[0] - D_CONST[0], tt.G2 + e[1] - D_CONST[1], tt.G3 + e[2] - D_CONST[2]))
+        tau = tuple(
+            float(v) for v in (e[0] - D_CONST[0], tt.G2 + e[1] - D_CONST[1], tt.G3 + e[2] - D_CONST[2])
+        )
         x = rk4_hold(arm, x, tuple(a + b for a, b in zip(tau, D_CONST, strict=True)), dt / sub, sub)
         tau_prev = tau
     return np.array(out_t), np.array(out_d)
@@ -51,7 +53,7 @@ TIME_CONSTANTS = {"diagonal": 5.0, "lower-triangular": 6.0}
 
 @pytest.mark.parametrize("structure", ["lower-triangular", "diagonal"])
 def test_constant_disturbance_converges_within_5_time_constants(paper_arm, structure):
-    lo, hi, _ = eigenvalue_range(paper_arm, 456.0, structure)
+    lo, _hi, _ = eigenvalue_range(paper_arm, 456.0, structure)
     tau_obs = 1.0 / lo
     t, d = _run_observer(paper_arm, 456.0, structure, seconds=0.5)
     after = t >= TIME_CONSTANTS[structure] * tau_obs + 1e-3  # + 1 sample: the first update only records
@@ -68,7 +70,7 @@ def test_stable_at_1khz_with_eigenvalues_up_to_1e6(platform_arm):
     gain = 1.0e6 / hi0  # eigenvalues of D_NL up to 1e6 1/s: lam * T up to 1000 at 1 kHz
     lo, hi, _ = eigenvalue_range(bare, gain, "lower-triangular")
     assert hi == pytest.approx(1.0e6, rel=1e-6) and lo > 1e3
-    t, d = _run_observer(bare, gain, "lower-triangular", seconds=2.0)
+    _t, d = _run_observer(bare, gain, "lower-triangular", seconds=2.0)
     assert np.isfinite(d).all()
     err = np.abs(d - D_CONST)
     assert err[10:].max() < 0.01 * np.abs(D_CONST).min()  # converged within a few samples, stays

@@ -21,7 +21,9 @@ def paper_sampled(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def paper_continuous(tmp_path_factory):
-    return run_comparison("paper-sim", ALL, "continuous", tmp_path_factory.mktemp("pc"), jobs=2, figures=False)
+    return run_comparison(
+        "paper-sim", ALL, "continuous", tmp_path_factory.mktemp("pc"), jobs=2, figures=False
+    )
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +35,12 @@ def _lowest_mse(result):
     c = result["controllers"]
     for other in ("bgftsmc", "ndo-lsmc", "ndo-nftsmc"):
         for j in range(3):
-            assert c["ndo-bgftsmc"]["mse"][j] < c[other]["mse"][j], (other, j, c["ndo-bgftsmc"]["mse"], c[other]["mse"])
+            assert c["ndo-bgftsmc"]["mse"][j] < c[other]["mse"][j], (
+                other,
+                j,
+                c["ndo-bgftsmc"]["mse"],
+                c[other]["mse"],
+            )
 
 
 def test_paper_sampled_ndo_bgftsmc_lowest_mse_and_all_stable(paper_sampled):
@@ -91,7 +98,13 @@ def test_outputs_metrics_table_and_figures(paper_sampled, tmp_path):
     assert data["controllers"]["ndo-bgftsmc"]["mse"] == paper_sampled["controllers"]["ndo-bgftsmc"]["mse"]
     table = (tmp_path / "table.md").read_text()
     assert "| ndo-bgftsmc |" in table and "| bgftsmc |" in table and "%" in table
-    for fig in ("fig3_disturbance", "fig4_compensated_torque", "fig5_torques", "fig6_position", "fig8_errors"):
+    for fig in (
+        "fig3_disturbance",
+        "fig4_compensated_torque",
+        "fig5_torques",
+        "fig6_position",
+        "fig8_errors",
+    ):
         assert (tmp_path / f"{fig}.png").stat().st_size > 10_000
     assert res["controllers"]["ndo-bgftsmc"]["stable"]
 
