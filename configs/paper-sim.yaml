@@ -44,9 +44,9 @@ continuous_overrides:
 # Sampled-mode feedback: the notional paper arm has no real motor; its feedback is quantized like an
 # AK80-9 MIT-mode reply (CHOSEN: a representative frame resolution), with no torque clamp (as the paper).
 joints:
-  - {name: yaw, motor: ak80-9}
-  - {name: shoulder, motor: ak80-9}
-  - {name: elbow, motor: ak80-9}
+  - {name: yaw, motor: ak80-9, can_id: 1, reply_id: 0x11}
+  - {name: shoulder, motor: ak80-9, can_id: 2, reply_id: 0x12}
+  - {name: elbow, motor: ak80-9, can_id: 3, reply_id: 0x13}
 
 scenario:
   duration: 10.0                    # s, FOUND

@@ -33,10 +33,13 @@ controller:
   nftsmc: {alpha: 7, beta: 2, gamma: 2, p: 9, q: 5}
   ctpd: {kp: 400, kd: 40}
 
+# CAN ids: command id = the motor's id; reply_id = the master id it answers on, set per motor (Katz
+# firmware: CAN_MASTER; Damiao: MST_ID, default can_id + 0x10). Motors left on a shared master id
+# (default 0) also work: their replies are told apart by the motor-id byte.
 joints:
-  - {name: yaw, motor: ak80-9}
-  - {name: shoulder, motor: ak80-9}
-  - {name: elbow, motor: dm-j4310}
+  - {name: yaw, motor: ak80-9, can_id: 1, reply_id: 0x11, direction: 1, zero_offset: 0.0, gear_ratio: 1.0}
+  - {name: shoulder, motor: ak80-9, can_id: 2, reply_id: 0x12, direction: 1, zero_offset: 0.0, gear_ratio: 1.0}
+  - {name: elbow, motor: dm-j4310, can_id: 3, reply_id: 0x13, direction: 1, zero_offset: 0.0, gear_ratio: 1.0}
 
 scenario:
   duration: 10.0

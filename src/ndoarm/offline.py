@@ -41,8 +41,9 @@ from ndoarm.config import (
 )
 from ndoarm.control.controllers import PAPER_COMPARISON, ArmState, RefSample, make_controller
 from ndoarm.model import ArmParams, Vec3, consts, coriolis_times, forward_dynamics, mass_times, terms
-from ndoarm.motors import MOTORS, MotorModel, motor
+from ndoarm.motors import MotorModel
 from ndoarm.plant import rk4_hold
+from ndoarm.protocol import parse_joints
 from ndoarm.trajectory import Sinusoid
 
 MODES = ("continuous", "sampled")
@@ -118,20 +119,6 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
     )
 
 
-def parse_joint_motors(d: Any, path: str = "joints") -> tuple[MotorModel, MotorModel, MotorModel]:
-    if d is None:
-        m = motor("ak80-9")
-        return (m, m, m)
-    if not isinstance(d, list) or len(d) != 3:
-        raise ConfigError(path, f"expected a list of 3 joints, got {d!r:.60}")
-    out = []
-    for i, j in enumerate(d):
-        jp = f"{path}[{i}]"
-        j = section(j, jp)
-        out.append(motor(choice(j, "motor", jp, tuple(MOTORS), None)))
-    return (out[0], out[1], out[2])
-
-
 def _merge(base: Any, over: Any) -> Any:
     if not isinstance(base, dict) or not isinstance(over, dict):
         return over
@@ -160,7 +147,7 @@ def load_setup(name_or_path: str, mode: str = "sampled") -> SimSetup:
         arm=parse_arm(d.get("arm")),
         controller=ctrl,
         scenario=parse_scenario(d.get("scenario")),
-        motors=parse_joint_motors(d.get("joints")),
+        motors=tuple(j.motor for j in parse_joints(d.get("joints"))),
     )
 
 
