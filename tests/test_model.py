@@ -28,7 +28,9 @@ RNG = np.random.default_rng(12345)
 
 
 def _arms(paper_arm, platform_arm):
-    return [paper_arm, platform_arm]
+    from dataclasses import replace
+
+    return [paper_arm, platform_arm, replace(platform_arm, payload_mass=0.3)]
 
 
 def test_load_arm_reads_both_parameter_sets():
@@ -126,15 +128,42 @@ def test_fused_forward_dynamics_matches_public_functions(paper_arm, platform_arm
             assert np.allclose(got, want, rtol=1e-10, atol=1e-10)
 
 
+def test_payload_is_a_point_mass_at_the_tip(platform_arm):
+    """Check the payload terms against kinetic energy computed from the tip's velocity directly."""
+    from dataclasses import replace
+
+    mp = 0.3
+    with_p = replace(platform_arm, payload_mass=mp)
+    _, l2, l3 = platform_arm.link_lengths
+    for _ in range(100):
+        q = RNG.uniform(-np.pi, np.pi, 3)
+        qd = RNG.uniform(-2, 2, 3)
+
+        def tip(q):
+            rho = l2 * np.cos(q[1]) + l3 * np.cos(q[1] + q[2])
+            z = l2 * np.sin(q[1]) + l3 * np.sin(q[1] + q[2])
+            return np.array([rho * np.cos(q[0]), rho * np.sin(q[0]), z])
+
+        h = 1e-6
+        v = (tip(q + h * qd) - tip(q - h * qd)) / (2 * h)
+        dT = kinetic_energy(with_p, q, qd) - kinetic_energy(platform_arm, q, qd)
+        assert dT == pytest.approx(0.5 * mp * v @ v, rel=1e-6, abs=1e-12)
+        dU = potential_energy(with_p, q) - potential_energy(platform_arm, q)
+        assert dU == pytest.approx(platform_arm.gravity * mp * tip(q)[2], rel=1e-9, abs=1e-12)
+
+
 def test_friction_viscous_plus_coulomb(paper_arm):
     assert np.allclose(friction(paper_arm, [1.0, -2.0, 0.0]), [10 + 30, -16 - 22, 0.0])
 
 
-@pytest.mark.parametrize("which", ["paper", "platform"])
+@pytest.mark.parametrize("which", ["paper", "platform", "payload"])
 def test_unforced_frictionless_plant_conserves_energy(which, paper_arm, platform_arm):
     from dataclasses import replace
 
-    arm = replace(paper_arm if which == "paper" else platform_arm, viscous=(0, 0, 0), coulomb=(0, 0, 0))
+    arm = {"paper": paper_arm, "platform": platform_arm, "payload": replace(platform_arm, payload_mass=0.3)}[
+        which
+    ]
+    arm = replace(arm, viscous=(0, 0, 0), coulomb=(0, 0, 0))
     x = (0.3, 0.4, -0.5, 0.8, -0.6, 1.0)
 
     def energy(x):

@@ -427,3 +427,39 @@ def test_torque_fast_path_equals_the_general_command_and_cantools(model):
         assert fast.encode_torque(j, tau) == want == slow.encode_torque(j, tau)
     assert fast.counters.clamped == slow.counters.clamped == general.counters.clamped
     assert fast.counters.nonfinite_commands == general.counters.nonfinite_commands
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_motor_side_reply_encoding_matches_firmware_and_round_trips(model):
+    codec = codec_for(model)
+    m = MOTORS[model]
+    rnd = random.Random(17)
+    for _ in range(N):
+        j = rnd.randrange(3)
+        p, v, t = rnd.uniform(-13, 13), rnd.uniform(-55, 55), rnd.uniform(-20, 20)
+        temp, code = rnd.randrange(0, 120), rnd.choice([0, 1, 8, 13])
+        arb, data = codec.encode_reply(j, p, v, t, temp, code)
+        assert arb == 0x11 + j
+        raw = [
+            f2u_nearest(x, rg.lo, rg.hi, rg.bits)
+            for x, rg in ((p, m.position), (v, m.velocity), (t, m.torque))
+        ]
+        want = pack_reply(
+            m.reply, j + 1, *raw, (temp, code) if m.reply == "cubemars8" else (temp, temp), code
+        )
+        assert data == want
+        out = codec.decode(arb, data)
+        assert abs(out.position - min(max(p, -12.5), 12.5)) <= m.position.lsb / 2 + 1e-12
+
+
+def test_motor_side_command_decoding():
+    codec = codec_for("dm-j4310")
+    _, data = codec.encode_command(1, 1.0, -2.0, 30.0, 1.5, -4.0)
+    cmd = codec.decode_command(2, data)
+    assert cmd.joint == 1 and cmd.kind == "command"
+    assert cmd.p_des == pytest.approx(1.0, abs=4e-4) and cmd.t_ff == pytest.approx(-4.0, abs=5e-3)
+    assert cmd.kp == pytest.approx(30.0, abs=0.07) and cmd.kd == pytest.approx(1.5, abs=7e-4)
+    for kind in ("enter", "exit", "zero"):
+        assert codec.decode_command(3, codec.special(2, kind)[1]).kind == kind
+    assert isinstance(codec.decode_command(9, data), Rejected)
+    assert codec.decode_command(1, data[:5]).reason == "length"

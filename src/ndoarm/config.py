@@ -175,7 +175,16 @@ def parse_arm(d: Any, path: str = "arm") -> ArmParams:
     check_keys(
         d,
         path,
-        {"link_masses", "link_lengths", "yaw_inertia", "gravity", "rotor_inertia", "friction", "note"},
+        {
+            "link_masses",
+            "link_lengths",
+            "yaw_inertia",
+            "gravity",
+            "rotor_inertia",
+            "friction",
+            "payload_mass",
+            "note",
+        },
     )
     fr = section(d.get("friction"), f"{path}.friction", required=False)
     check_keys(fr, f"{path}.friction", {"viscous", "coulomb"})
@@ -188,6 +197,7 @@ def parse_arm(d: Any, path: str = "arm") -> ArmParams:
             rotor_inertia=vec3(d, "rotor_inertia", path, (0.0, 0.0, 0.0), lo=0.0),
             viscous=vec3(fr, "viscous", f"{path}.friction", (0.0, 0.0, 0.0), lo=0.0),
             coulomb=vec3(fr, "coulomb", f"{path}.friction", (0.0, 0.0, 0.0), lo=0.0),
+            payload_mass=number(d, "payload_mass", path, 0.0, lo=0.0),
         )
     except ValueError as exc:
         if isinstance(exc, ConfigError):

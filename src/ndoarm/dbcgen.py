@@ -209,3 +209,22 @@ def check_all(dbc_dir: str | Path, config_dir: Path | None = None) -> list[Path]
         if not p.exists() or p.read_bytes() != generate_for(cfg).encode():
             stale.append(p)
     return stale
+
+
+def codec_for_config(config: Path, joints: tuple, dbc: str | Path | None = None, *, fast: bool = True):
+    """The codec for a config's joints, from (in this order) an explicit DBC path, the config's
+    ``bus.dbc`` (relative to the config file), or the shipped ``dbc/<config name>.dbc``; each is checked
+    against the motor table. Without any of them, the DBC is generated in memory from the table."""
+    from ndoarm.config import load_yaml
+    from ndoarm.protocol import Codec
+
+    if dbc is None:
+        bus = load_yaml(config).get("bus") or {}
+        if isinstance(bus, dict) and bus.get("dbc"):
+            dbc = (config.parent / str(bus["dbc"])).resolve()
+        else:
+            shipped = config.resolve().parent.parent / "dbc" / f"{config.stem}.dbc"
+            dbc = shipped if shipped.exists() else None
+    if dbc is not None:
+        return Codec.from_files(dbc, joints, fast=fast)
+    return Codec(build_database([(j.name, j.motor, j.can_id, j.reply_id) for j in joints]), joints, fast=fast)

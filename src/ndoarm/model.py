@@ -36,6 +36,7 @@ class ArmParams:
     rotor_inertia: Vec3 = (0.0, 0.0, 0.0)  # reflected armature inertia per joint, added to diag(M)
     viscous: Vec3 = (0.0, 0.0, 0.0)  # eta_f, N*m*s/rad (section 2.3)
     coulomb: Vec3 = (0.0, 0.0, 0.0)  # mu_f, N*m (section 2.3)
+    payload_mass: float = 0.0  # kg, point mass at the tip of link 3 (CHOSEN model of a payload)
 
     def __post_init__(self) -> None:
         for name in ("link_masses", "link_lengths", "rotor_inertia", "viscous", "coulomb"):
@@ -48,6 +49,8 @@ class ArmParams:
             raise ValueError("ArmParams: yaw_inertia + rotor_inertia[0] must be > 0 (M11 would be singular)")
         if self.link_masses[2] <= 0.0 or self.link_lengths[2] <= 0.0:
             raise ValueError("ArmParams: link 3 needs a positive mass and length (M33 would be singular)")
+        if not (math.isfinite(self.payload_mass) and self.payload_mass >= 0.0):
+            raise ValueError(f"ArmParams.payload_mass must be finite and >= 0, got {self.payload_mass!r}")
         if not math.isfinite(self.gravity):
             raise ValueError(f"ArmParams.gravity must be finite, got {self.gravity!r}")
 
@@ -63,6 +66,7 @@ class ArmParams:
             link_masses=(m[0] * hbar, m[1] * hbar, m[2] * hbar),
             yaw_inertia=self.yaw_inertia * hbar,
             rotor_inertia=(r[0] * hbar, r[1] * hbar, r[2] * hbar),
+            payload_mass=self.payload_mass * hbar,
             viscous=(0.0, 0.0, 0.0),
             coulomb=(0.0, 0.0, 0.0),
         )
@@ -82,18 +86,21 @@ class Consts(NamedTuple):
 
 
 def consts(p: ArmParams) -> Consts:
+    """A tip payload m_p enters exactly like link 3 with its mass at l3 and no inertia of its own:
+    a += m_p l2^2, b += 2 m_p l2 l3, c += m_p l3^2, g2 += g m_p l2, g3 += g m_p l3."""
     _, m2, m3 = p.link_masses
     _, l2, l3 = p.link_lengths
     g = p.gravity
+    mp = p.payload_mass
     return Consts(
         I1=p.yaw_inertia + p.rotor_inertia[0],
-        a=(m2 / 3.0 + m3) * l2 * l2,
-        b=m3 * l2 * l3,
-        c=m3 * l3 * l3 / 3.0,
+        a=(m2 / 3.0 + m3 + mp) * l2 * l2,
+        b=(m3 + 2.0 * mp) * l2 * l3,
+        c=(m3 / 3.0 + mp) * l3 * l3,
         r2=p.rotor_inertia[1],
         r3=p.rotor_inertia[2],
-        g2=g * (m2 / 2.0 + m3) * l2,
-        g3=g * m3 * l3 / 2.0,
+        g2=g * (m2 / 2.0 + m3 + mp) * l2,
+        g3=g * (m3 / 2.0 + mp) * l3,
     )
 
 
@@ -270,7 +277,8 @@ def potential_energy(params: ArmParams, q: object) -> float:
     _, l2, l3 = params.link_lengths
     h2 = 0.5 * l2 * math.sin(qq[1])
     h3 = l2 * math.sin(qq[1]) + 0.5 * l3 * math.sin(qq[1] + qq[2])
-    return params.gravity * (m2 * h2 + m3 * h3)
+    hp = l2 * math.sin(qq[1]) + l3 * math.sin(qq[1] + qq[2])
+    return params.gravity * (m2 * h2 + m3 * h3 + params.payload_mass * hp)
 
 
 def kinetic_energy(params: ArmParams, q: object, qd: object) -> float:

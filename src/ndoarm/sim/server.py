@@ -1,0 +1,253 @@
+"""ndo-simarm: the simulated arm on a python-can bus (the imperative shell around sim.motor, sim.plant and
+the protocol's motor side).
+
+Pacing:
+- ``lockstep``: simulated time advances by exactly one period each time every reachable joint has received
+  a frame since the last advance. Each frame is answered at once with the state at its arrival, so the
+  host's cycle k sees the state its cycle k-1 command started from (one sample old, like a real MIT-mode
+  motor). Deterministic whatever the machine's load. With no frames, time stands still (so the command
+  timeout cannot fire: test it in ``realtime``).
+- ``realtime``: simulated time follows the wall clock; the plant is integrated in periods as wall time
+  passes.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from ndoarm.model import ArmParams, Vec3
+from ndoarm.protocol import Codec, JointMap, Rejected
+from ndoarm.sim.config import SimConfig
+from ndoarm.sim.motor import MotorEmulator
+from ndoarm.sim.plant import SimPlant
+
+TRUTH_COLUMNS = (
+    "t",
+    *(f"q{i}" for i in (1, 2, 3)),
+    *(f"qd{i}" for i in (1, 2, 3)),
+    *(f"tau{i}" for i in (1, 2, 3)),
+    *(f"dist{i}" for i in (1, 2, 3)),
+    *(f"enabled{i}" for i in (1, 2, 3)),
+    *(f"timed_out{i}" for i in (1, 2, 3)),
+)
+
+
+class SimArm:
+    def __init__(
+        self,
+        arm: ArmParams,
+        joints: tuple[JointMap, JointMap, JointMap],
+        codec: Codec,
+        sim: SimConfig,
+        bus: can.BusABC,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        log: Any = None,
+    ) -> None:
+        self.joints = joints
+        self.codec = codec
+        self.cfg = sim
+        self.bus = bus
+        self.clock = clock
+        self.log = log
+        self.plant = SimPlant(arm, sim.q0, sim.disturbances, sim.plant_rate_hz)
+        self.motors = [MotorEmulator(j.motor, sim.command_timeout_s) for j in joints]
+        self.rng = random.Random(sim.seed)
+        self.pending: list[tuple[float, int, bytes]] = []
+        self.commanded = [False, False, False]
+        self.burst_left = [0, 0, 0]
+        self._bursts_started: set[int] = set()
+        self._malformed_done: set[int] = set()
+        self.applied: Vec3 = (0.0, 0.0, 0.0)  # joint torques over the last integration step
+        self.truth: list[tuple[float, ...]] = []
+        self.counters = {
+            "frames": 0,
+            "rejected": 0,
+            "replies": 0,
+            "dropped": 0,
+            "delayed": 0,
+            "malformed": 0,
+            "silenced": 0,
+            "advances": 0,
+        }
+        self._t0 = clock()
+        self._record()
+
+    # -- time and state -------------------------------------------------------------------------------
+
+    @property
+    def lockstep(self) -> bool:
+        return self.cfg.pace == "lockstep"
+
+    def now(self) -> float:
+        return self.plant.t if self.lockstep else self.clock() - self._t0
+
+    def _motor_side(self, i: int, q: Vec3, qd: Vec3) -> tuple[float, float]:
+        j = self.joints[i]
+        return j.direction * (q[i] - j.zero_offset) * j.gear_ratio, j.direction * qd[i] * j.gear_ratio
+
+    def _torques(self, t: float, q: Vec3, qd: Vec3) -> Vec3:
+        out = [0.0, 0.0, 0.0]
+        for i, m in enumerate(self.motors):
+            self._apply_faults(i, t)
+            p, v = self._motor_side(i, q, qd)
+            j = self.joints[i]
+            out[i] = j.direction * j.gear_ratio * m.torque(p, v, t)
+        self.applied = (out[0], out[1], out[2])
+        return self.applied
+
+    def _apply_faults(self, i: int, t: float) -> None:
+        for e in self.cfg.faults.errors:
+            if e.joint == i and t >= e.time and not self.motors[i].fault_code:
+                self.motors[i].fault_code = e.code
+
+    def silent(self, i: int, t: float) -> bool:
+        return any(e.joint == i and t >= e.time for e in self.cfg.faults.silent)
+
+    def advance(self, duration: float) -> None:
+        """Integrate the plant over ``duration`` (the motors' torque re-evaluated at every internal step,
+        so the command timeout and kp/kd act between frames)."""
+        plant = self.plant
+        n = max(1, math.ceil(duration * self.cfg.plant_rate_hz - 1e-9))
+        h = duration / n
+        t_end = plant.t + duration
+        for _ in range(n):
+            tau = self._torques(plant.t, plant.q, plant.qd)
+            plant.advance(tau, h)
+        plant.t = t_end
+        self.counters["advances"] += 1
+        self._record()
+        self._release(self.now())
+
+    def _record(self) -> None:
+        p = self.plant
+        m = self.motors
+        self.truth.append(
+            (
+                p.t,
+                *p.q,
+                *p.qd,
+                *self.applied,
+                *p.last_disturbance,
+                *(float(x.enabled) for x in m),
+                *(float(x.timed_out) for x in m),
+            )
+        )
+
+    # -- frames ---------------------------------------------------------------------------------------
+
+    def handle(self, msg: can.Message) -> None:
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+            return
+        cmd = self.codec.decode_command(msg.arbitration_id, bytes(msg.data))
+        if isinstance(cmd, Rejected):
+            if cmd.reason != "unknown_id":  # other ids (our own replies, other nodes) are not for us
+                self.counters["rejected"] += 1
+            return
+        self.counters["frames"] += 1
+        i = cmd.joint
+        t = self.now()
+        if self.silent(i, t):
+            self.counters["silenced"] += 1
+            return
+        q, qd = self.plant.q, self.plant.qd
+        p, _ = self._motor_side(i, q, qd)
+        self.motors[i].on_frame(cmd, t, p)
+        self.commanded[i] = True
+        self._reply(i, t)
+        if self.lockstep:
+            reachable = [k for k in range(3) if not self.silent(k, t)]
+            if all(self.commanded[k] for k in reachable):
+                self.commanded = [False, False, False]
+                self.advance(self.cfg.period_s)
+
+    def _reply(self, i: int, t: float) -> None:
+        f = self.cfg.faults
+        for k, e in enumerate(f.drop_bursts):
+            if e.joint == i and t >= e.time and k not in self._bursts_started:
+                self._bursts_started.add(k)
+                self.burst_left[i] += e.count
+        if self.burst_left[i] > 0:
+            self.burst_left[i] -= 1
+            self.counters["dropped"] += 1
+            return
+        if f.drop_probability[i] > 0.0 and self.rng.random() < f.drop_probability[i]:
+            self.counters["dropped"] += 1
+            return
+        j = self.joints[i]
+        for k, e in enumerate(f.malformed):
+            if e.joint == i and t >= e.time and k not in self._malformed_done:
+                self._malformed_done.add(k)
+                self.counters["malformed"] += 1
+                self._send(j.reply_id, b"\x00\x01\x02")
+                return
+        m = self.motors[i]
+        p, v = self._motor_side(i, self.plant.q, self.plant.qd)
+        tau_m = self.applied[i] / (j.direction * j.gear_ratio)
+        arb, data = self.codec.encode_reply(i, p - m.zero, v, tau_m, self.cfg.temperature, m.code())
+        if f.reply_delay_s > 0.0:
+            self.counters["delayed"] += 1
+            self.pending.append((t + f.reply_delay_s, arb, data))
+        else:
+            self._send(arb, data)
+
+    def _release(self, t: float) -> None:
+        if not self.pending:
+            return
+        due = [x for x in self.pending if x[0] <= t + 1e-12]
+        self.pending = [x for x in self.pending if x[0] > t + 1e-12]
+        for _, arb, data in due:
+            self._send(arb, data)
+
+    def _send(self, arb: int, data: bytes) -> None:
+        try:
+            self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+            self.counters["replies"] += 1
+        except can.CanError as exc:  # a full TX queue drops the reply, as a real bus would
+            if self.log:
+                self.log.warning("reply_dropped", error=str(exc))
+
+    # -- loops ----------------------------------------------------------------------------------------
+
+    def pump(self, timeout: float = 0.0) -> int:
+        """Handle every frame already received (waiting up to ``timeout`` for the first), and in realtime
+        pacing integrate up to the wall clock. Returns the number of frames handled."""
+        n = 0
+        msg = self.bus.recv(timeout=timeout)
+        while msg is not None:
+            self.handle(msg)
+            n += 1
+            msg = self.bus.recv(timeout=0.0)
+        if not self.lockstep:
+            now = self.now()
+            T = self.cfg.period_s
+            while self.plant.t + T <= now:
+                self.advance(T)
+            self._release(now)
+        return n
+
+    def serve_forever(self, stop: threading.Event | None = None, duration: float | None = None) -> None:
+        stop = stop or threading.Event()
+        while not stop.is_set():
+            self.pump(timeout=min(self.cfg.period_s, 0.01))
+            if duration is not None and self.now() >= duration:
+                break
+
+    def write_truth(self, path: str | Path) -> Path:
+        """Ground truth as CSV: time, true q, qd, the motors' joint torques, the external disturbance,
+        enabled and timed-out flags per joint, one row per integrated period."""
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(
+            p, np.array(self.truth), delimiter=",", header=",".join(TRUTH_COLUMNS), comments="", fmt="%.9g"
+        )
+        return p
