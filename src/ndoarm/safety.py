@@ -1,0 +1,183 @@
+"""Safety: limits, the feedback watchdog, the fault latch and the state machine (pure: no IO, no clock).
+
+States: IDLE (motors disabled, replies read) -> HOLD (enabled, tracking the position captured at enable)
+-> RUNNING (tracking a trajectory, entered through an approach move) -> STOPPING (smooth stop) -> HOLD;
+any failed check -> FAULT (zero torque at once, then exit motor mode), latched until an explicit reset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+from ndoarm.config import ConfigError, as_number, check_keys, number, section, vec3
+from ndoarm.model import Vec3
+
+
+class State(IntEnum):
+    IDLE = 0
+    HOLD = 1
+    RUNNING = 2
+    STOPPING = 3
+    FAULT = 4
+
+
+ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING)  # motors enabled, torque commanded
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    torque_limit: Vec3  # N m per joint (default: the motors' peak torque)
+    position_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+    velocity_limit: Vec3 = (10.0, 10.0, 10.0)  # rad/s, CHOSEN
+    acceleration_limit: Vec3 = (50.0, 50.0, 50.0)  # rad/s^2 (trajectory validation), CHOSEN
+    max_missed_replies: int = 3  # this many cycles in a row without a reply on any joint -> FAULT
+    max_reply_age_s: float = 0.1  # wall-clock bound in clock pacing (CHOSEN: ~2x the motor timeout)
+    tracking_error_limit: float = 0.3  # rad, while RUNNING / STOPPING (CHOSEN)
+    approach_speed: float = 0.5  # rad/s: peak speed of the approach move (CHOSEN)
+    stop_time_s: float = 0.5  # duration of the smooth stop (CHOSEN)
+    torque_margin: float = 0.8  # trajectory validation: the model torque must fit this share of the limit
+
+
+def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyConfig:
+    d = section(d, path, required=False)
+    check_keys(
+        d,
+        path,
+        {
+            "torque_limit",
+            "position_limits",
+            "velocity_limit",
+            "acceleration_limit",
+            "max_missed_replies",
+            "max_reply_age_s",
+            "tracking_error_limit",
+            "approach_speed",
+            "stop_time_s",
+            "torque_margin",
+        },
+    )
+    tl = vec3(d, "torque_limit", path, default_torque, lo=0.0, lo_open=True)
+    for i, (t, dft) in enumerate(zip(tl, default_torque, strict=True)):
+        if t > dft:
+            raise ConfigError(
+                f"{path}.torque_limit[{i}]", f"{t:g} N m exceeds the motor's peak torque {dft:g} N m"
+            )
+    pl = d.get("position_limits", [[-math.pi, math.pi]] * 3)
+    if not isinstance(pl, list) or len(pl) != 3:
+        raise ConfigError(f"{path}.position_limits", f"expected 3 [min, max] pairs, got {pl!r:.60}")
+    lims = []
+    for i, pair in enumerate(pl):
+        p = f"{path}.position_limits[{i}]"
+        if not isinstance(pair, list | tuple) or len(pair) != 2:
+            raise ConfigError(p, f"expected [min, max], got {pair!r}")
+        lo, hi = as_number(pair[0], f"{p}[0]"), as_number(pair[1], f"{p}[1]")
+        if not lo < hi:
+            raise ConfigError(p, f"expected min < max, got [{lo:g}, {hi:g}]")
+        lims.append((lo, hi))
+    mm = d.get("max_missed_replies", 3)
+    if isinstance(mm, bool) or not isinstance(mm, int) or not 1 <= mm <= 100:
+        raise ConfigError(f"{path}.max_missed_replies", f"expected an integer 1..100, got {mm!r}")
+    return SafetyConfig(
+        torque_limit=tl,
+        position_limits=(lims[0], lims[1], lims[2]),
+        velocity_limit=vec3(d, "velocity_limit", path, (10.0, 10.0, 10.0), lo=0.0, lo_open=True),
+        acceleration_limit=vec3(d, "acceleration_limit", path, (50.0, 50.0, 50.0), lo=0.0, lo_open=True),
+        max_missed_replies=mm,
+        max_reply_age_s=number(d, "max_reply_age_s", path, 0.1, lo=0.0, lo_open=True),
+        tracking_error_limit=number(d, "tracking_error_limit", path, 0.3, lo=0.0, lo_open=True),
+        approach_speed=number(d, "approach_speed", path, 0.5, lo=0.0, lo_open=True),
+        stop_time_s=number(d, "stop_time_s", path, 0.5, lo=0.01),
+        torque_margin=number(d, "torque_margin", path, 0.8, lo=0.0, lo_open=True, hi=1.0),
+    )
+
+
+@dataclass(slots=True)
+class SafetyCounters:
+    clamped: list[int] = field(default_factory=lambda: [0, 0, 0])
+    faults: int = 0
+
+
+def _finite3(v: Vec3) -> bool:
+    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
+
+
+class Safety:
+    """Per-cycle checks and the torque clamp. ``check`` returns a fault reason or None; ``clamp`` limits
+    a torque vector (counting clamps); the state machine itself lives in the daemon, which calls these."""
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.cfg = cfg
+        self.counters = SafetyCounters()
+
+    def check_feedback(
+        self,
+        q: Vec3,
+        qd: Vec3,
+        ages: list[int],
+        wall_ages: list[float] | None,
+        faults: list[int],
+        enabled: list[bool | None],
+        active: bool,
+    ) -> str | None:
+        c = self.cfg
+        for i in range(3):
+            if ages[i] >= c.max_missed_replies:
+                lim = c.max_missed_replies
+                return f"reply_timeout: joint {i} missed {ages[i]} replies in a row (limit {lim})"
+            if wall_ages is not None and wall_ages[i] > c.max_reply_age_s:
+                return (
+                    f"reply_timeout: joint {i} last reply {wall_ages[i] * 1e3:.1f} ms ago"
+                    f" (limit {c.max_reply_age_s * 1e3:g} ms)"
+                )
+            if faults[i]:
+                return f"motor_fault: joint {i} reports code {faults[i]:#x}"
+            if active and enabled[i] is False:
+                return f"motor_disabled: joint {i} reports it left motor mode"
+        if not (_finite3(q) and _finite3(qd)):
+            return f"nonfinite_feedback: q={q}, qd={qd}"
+        for i in range(3):
+            lo, hi = c.position_limits[i]
+            if not lo <= q[i] <= hi:
+                return f"position_limit: joint {i} at {q[i]:.4f} rad outside [{lo:g}, {hi:g}]"
+            if abs(qd[i]) > c.velocity_limit[i]:
+                return f"velocity_limit: joint {i} at {qd[i]:.3f} rad/s (limit {c.velocity_limit[i]:g})"
+        return None
+
+    def check_command(self, q: Vec3, ref_q: Vec3, tau: Vec3, tracking: bool) -> str | None:
+        if not _finite3(tau):
+            return f"nonfinite_torque: {tau}"
+        if not _finite3(ref_q):
+            return f"nonfinite_reference: {ref_q}"
+        if tracking:
+            lim = self.cfg.tracking_error_limit
+            for i in range(3):
+                if abs(q[i] - ref_q[i]) > lim:
+                    return f"tracking_error: joint {i} off by {q[i] - ref_q[i]:+.4f} rad (limit {lim:g})"
+        return None
+
+    def clamp(self, tau: Vec3) -> Vec3:
+        lim = self.cfg.torque_limit
+        out = [tau[0], tau[1], tau[2]]
+        for i in range(3):
+            if out[i] > lim[i]:
+                out[i] = lim[i]
+                self.counters.clamped[i] += 1
+            elif out[i] < -lim[i]:
+                out[i] = -lim[i]
+                self.counters.clamped[i] += 1
+        return (out[0], out[1], out[2])
+
+    def check_enable(self, q: Vec3, ages: list[int], faults: list[int], have_reply: list[bool]) -> str | None:
+        """Refuse to enable when a joint is silent, outside its limits or reports an error."""
+        for i in range(3):
+            if not have_reply[i] or ages[i] > self.cfg.max_missed_replies:
+                return f"joint {i} is silent (no recent reply)"
+            if faults[i]:
+                return f"joint {i} reports fault code {faults[i]:#x}"
+            lo, hi = self.cfg.position_limits[i]
+            if not (math.isfinite(q[i]) and lo <= q[i] <= hi):
+                return f"joint {i} at {q[i]:.4f} rad is outside [{lo:g}, {hi:g}]"
+        return None

@@ -1,0 +1,172 @@
+"""Telemetry: a preallocated ring buffer of per-cycle records (written by the RT thread, one row per
+cycle, no allocation), a recorder that streams new rows to a CSV file from the service thread, and the
+plots of a recording."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+COLUMNS = (
+    "k",
+    "t",
+    "state",
+    "lateness_us",
+    "compute_us",
+    *(f"q{i}" for i in (1, 2, 3)),
+    *(f"qd{i}" for i in (1, 2, 3)),
+    *(f"q_ref{i}" for i in (1, 2, 3)),
+    *(f"qd_ref{i}" for i in (1, 2, 3)),
+    *(f"tau{i}" for i in (1, 2, 3)),
+    *(f"dhat{i}" for i in (1, 2, 3)),
+    *(f"s{i}" for i in (1, 2, 3)),
+)
+NCOL = len(COLUMNS)
+
+
+class Ring:
+    """``push`` writes row ``count % size``; readers copy rows [a, b) by absolute index. A reader that
+    falls more than ``size`` rows behind loses the oldest ones and is told how many."""
+
+    def __init__(self, size: int = 1 << 16) -> None:
+        self.size = size
+        self.buf = np.zeros((size, NCOL))
+        self.count = 0
+
+    def push(self, row: tuple[float, ...]) -> None:
+        self.buf[self.count % self.size] = row
+        self.count += 1
+
+    def read(self, start: int) -> tuple[np.ndarray, int, int]:
+        """Rows from absolute index ``start`` to now: (rows, next start, rows lost)."""
+        end = self.count
+        lost = 0
+        if end - start > self.size:
+            lost = end - start - self.size
+            start = end - self.size
+        idx = np.arange(start, end) % self.size
+        return self.buf[idx].copy(), end, lost
+
+    def last(self, n: int) -> np.ndarray:
+        return self.read(max(0, self.count - min(n, self.size)))[0]
+
+
+class Recorder:
+    """Streams the ring to a CSV file while recording (call ``flush`` periodically from a non-RT thread)."""
+
+    def __init__(self, ring: Ring) -> None:
+        self.ring = ring
+        self.lock = threading.Lock()
+        self.path: Path | None = None
+        self._f: Any = None
+        self._next = 0
+        self.rows = 0
+        self.lost = 0
+
+    @property
+    def active(self) -> bool:
+        return self._f is not None
+
+    def start(self, path: str | Path) -> Path:
+        with self.lock:
+            if self._f is not None:
+                raise RuntimeError(f"already recording to {self.path}")
+            p = Path(path)
+            p.parent.mkdir(parents=True, exist_ok=True)
+            self._f = p.open("w")
+            self._f.write(",".join(COLUMNS) + "\n")
+            self.path = p
+            self._next = self.ring.count
+            self.rows = self.lost = 0
+            return p
+
+    def flush(self) -> None:
+        with self.lock:
+            if self._f is None:
+                return
+            rows, self._next, lost = self.ring.read(self._next)
+            self.lost += lost
+            if len(rows):
+                np.savetxt(self._f, rows, delimiter=",", fmt="%.9g")
+                self.rows += len(rows)
+            self._f.flush()
+
+    def stop(self) -> dict[str, Any]:
+        self.flush()
+        with self.lock:
+            if self._f is None:
+                raise RuntimeError("not recording")
+            self._f.close()
+            self._f = None
+            return {"path": str(self.path), "rows": self.rows, "lost": self.lost}
+
+
+def load_recording(path: str | Path) -> dict[str, np.ndarray]:
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    if data.dtype.names is None or tuple(data.dtype.names) != COLUMNS:
+        raise ValueError(f"{path}: not an ndod telemetry recording (columns differ)")
+    return {name: np.atleast_1d(data[name]) for name in COLUMNS}
+
+
+def plot_recording(path: str | Path, out_dir: str | Path) -> list[Path]:
+    """PNGs of a recording: tracking, error, torque, disturbance estimate, timing histogram."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = load_recording(path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = d["t"]
+    written = []
+
+    def fig3(name: str, title: str, series: Any, ylabel: str) -> None:
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for j in range(3):
+            for label, y, style in series(j):
+                axes[j].plot(t, y, style, lw=0.8, label=label)
+            axes[j].set_ylabel(f"joint {j + 1} {ylabel}")
+        axes[0].legend(loc="upper right", fontsize=7)
+        axes[0].set_title(title)
+        axes[-1].set_xlabel("t (s)")
+        fig.tight_layout()
+        p = out / name
+        fig.savefig(p, dpi=100)
+        plt.close(fig)
+        written.append(p)
+
+    fig3(
+        "tracking.png",
+        "position tracking",
+        lambda j: [("q_ref", d[f"q_ref{j + 1}"], "k:"), ("q", d[f"q{j + 1}"], "-")],
+        "(rad)",
+    )
+    fig3(
+        "error.png",
+        "tracking error q - q_ref",
+        lambda j: [("e", d[f"q{j + 1}"] - d[f"q_ref{j + 1}"], "-")],
+        "(rad)",
+    )
+    fig3("torque.png", "commanded torque", lambda j: [("tau", d[f"tau{j + 1}"], "-")], "(N m)")
+    fig3(
+        "disturbance.png",
+        "disturbance estimate D_hat",
+        lambda j: [("D_hat", d[f"dhat{j + 1}"], "-")],
+        "(N m)",
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, key in zip(axes, ("lateness_us", "compute_us"), strict=True):
+        x = d[key][np.isfinite(d[key])]
+        ax.hist(x, bins=100, log=True)
+        ax.set_xlabel(key.replace("_us", " (us)"))
+        ax.set_title(f"{key}: median {np.median(x) if x.size else float('nan'):.1f} us")
+    fig.tight_layout()
+    p = out / "timing.png"
+    fig.savefig(p, dpi=100)
+    plt.close(fig)
+    written.append(p)
+    return written

@@ -1,0 +1,268 @@
+"""The loop's timing policy, apart from read / update / write (as ros2_control keeps its sleeping
+policies): absolute deadlines t_k = t_0 + k T with clock_nanosleep(TIMER_ABSTIME), an optional spin tail,
+overrun skipping, allocation-free statistics, and the real-time process setup."""
+
+from __future__ import annotations
+
+import bisect
+import ctypes
+import ctypes.util
+import gc
+import math
+import os
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ndoarm.config import ConfigError, check_keys, choice, number, section
+
+CLOCK_MONOTONIC = 1
+TIMER_ABSTIME = 1
+PR_SET_TIMERSLACK = 29
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+PACINGS = ("clock", "replies")
+
+
+@dataclass(frozen=True, slots=True)
+class RtConfig:
+    sched_fifo_priority: int | None = None  # e.g. 50; None = leave the scheduler alone
+    mlockall: bool = False
+    cpu_affinity: tuple[int, ...] | None = None
+    gc_freeze: bool = True  # gc.collect(); gc.freeze(); gc.disable() once started
+    timer_slack_ns: int | None = 1
+
+
+@dataclass(frozen=True, slots=True)
+class TimingConfig:
+    pacing: str = "clock"
+    spin_s: float = 0.0  # busy-wait this long before each deadline (0 = timer only)
+    replies_timeout_s: float = 0.05  # replies pacing: wall-clock wait for a cycle's replies
+    throttle: bool = False  # replies pacing: never run ahead of the wall clock
+    rt: RtConfig = RtConfig()
+
+
+def parse_timing(d: Any, path: str = "timing") -> TimingConfig:
+    d = section(d, path, required=False)
+    check_keys(d, path, {"pacing", "spin_s", "replies_timeout_s", "throttle", "rt"})
+    rp = f"{path}.rt"
+    r = section(d.get("rt"), rp, required=False)
+    check_keys(r, rp, {"sched_fifo_priority", "mlockall", "cpu_affinity", "gc_freeze", "timer_slack_ns"})
+    prio = r.get("sched_fifo_priority")
+    if prio is not None and (isinstance(prio, bool) or not isinstance(prio, int) or not 1 <= prio <= 99):
+        raise ConfigError(f"{rp}.sched_fifo_priority", f"expected 1..99 or null, got {prio!r}")
+    aff = r.get("cpu_affinity")
+    if aff is not None and (
+        not isinstance(aff, list) or not all(isinstance(c, int) and c >= 0 for c in aff) or not aff
+    ):
+        raise ConfigError(f"{rp}.cpu_affinity", f"expected a list of CPU numbers or null, got {aff!r}")
+    slack = r.get("timer_slack_ns", 1)
+    if slack is not None and (isinstance(slack, bool) or not isinstance(slack, int) or slack < 1):
+        raise ConfigError(f"{rp}.timer_slack_ns", f"expected an integer >= 1 or null, got {slack!r}")
+    for key in ("mlockall", "gc_freeze"):
+        if key in r and not isinstance(r[key], bool):
+            raise ConfigError(f"{rp}.{key}", f"expected true or false, got {r[key]!r}")
+    thr = d.get("throttle", False)
+    if not isinstance(thr, bool):
+        raise ConfigError(f"{path}.throttle", f"expected true or false, got {thr!r}")
+    return TimingConfig(
+        pacing=choice(d, "pacing", path, PACINGS, "clock"),
+        spin_s=number(d, "spin_s", path, 0.0, lo=0.0, hi=0.001),
+        replies_timeout_s=number(d, "replies_timeout_s", path, 0.05, lo=0.0, lo_open=True, hi=60.0),
+        throttle=thr,
+        rt=RtConfig(
+            sched_fifo_priority=prio,
+            mlockall=bool(r.get("mlockall", False)),
+            cpu_affinity=tuple(aff) if aff else None,
+            gc_freeze=bool(r.get("gc_freeze", True)),
+            timer_slack_ns=slack,
+        ),
+    )
+
+
+# --- the absolute timer ------------------------------------------------------------------------------
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+_libc: Any = None
+
+
+def _lib() -> Any:
+    global _libc
+    if _libc is None:
+        _libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+    return _libc
+
+
+def sleep_until_ns(deadline_ns: int) -> None:
+    """clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) to an absolute time.monotonic_ns() deadline;
+    restarted on EINTR so a signal cannot shorten it."""
+    ts = _Timespec(deadline_ns // 1_000_000_000, deadline_ns % 1_000_000_000)
+    lib = _lib()
+    while True:
+        rc = lib.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(ts), None)
+        if rc != 4:  # EINTR
+            return
+
+
+class PeriodicTimer:
+    """Deadlines t_k = t_0 + k T. ``wait`` sleeps to the next deadline (then spins ``spin_s``) and returns
+    (k, lateness in seconds). When the caller overran, the missed deadlines are skipped, never run back to
+    back, and counted: ``overruns`` (cycles that ended past the next deadline) and ``skipped`` (deadlines
+    missed)."""
+
+    def __init__(self, period_s: float, spin_s: float = 0.0) -> None:
+        self.period_ns = round(period_s * 1e9)
+        self.spin_ns = round(spin_s * 1e9)
+        self.t0_ns = 0
+        self.k = -1
+        self.overruns = 0
+        self.skipped = 0
+
+    def start(self, now_ns: int | None = None) -> None:
+        self.t0_ns = time.monotonic_ns() if now_ns is None else now_ns
+        self.k = -1
+
+    def deadline_ns(self, k: int) -> int:
+        return self.t0_ns + k * self.period_ns
+
+    def wait(self) -> tuple[int, float]:
+        k = self.k + 1
+        target = self.t0_ns + k * self.period_ns
+        now = time.monotonic_ns()
+        if now > target:
+            missed = (now - target) // self.period_ns
+            if missed:
+                self.overruns += 1
+                self.skipped += missed
+                k += missed
+                target += missed * self.period_ns
+        else:
+            wake = target - self.spin_ns
+            if wake > now:
+                sleep_until_ns(wake)
+            if self.spin_ns:
+                while time.monotonic_ns() < target:
+                    pass
+        self.k = k
+        return k, (time.monotonic_ns() - target) * 1e-9
+
+
+# --- statistics --------------------------------------------------------------------------------------
+
+HIST_EDGES_US = (0.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 50000.0)
+
+
+class LoopStats:
+    """Wake lateness and compute time per cycle, kept in preallocated arrays: a ring of the last ``n``
+    samples (for median / p99 / p99.9, computed on request, off the RT thread), histograms over
+    HIST_EDGES_US (last bin open-ended), maxima and counts."""
+
+    def __init__(self, n: int = 1 << 16) -> None:
+        self.n = n
+        self.lateness = np.zeros(n)
+        self.compute = np.zeros(n)
+        self.hist_lateness = np.zeros(len(HIST_EDGES_US), dtype=np.int64)
+        self.hist_compute = np.zeros(len(HIST_EDGES_US), dtype=np.int64)
+        self.cycles = 0
+        self.max_lateness = 0.0
+        self.max_compute = 0.0
+        self._edges = list(HIST_EDGES_US)
+
+    def record(self, lateness_s: float, compute_s: float) -> None:
+        i = self.cycles % self.n
+        self.lateness[i] = lateness_s
+        self.compute[i] = compute_s
+        self.hist_lateness[max(0, bisect.bisect_right(self._edges, lateness_s * 1e6) - 1)] += 1
+        self.hist_compute[max(0, bisect.bisect_right(self._edges, compute_s * 1e6) - 1)] += 1
+        if lateness_s > self.max_lateness:
+            self.max_lateness = lateness_s
+        if compute_s > self.max_compute:
+            self.max_compute = compute_s
+        self.cycles += 1
+
+    def summary(self) -> dict[str, Any]:
+        m = min(self.cycles, self.n)
+
+        def pct(a: np.ndarray) -> dict[str, float]:
+            if m == 0:
+                return {"median_us": math.nan, "p99_us": math.nan, "p999_us": math.nan}
+            x = a[:m] * 1e6
+            med, p99, p999 = np.percentile(x, [50, 99, 99.9])
+            return {"median_us": float(med), "p99_us": float(p99), "p999_us": float(p999)}
+
+        return {
+            "cycles": self.cycles,
+            "window": m,
+            "lateness": {**pct(self.lateness), "max_us": self.max_lateness * 1e6},
+            "compute": {**pct(self.compute), "max_us": self.max_compute * 1e6},
+            "histogram_edges_us": list(HIST_EDGES_US),
+            "histogram_lateness": self.hist_lateness.tolist(),
+            "histogram_compute": self.hist_compute.tolist(),
+        }
+
+
+# --- real-time setup ---------------------------------------------------------------------------------
+
+
+def setup_realtime(cfg: RtConfig, log: Any) -> dict[str, str]:
+    """Apply each configured RT setting to the calling thread / process; one that is not permitted is
+    logged and skipped. Returns what happened to each ("ok", "off", or the error)."""
+    out: dict[str, str] = {}
+
+    def attempt(name: str, enabled: bool, fn: Any) -> None:
+        if not enabled:
+            out[name] = "off"
+            return
+        try:
+            fn()
+            out[name] = "ok"
+        except (OSError, ValueError, AttributeError) as exc:
+            out[name] = f"not permitted: {exc}"
+            log.warning("rt_setup_skipped", setting=name, error=str(exc))
+
+    def slack() -> None:
+        if _lib().prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(cfg.timer_slack_ns), 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+
+    def lock() -> None:
+        if _lib().mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+
+    attempt("timer_slack", cfg.timer_slack_ns is not None, slack)
+    attempt(
+        "cpu_affinity",
+        cfg.cpu_affinity is not None,
+        lambda: os.sched_setaffinity(0, set(cfg.cpu_affinity or ())),
+    )
+    attempt("mlockall", cfg.mlockall, lock)
+    attempt(
+        "sched_fifo",
+        cfg.sched_fifo_priority is not None,
+        lambda: os.sched_setscheduler(
+            0,
+            os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0),
+            os.sched_param(cfg.sched_fifo_priority or 1),
+        ),
+    )
+    log.info("rt_setup", **out)
+    return out
+
+
+def freeze_gc(enabled: bool) -> None:
+    """gc.collect(), gc.freeze(), gc.disable(): no collector pauses in the loop (axol measured 516 ms)."""
+    if enabled:
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+
+
+def unfreeze_gc(enabled: bool) -> None:
+    if enabled:
+        gc.enable()
+        gc.unfreeze()
