@@ -206,6 +206,7 @@ class Daemon:
         self.lateness = 0.0
         self.compute = 0.0
         self.state_changes = 0
+        self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog (ipc issue)
         self.add_trajectory(sample_sinusoid("paper", Sinusoid(), cfg.paper_duration, self.T))
 
@@ -461,6 +462,7 @@ class Daemon:
     def _run_clock(self, max_cycles: int | None, max_time: float | None) -> None:
         timer = self.timer
         timer.start()
+        self.loop_span = (time.monotonic(), math.nan)
         perf = time.perf_counter
         while not self._stop_loop.is_set():
             k, late = timer.wait()
@@ -477,6 +479,7 @@ class Daemon:
                 max_time is not None and self.t >= max_time
             ):
                 break
+        self.loop_span = (self.loop_span[0], time.monotonic())
 
     def _run_replies(self, max_cycles: int | None, max_time: float | None) -> None:
         """Cycle k+1 starts once every joint has answered cycle k (or after ``replies_timeout_s``); time
@@ -648,6 +651,9 @@ class Daemon:
         c = self.codec.counters
         return {
             **self.stats.summary(),
+            "achieved_rate_hz": (self.k + 1) / (self.loop_span[1] - self.loop_span[0])
+            if self.pacing == "clock" and math.isfinite(self.loop_span[1])
+            else None,
             "overruns": self.timer.overruns,
             "skipped_cycles": self.timer.skipped,
             "clamped": {"safety": list(self.safety.counters.clamped), "codec": list(c.clamped)},
