@@ -31,7 +31,19 @@ class ConfigError(ValueError):
 # --- generic helpers ------------------------------------------------------------------------------
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
+def deep_merge(base: Any, over: Any) -> Any:
+    """``over`` on top of ``base``: mappings merge key by key, anything else replaces."""
+    if not isinstance(base, dict) or not isinstance(over, dict):
+        return over
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = deep_merge(base[k], v) if k in base else v
+    return out
+
+
+def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
+    """A YAML config as a dict. ``extends: NAME_OR_PATH`` (a shipped config name, or a path relative to
+    this file) loads that config first and merges this one on top of it."""
     p = Path(path)
     try:
         text = p.read_text()
@@ -43,6 +55,15 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(str(p), f"not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
         raise ConfigError(str(p), f"expected a mapping at the top level, got {type(data).__name__}")
+    base = data.pop("extends", None)
+    if base is not None:
+        if not isinstance(base, str):
+            raise ConfigError(f"{p}: extends", f"expected a config name or path, got {base!r}")
+        if _depth > 4:
+            raise ConfigError(f"{p}: extends", "more than 5 levels of extends (a cycle?)")
+        rel = p.parent / base
+        target = rel if rel.suffix in (".yaml", ".yml") and rel.exists() else resolve_config(base)
+        data = deep_merge(load_yaml(target, _depth + 1), data)
     return data
 
 

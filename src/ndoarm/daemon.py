@@ -110,7 +110,9 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
     check_keys(tr, "trajectories", {"paper_duration_s"})
     sim_d = d.get("sim")
     embedded = isinstance(sim_d, dict) and bool(sim_d.get("embedded"))
-    sim = parse_sim({k: v for k, v in sim_d.items() if k != "embedded"}) if embedded else None
+    sim = parse_sim(sim_d) if embedded else None
+    if isinstance(sim_d, dict) and not isinstance(sim_d.get("embedded", False), bool):
+        raise ConfigError("sim.embedded", f"expected true or false, got {sim_d['embedded']!r}")
     ev = eigenvalue_range(arm.scaled(hbar), ctrl.observer.gain, ctrl.observer.structure, n=100)
     return DaemonConfig(
         path=path,
@@ -586,6 +588,12 @@ class Daemon:
         else:
             self._stop_loop.set()
         self._exit_done.wait(timeout)
+
+    def request_shutdown(self) -> None:
+        """Non-blocking, for signal handlers: the loop zeroes torque, exits motor mode and returns."""
+        self.requests.put(_Request("shutdown", {}))
+        if not self.running:
+            self._stop_loop.set()
 
     def start(self, name: str = "paper") -> Any:
         traj = self.trajectories.get(name)

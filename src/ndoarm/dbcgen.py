@@ -167,12 +167,16 @@ def dbc_text(joints: list[tuple[str, MotorModel, int, int]]) -> str:
 
 
 def shipped_configs(config_dir: Path) -> dict[str, Path]:
-    """Shipped configs whose joints have CAN ids: name -> path."""
-    from ndoarm.config import load_yaml
+    """Shipped parameter sets (configs that extend no other) whose joints have CAN ids: name -> path.
+    Configs that extend one (sim, vcan, can0) point at its DBC with ``bus.dbc``."""
+    import yaml
 
     out = {}
     for p in sorted(config_dir.glob("*.yaml")):
-        joints = load_yaml(p).get("joints")
+        raw = yaml.safe_load(p.read_text()) or {}
+        if "extends" in raw:
+            continue
+        joints = raw.get("joints")
         if isinstance(joints, list) and joints and all(isinstance(j, dict) and "can_id" in j for j in joints):
             out[p.stem] = p
     return out
@@ -220,10 +224,14 @@ def codec_for_config(config: Path, joints: tuple, dbc: str | Path | None = None,
 
     if dbc is None:
         bus = load_yaml(config).get("bus") or {}
+        here = config.resolve().parent
         if isinstance(bus, dict) and bus.get("dbc"):
-            dbc = (config.parent / str(bus["dbc"])).resolve()
+            dbc = (here / str(bus["dbc"])).resolve()
+            if not dbc.exists():  # an installed package: the DBC ships beside the configs
+                packaged = Path(__file__).resolve().parent / "data" / dbc.name
+                dbc = packaged if packaged.exists() else dbc
         else:
-            shipped = config.resolve().parent.parent / "dbc" / f"{config.stem}.dbc"
+            shipped = here.parent / "dbc" / f"{config.stem}.dbc"
             dbc = shipped if shipped.exists() else None
     if dbc is not None:
         return Codec.from_files(dbc, joints, fast=fast)

@@ -30,6 +30,7 @@ from ndoarm.config import (
     ControllerConfig,
     check_keys,
     choice,
+    deep_merge,
     load_yaml,
     number,
     parse_arm,
@@ -119,15 +120,6 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
     )
 
 
-def _merge(base: Any, over: Any) -> Any:
-    if not isinstance(base, dict) or not isinstance(over, dict):
-        return over
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(base.get(k), v) if k in base else v
-    return out
-
-
 def load_setup(name_or_path: str, mode: str = "sampled") -> SimSetup:
     """The setup for a mode. ``continuous`` applies the config's ``continuous_overrides`` (the paper's
     Table 2 gains, where they differ from the 1 kHz ones) on top of ``controller``."""
@@ -139,7 +131,7 @@ def load_setup(name_or_path: str, mode: str = "sampled") -> SimSetup:
     if over is not None:
         section(over, "continuous_overrides")
         if mode == "continuous":
-            ctrl_d = _merge(ctrl_d or {}, over)
+            ctrl_d = deep_merge(ctrl_d or {}, over)
     path_name = "controller" if mode != "continuous" or over is None else "controller+continuous_overrides"
     ctrl = parse_controller(ctrl_d, path_name, hbar=hbar)
     return SimSetup(

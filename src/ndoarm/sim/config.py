@@ -122,6 +122,7 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
             "disturbances",
             "faults",
             "seed",
+            "embedded",  # read by ndod: run the simulated arm inside the daemon's process
         },
     )
     dist = []

@@ -1,0 +1,1 @@
+../../../configs/can0.yaml
