@@ -338,7 +338,11 @@ class Client:
         except TimeoutError:
             raise IpcError("timeout", f"no answer from the daemon within {self.timeout:g} s") from None
         except (BrokenPipeError, ConnectionResetError):
-            raise IpcError("no_daemon", "the daemon closed the connection") from None
+            # the daemon may have refused us (peer credentials, too many clients) before we spoke
+            with contextlib.suppress(OSError):
+                self.buf += self.sock.recv(65536)
+            if b"\n" not in self.buf:
+                raise IpcError("no_daemon", "the daemon closed the connection") from None
         reply, self.buf = self.buf.split(b"\n", 1)
         return json.loads(reply)
 

@@ -115,9 +115,10 @@ class SystemdHooks:
             self.state = d.state
             self.n.status(f"state {d.state.name}" + (f": {d.fault_reason}" if d.fault_reason else ""))
         iv = self.n.watchdog_interval_s
-        if iv is not None:
+        if iv is not None and self.ready:
             now = self.clock()
-            # healthy: this cycle ran (the hook is called by the loop itself) and it did not overrun
+            # healthy: the motors have answered, this cycle ran (the hook is called by the loop itself)
+            # and it did not overrun
             if now - self.last_ping >= iv and d.compute < d.T:
                 self.last_ping = now
                 self.n.watchdog()
