@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/ndoctl simulate --scenario paper-sim --controller all --mode sampled --out out/demo
+	$(BIN)/python -m ndoarm.demo out/demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests bench

@@ -50,7 +50,8 @@ def _err(s: str) -> None:
 
 def _f(x: Any, fmt: str) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "-"
+        width = "".join(ch for ch in fmt.split(".")[0] if ch.isdigit())
+        return format("-", f">{width}" if width else "")
     return format(x, fmt)
 
 
@@ -94,6 +95,10 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         la, co = res["lateness"], res["compute"]
         rate = f"   rate {res['achieved_rate_hz']:.1f} Hz" if res.get("achieved_rate_hz") else ""
         _out(f"cycles {res['cycles']}   overruns {res['overruns']}   skipped {res['skipped_cycles']}{rate}")
+        if res.get("pacing") == "replies":
+            _out(
+                "(replies pacing: cycles wait for the motors' replies, there are no deadlines to be late for)"
+            )
         _out(f"{'':<10} {'median us':>10} {'p99 us':>10} {'p99.9 us':>10} {'max us':>10}")
         for name, x in (("lateness", la), ("compute", co)):
             _out(

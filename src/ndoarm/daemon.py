@@ -659,6 +659,7 @@ class Daemon:
         c = self.codec.counters
         return {
             **self.stats.summary(),
+            "pacing": self.pacing,
             "achieved_rate_hz": (self.k + 1) / (self.loop_span[1] - self.loop_span[0])
             if self.pacing == "clock" and math.isfinite(self.loop_span[1])
             else None,

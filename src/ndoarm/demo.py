@@ -1,0 +1,131 @@
+"""`make demo`: the product's main job on its embedded default, on any machine (no root, no vcan).
+
+Starts ndod with configs/sim.yaml (the simulated arm inside the daemon's process, python-can virtual
+bus), then drives it with ndoctl exactly as an operator would: enable, record, start the paper
+trajectory, wait for it to finish, stop recording, print the tracking metrics and timing statistics,
+and write the telemetry plots. The daemon runs in `replies` pacing throttled to real time, so a shared
+machine that freezes for a moment changes nothing that is measured; its timing figures are what this
+machine gave and say little about a robot PC.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BIN = Path(sys.executable).parent
+
+
+def say(msg: str) -> None:
+    sys.stdout.write(msg + "\n")
+    sys.stdout.flush()
+
+
+def main(argv: list[str] | None = None) -> int:
+    out = Path((argv or sys.argv[1:] or ["out/demo"])[0])
+    out.mkdir(parents=True, exist_ok=True)
+    sock = Path(tempfile.mkdtemp(prefix="ndoarm-demo-")) / "ndod.sock"
+    env = {**os.environ, "NDOD_SOCKET": str(sock)}
+    log = (out / "ndod.log").open("w")
+    t0 = time.monotonic()
+    say("ndoarm demo: ndod with the simulated arm inside its process (configs/sim.yaml, virtual CAN bus);")
+    say("pacing: `replies`, throttled to real time (each cycle waits for the simulated motors' replies)\n")
+    daemon = subprocess.Popen(
+        [str(BIN / "ndod"), "--config", "sim", "--socket", str(sock)],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=env,
+    )
+
+    def ctl(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+        say(f"$ ndoctl {' '.join(args)}")
+        p = subprocess.run([str(BIN / "ndoctl"), *args], capture_output=True, text=True, env=env)
+        text = (p.stdout + p.stderr).rstrip()
+        if text and "--json" not in args:
+            say(text)
+        if check and p.returncode != 0:
+            raise RuntimeError(f"ndoctl {' '.join(args)} failed ({p.returncode}): {text}")
+        return p
+
+    def state() -> str:
+        p = subprocess.run([str(BIN / "ndoctl"), "status", "--json"], capture_output=True, text=True, env=env)
+        return json.loads(p.stdout)["result"]["state"] if p.returncode == 0 else "UNKNOWN"
+
+    try:
+        for _ in range(300):  # up, and every motor has answered
+            if sock.exists():
+                p = subprocess.run(
+                    [str(BIN / "ndoctl"), "status", "--json"], capture_output=True, text=True, env=env
+                )
+                if p.returncode == 0 and all(
+                    j["reply_age_cycles"] is not None for j in json.loads(p.stdout)["result"]["joints"]
+                ):
+                    break
+            if daemon.poll() is not None:
+                raise RuntimeError(f"ndod exited: {(out / 'ndod.log').read_text()[-1500:]}")
+            time.sleep(0.1)
+        ctl("status")
+        ctl("enable")
+        rec = (out / "telemetry.csv").resolve()
+        ctl("record", "start", str(rec))
+        ctl("start", "paper")
+        say("(waiting for the approach and the 10 s trajectory)")
+        while state() == "RUNNING":
+            time.sleep(0.5)
+        ctl("record", "stop")
+        ctl("stats")
+        ctl("disable")
+        ctl("plot", str(rec), "--out", str(out))
+        metrics = tracking_metrics(rec)
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        say("\ntracking of the paper trajectory (q_d = sin t, 10 s) on the platform arm, after the approach:")
+        say(f"{'joint':<8} {'max |e| (rad)':>14} {'rms e (rad)':>12} {'steady max |e|':>15}")
+        for j, name in enumerate(("yaw", "shoulder", "elbow")):
+            m = metrics["joints"][j]
+            say(f"{name:<8} {m['max_abs_e']:>14.2e} {m['rms_e']:>12.2e} {m['steady_max_abs_e']:>15.2e}")
+        say(f"\nwrote {out}/metrics.json, {rec.name} and plots in {out}/ ({time.monotonic() - t0:.0f} s)")
+        return 0
+    except RuntimeError as exc:
+        say(f"demo failed: {exc}")
+        return 1
+    finally:
+        daemon.terminate()
+        try:
+            daemon.wait(10)
+        except subprocess.TimeoutExpired:
+            daemon.kill()
+        log.close()
+
+
+def tracking_metrics(path: Path) -> dict:
+    from ndoarm.safety import State
+    from ndoarm.telemetry import load_recording
+
+    d = load_recording(path)
+    run = d["state"] == int(State.RUNNING)
+    t = d["t"][run]
+    t_track = t[0] + (t[-1] - t[0] - 10.0)  # the last 10 s are the trajectory, before them the approach
+    joints = []
+    for j in (1, 2, 3):
+        e = (d[f"q{j}"] - d[f"q_ref{j}"])[run]
+        tracking = t >= t_track
+        steady = t >= t_track + 1.0
+        joints.append(
+            {
+                "max_abs_e": float(np.abs(e[tracking]).max()),
+                "rms_e": float(np.sqrt(np.mean(e[tracking] ** 2))),
+                "steady_max_abs_e": float(np.abs(e[steady]).max()),
+            }
+        )
+    return {"trajectory": "paper", "samples": int(run.sum()), "joints": joints}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
