@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean install
+.PHONY: demo test unit hil lint format bench clean install
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,12 +25,23 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests bench
 	$(BIN)/ruff check --fix src tests bench
 
+# the whole suite: lint, unit + integration tests, then the HIL suite on a real SocketCAN bus
+# (native vcan0, else inside a qemu guest: tools/hil.sh)
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest --ignore=tests/hil
+	bash tools/hil.sh
+
+unit: lint
+	$(BIN)/python -m pytest --ignore=tests/hil
+
+hil: $(STAMP)
+	bash tools/hil.sh
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_controller.py
+	$(BIN)/python bench/bench_codec.py
 	$(BIN)/python bench/bench_offline.py
+	$(BIN)/python bench/bench_loop.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -40,6 +40,18 @@ class Bus:
             args["bitrate"] = int(bitrate)
         return cls(can.Bus(**args), **kw)
 
+    def foreign_commands(self, command_ids: set[int], seconds: float) -> int | None:
+        """Listen for ``seconds`` before sending anything: the first of our command ids that someone
+        else is sending on (another controller on this bus), or None. Our own frames are not echoed."""
+        import time
+
+        t_end = time.monotonic() + seconds
+        while (left := t_end - time.monotonic()) > 0:
+            msg = self.bus.recv(timeout=left)
+            if msg is not None and not msg.is_error_frame and msg.arbitration_id in command_ids:
+                return int(msg.arbitration_id)
+        return None
+
     def wait(self, timeout: float) -> can.Message | None:
         """Block up to ``timeout`` for one frame and keep it for the next ``drain``."""
         msg = self.bus.recv(timeout=timeout)

@@ -5,7 +5,8 @@ Runs the 1 kHz loop in the main thread, the control socket in a thread, and, wit
 Under systemd (Type=notify): READY=1 once every motor has answered, WATCHDOG=1 from the loop itself,
 STATUS= on each state change. SIGTERM / SIGINT: zero torque, exit motor mode, then exit.
 
-Exit codes: 0 clean stop, 2 bad config or arguments, 3 bus error, 4 control socket in use or refused.
+Exit codes: 0 clean stop, 2 bad config or arguments, 3 bus error, 4 control socket in use or refused,
+5 another controller is already commanding these motors on this bus.
 """
 
 from __future__ import annotations
@@ -135,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--interface", help="python-can interface (overrides bus.interface)")
     p.add_argument("--socket", help="control socket path (overrides ipc.socket)")
     p.add_argument("--pacing", choices=["clock", "replies"], help="overrides timing.pacing")
+    p.add_argument(
+        "--listen-s", type=float, default=0.2, help="listen this long for another controller first"
+    )
     p.add_argument("--log-level", default="info")
     return p
 
@@ -183,8 +187,19 @@ def main(argv: list[str] | None = None) -> int:
             th.start()
             sim_parts = [sim_bus, stop_sim, th]
             log.info("embedded_simarm", pace=cfg.sim.pace)
-        reply_ids = {j.reply_id for j in cfg.joints}
-        bus = Bus.open(bus_cfg.interface, bus_cfg.channel, bus_cfg.bitrate, reply_ids=reply_ids)
+        bus = Bus.open(bus_cfg.interface, bus_cfg.channel, bus_cfg.bitrate)
+        cmd_ids = {j.can_id for j in cfg.joints}
+        other = bus.foreign_commands(cmd_ids, args.listen_s)
+        if other is not None:
+            log.error(
+                "another_controller",
+                channel=bus_cfg.channel,
+                can_id=hex(other),
+                error=f"someone else commands motor id {other:#x} on {bus_cfg.channel}; refusing to start",
+            )
+            bus.shutdown()
+            return 5
+        bus.only({j.reply_id for j in cfg.joints})
     except (can.CanError, OSError, ValueError) as exc:
         log.error("bus_error", interface=bus_cfg.interface, channel=bus_cfg.channel, error=str(exc))
         return 3

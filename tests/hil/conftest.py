@@ -1,0 +1,178 @@
+"""Hardware-in-the-loop fixtures: ndod, ndo-simarm and ndoctl as separate processes on a real SocketCAN
+bus (vcan0), natively or inside the qemu guest of tools/vcan-guest.sh (`make hil` picks). Every process
+is stopped by the fixtures whatever the test did."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+VCAN = os.environ.get("NDOARM_HIL_CHANNEL", "vcan0")
+ACCEL = os.environ.get("VMCAN_ACCEL", "native")  # set by tools/vcan-guest.sh inside the guest
+SLOW = ACCEL == "tcg"  # software emulation: Python is 15-40x slower, frames take ~2 ms
+T_START = 240.0 if SLOW else 30.0  # seconds a process may take to come up
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if not Path(f"/sys/class/net/{VCAN}").exists():
+        raise pytest.UsageError(
+            f"tests/hil need a SocketCAN interface {VCAN}; run them with `make hil`"
+            " (native vcan0, or a qemu guest)"
+        )
+
+
+class Proc:
+    def __init__(self, name: str, argv: list[str], log: Path) -> None:
+        self.name = name
+        self.log_path = log
+        self.log = log.open("w")
+        self.p = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT, cwd=ROOT)
+
+    def alive(self) -> bool:
+        return self.p.poll() is None
+
+    def text(self) -> str:
+        self.log.flush()
+        return self.log_path.read_text()
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            self.p.send_signal(sig)
+
+    def stop(self, timeout: float = 30.0) -> int:
+        if self.alive():
+            self.p.send_signal(signal.SIGTERM)
+            try:
+                self.p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        self.log.close()
+        return self.p.returncode
+
+
+class Spy(can.Listener):
+    """Every frame on the bus, seen from a third socket."""
+
+    def __init__(self) -> None:
+        self.frames: list[can.Message] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.frames.append(msg)
+
+
+class Hil:
+    def __init__(self, tmp: Path) -> None:
+        self.tmp = tmp
+        self.procs: list[Proc] = []
+        self.sock = tmp / "ndod.sock"
+        self.bus = can.Bus(interface="socketcan", channel=VCAN, receive_own_messages=False)
+        self.spy = Spy()
+        self.notifier = can.Notifier(self.bus, [self.spy], timeout=0.05)
+
+    def config(self, extra: str = "") -> Path:
+        p = self.tmp / "hil.yaml"
+        p.write_text(
+            f"extends: {ROOT / 'configs' / 'vcan.yaml'}\n"
+            f"bus: {{channel: {VCAN}}}\n"
+            f"timing: {{throttle: false, replies_timeout_s: {2.0 if SLOW else 0.5}}}\n"
+            "safety: {approach_speed: 2.0}\n" + extra
+        )
+        return p
+
+    def simarm(self, cfg: Path, *extra: str, truth: bool = True) -> Proc:
+        argv = [str(BIN / "ndo-simarm"), "--config", str(cfg), "--log-level", "warning"]
+        if truth:
+            argv += ["--ground-truth", str(self.tmp / "truth.csv")]
+        p = Proc("simarm", [*argv, *extra], self.tmp / "simarm.log")
+        self.procs.append(p)
+        self.wait_for(lambda: "simarm_started" in p.text() or not p.alive(), "ndo-simarm to start", T_START)
+        assert p.alive(), p.text()
+        return p
+
+    def ndod(
+        self, cfg: Path, *extra: str, sock: Path | None = None, name: str = "ndod", wait: bool = True
+    ) -> Proc:
+        argv = [
+            str(BIN / "ndod"),
+            "--config",
+            str(cfg),
+            "--socket",
+            str(sock or self.sock),
+            "--log-level",
+            "info",
+        ]
+        p = Proc(name, [*argv, *extra], self.tmp / f"{name}.log")
+        self.procs.append(p)
+        if wait:
+            self.wait_for(
+                lambda: self._answering(sock or self.sock) or not p.alive(), "ndod to answer", T_START
+            )
+            assert p.alive(), p.text()
+        return p
+
+    def _answering(self, sock: Path) -> bool:
+        if not sock.exists():
+            return False
+        r = self.ctl("status", "--json", check=False, sock=sock)
+        return r.returncode == 0 and all(
+            j["reply_age_cycles"] is not None for j in json.loads(r.stdout)["result"]["joints"]
+        )
+
+    def ctl(
+        self, *args: str, check: bool = True, sock: Path | None = None
+    ) -> subprocess.CompletedProcess[str]:
+        r = subprocess.run(
+            [str(BIN / "ndoctl"), *args, "--socket", str(sock or self.sock)],
+            capture_output=True,
+            text=True,
+            timeout=T_START,
+        )
+        if check and r.returncode != 0:
+            raise AssertionError(f"ndoctl {' '.join(args)} -> {r.returncode}: {r.stdout}{r.stderr}")
+        return r
+
+    def status(self) -> dict:
+        return json.loads(self.ctl("status", "--json").stdout)["result"]
+
+    def wait_for(self, cond, what: str, timeout: float) -> None:
+        t_end = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > t_end:
+                logs = "\n".join(f"--- {p.name}\n{p.text()[-1500:]}" for p in self.procs)
+                raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{logs}")
+            time.sleep(0.2)
+
+    def wait_state(self, state: str, timeout: float) -> dict:
+        last: dict = {}
+
+        def ok() -> bool:
+            nonlocal last
+            last = self.status()
+            return last["state"] == state
+
+        self.wait_for(ok, f"state {state}", timeout)
+        return last
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            p.stop()
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+@pytest.fixture
+def hil(tmp_path):
+    h = Hil(tmp_path)
+    yield h
+    h.close()

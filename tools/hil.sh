@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# make hil: tests/hil on a real SocketCAN bus. Natively when vcan0 exists (a robot PC, or a laptop after
+# `sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0`); otherwise
+# inside a throw-away qemu guest with Debian's stock kernel (tools/vcan-guest.sh installs qemu and the
+# kernel package from Debian's archive as needed, idempotently).
+set -uo pipefail
+cd "$(dirname "$0")/.."
+PY=.venv/bin/python
+ARGS=(-m pytest tests/hil -v -p no:cacheprovider -rs)
+t0=$(date +%s)
+if [ -e /sys/class/net/vcan0 ]; then
+  echo "HIL: native vcan0 on $(uname -r)"
+  "$PY" "${ARGS[@]}"
+  rc=$?
+else
+  echo "HIL: no vcan0 on this kernel; running tests/hil inside a qemu guest (tools/vcan-guest.sh)"
+  [ "$(id -u)" = 0 ] || { echo "HIL: the qemu route needs root (apt-get, qemu); run as root or create vcan0" >&2; exit 2; }
+  VM_TIMEOUT=${VM_TIMEOUT:-3000} bash tools/vcan-guest.sh -- sh -c \
+    "echo \"HIL guest: accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL; exec $PY ${ARGS[*]}"
+  rc=$?
+fi
+echo "HIL: exit $rc after $(( $(date +%s) - t0 )) s"
+exit $rc
