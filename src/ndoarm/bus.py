@@ -18,7 +18,6 @@ class BusCounters:
     send_errors: int = 0
     received: int = 0
     error_frames: int = 0
-    foreign: int = 0  # frames that are not replies of ours (other nodes, our own echoes)
 
 
 class Bus:
@@ -27,11 +26,13 @@ class Bus:
         self.counters = BusCounters()
         self.last_error = ""
         self.inbox: list[can.Message] = []
-        if reply_ids:  # kernel-side filter on SocketCAN; python-can filters in software elsewhere
-            with contextlib.suppress(can.CanError, NotImplementedError):
-                bus.set_filters(
-                    [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(reply_ids)]
-                )
+        if reply_ids:
+            self.only(reply_ids)
+
+    def only(self, ids: set[int]) -> None:
+        """Receive only these ids (a kernel-side filter on SocketCAN, software filtering elsewhere)."""
+        with contextlib.suppress(can.CanError, NotImplementedError):
+            self.bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)])
 
     @classmethod
     def open(cls, interface: str, channel: str, bitrate: float | None = None, **kw: Any) -> Bus:

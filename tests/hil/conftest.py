@@ -91,7 +91,7 @@ class Hil:
         return p
 
     def simarm(self, cfg: Path, *extra: str, truth: bool = True) -> Proc:
-        argv = [str(BIN / "ndo-simarm"), "--config", str(cfg), "--log-level", "warning"]
+        argv = [str(BIN / "ndo-simarm"), "--config", str(cfg), "--log-level", "info"]
         if truth:
             argv += ["--ground-truth", str(self.tmp / "truth.csv")]
         p = Proc("simarm", [*argv, *extra], self.tmp / "simarm.log")
