@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -75,7 +77,9 @@ class Hil:
     def __init__(self, tmp: Path) -> None:
         self.tmp = tmp
         self.procs: list[Proc] = []
-        self.sock = tmp / "ndod.sock"
+        # sockets on a local filesystem (the guest shares the work tree over 9p, which has no sockets)
+        self.sockdir = Path(tempfile.mkdtemp(prefix="ndoarm-hil-", dir="/tmp"))
+        self.sock = self.sockdir / "ndod.sock"
         self.bus = can.Bus(interface="socketcan", channel=VCAN, receive_own_messages=False)
         self.spy = Spy()
         self.notifier = can.Notifier(self.bus, [self.spy], timeout=0.05)
@@ -169,6 +173,7 @@ class Hil:
             p.stop()
         self.notifier.stop()
         self.bus.shutdown()
+        shutil.rmtree(self.sockdir, ignore_errors=True)
 
 
 @pytest.fixture

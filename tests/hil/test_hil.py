@@ -30,7 +30,7 @@ def test_tracks_the_paper_trajectory_over_vcan_and_a_second_daemon_is_refused(hi
     sim = hil.simarm(cfg)
     nd = hil.ndod(cfg)
     # a second daemon on the same bus sees the first one's commands and refuses to start
-    second = hil.ndod(cfg, sock=hil.tmp / "second.sock", name="ndod2", wait=False)
+    second = hil.ndod(cfg, sock=hil.sockdir / "second.sock", name="ndod2", wait=False)
     hil.wait_for(lambda: not second.alive(), "the second ndod to give up", T_START)
     assert second.p.returncode == 5 and "another_controller" in second.text()
 
