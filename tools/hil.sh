@@ -6,7 +6,7 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
-ARGS=(-m pytest tests/hil -v -p no:cacheprovider -rs --basetemp=out/hil)  # process logs stay in out/hil
+ARGS=(-m pytest tests/hil -v -s -p no:cacheprovider -rs --basetemp=out/hil)  # process logs stay in out/hil
 t0=$(date +%s)
 if [ -e /sys/class/net/vcan0 ]; then
   echo "HIL: native vcan0 on $(uname -r)"

@@ -8,7 +8,8 @@ Pacing:
   motor). Deterministic whatever the machine's load. With no frames, time stands still (so the command
   timeout cannot fire: test it in ``realtime``).
 - ``realtime``: simulated time follows the wall clock; the plant is integrated in periods as wall time
-  passes.
+  passes, a few at a time so frames are never starved. On a machine too slow to keep up, the simulation
+  runs slower than the wall clock (and counts ``lag_resets``) instead of freezing the bus.
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ from ndoarm.protocol import Codec, JointMap, Rejected
 from ndoarm.sim.config import SimConfig
 from ndoarm.sim.motor import MotorEmulator
 from ndoarm.sim.plant import SimPlant
+
+MAX_STEPS_PER_PUMP = 5  # realtime pacing: integrate at most this many periods between frame checks
+MAX_LAG_S = 0.05  # realtime pacing: fall further behind the wall clock than this and the clock is re-anchored
 
 TRUTH_COLUMNS = (
     "t",
@@ -78,6 +82,7 @@ class SimArm:
             "malformed": 0,
             "silenced": 0,
             "advances": 0,
+            "lag_resets": 0,
         }
         self._t0 = clock()
         self._record()
@@ -89,7 +94,13 @@ class SimArm:
         return self.cfg.pace == "lockstep"
 
     def now(self) -> float:
-        return self.plant.t if self.lockstep else self.clock() - self._t0
+        """Simulated time: what the motors' timeouts and the fault schedule run on."""
+        return self.plant.t
+
+    def wall(self) -> float:
+        """Where simulated time should be in ``realtime`` pacing (the wall clock, re-anchored whenever
+        the simulation fell more than MAX_LAG_S behind it)."""
+        return self.clock() - self._t0
 
     def _motor_side(self, i: int, q: Vec3, qd: Vec3) -> tuple[float, float]:
         j = self.joints[i]
@@ -228,11 +239,16 @@ class SimArm:
             n += 1
             msg = self.bus.recv(timeout=0.0)
         if not self.lockstep:
-            now = self.now()
+            target = self.wall()
             T = self.cfg.period_s
-            while self.plant.t + T <= now:
+            steps = 0
+            while self.plant.t + T <= target and steps < MAX_STEPS_PER_PUMP:  # frames wait at most this long
                 self.advance(T)
-            self._release(now)
+                steps += 1
+            if target - self.plant.t > MAX_LAG_S:  # cannot keep up (a slow or emulated machine): run slower
+                self._t0 += target - self.plant.t
+                self.counters["lag_resets"] += 1
+            self._release(self.now())
         return n
 
     def serve_forever(self, stop: threading.Event | None = None, duration: float | None = None) -> None:
