@@ -316,3 +316,22 @@ def test_cli_runs_and_writes_ground_truth(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("arm: {}\n")
     assert simarm_main(["--config", str(bad)]) == 2
+
+
+def test_lockstep_goes_on_alone_when_the_host_is_silent(rig):
+    """A dead host must not freeze a lockstep arm: after lockstep_idle_advance_s of silence (wall clock)
+    time goes on, so the motors' command timeout fires."""
+    clock = FakeClock()
+    r = rig(SimConfig(pace="lockstep", lockstep_idle_advance_s=0.5), clock=clock)
+    r.enter_all()
+    r.torques((0.3, 0.3, 0.3))
+    t_stop = r.sim.plant.t
+    for _ in range(10):  # 0.4 s of silence: still frozen
+        clock.t += 0.04
+        r.sim.pump(0.0)
+    assert r.sim.plant.t == t_stop
+    for _ in range(100):  # then it advances one period per poll
+        clock.t += 0.01
+        r.sim.pump(0.0)
+    assert r.sim.plant.t > t_stop + 0.05
+    assert all(m.timed_out for m in r.sim.motors) and r.sim.applied == (0.0, 0.0, 0.0)

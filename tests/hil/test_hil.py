@@ -105,7 +105,7 @@ def test_kill_9_the_arm_faults_within_3_cycles_then_a_dead_daemon_is_reported(hi
 
 def test_kill_9_the_daemon_and_the_motors_time_out(hil):
     cfg = hil.config()
-    sim = hil.simarm(cfg, "--pace", "realtime")
+    sim = hil.simarm(cfg)  # lockstep; once the host is silent for 1 s its time goes on by itself
     nd = hil.ndod(cfg)
     hil.ctl("enable")
     hil.ctl("start", "paper")
@@ -113,7 +113,7 @@ def test_kill_9_the_daemon_and_the_motors_time_out(hil):
     nd.signal(signal.SIGKILL)
     nd.p.wait(30)
     n_frames = len(hil.spy.frames)
-    time.sleep(5.0 if SLOW else 1.0)
+    time.sleep(15.0 if SLOW else 3.0)
     # nothing commands the bus any more
     assert not [m for m in hil.spy.frames[n_frames:] if m.arbitration_id in (1, 2, 3)]
     assert sim.stop() == 0

@@ -62,6 +62,9 @@ class SimConfig:
     disturbances: tuple[Disturbance, ...] = ()
     faults: FaultConfig = FaultConfig()
     seed: int = 0
+    # lockstep: after this long without any frame (wall clock), advance on our own (CHOSEN: 1 s, far
+    # above a live host's cycle even in an emulated guest); None = never
+    lockstep_idle_advance_s: float | None = 1.0
 
 
 def parse_bus(d: Any, path: str = "bus") -> BusConfig:
@@ -122,6 +125,7 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
             "disturbances",
             "faults",
             "seed",
+            "lockstep_idle_advance_s",
             "embedded",  # read by ndod: run the simulated arm inside the daemon's process
         },
     )
@@ -173,4 +177,7 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
         disturbances=tuple(dist),
         faults=faults,
         seed=seed,
+        lockstep_idle_advance_s=None
+        if d.get("lockstep_idle_advance_s", 1.0) is None
+        else number(d, "lockstep_idle_advance_s", path, 1.0, lo=0.01),
     )

@@ -5,8 +5,9 @@ Pacing:
 - ``lockstep``: simulated time advances by exactly one period each time every reachable joint has received
   a frame since the last advance. Each frame is answered at once with the state at its arrival, so the
   host's cycle k sees the state its cycle k-1 command started from (one sample old, like a real MIT-mode
-  motor). Deterministic whatever the machine's load. With no frames, time stands still (so the command
-  timeout cannot fire: test it in ``realtime``).
+  motor). Deterministic whatever the machine's load. When no frame has come for
+  ``lockstep_idle_advance_s`` of wall time (the host died), time goes on one period per poll, so the
+  motors' command timeout fires and the arm sags as a real one would.
 - ``realtime``: simulated time follows the wall clock; the plant is integrated in periods as wall time
   passes, a few at a time so frames are never starved. On a machine too slow to keep up, the simulation
   runs slower than the wall clock (and counts ``lag_resets``) instead of freezing the bus.
@@ -85,6 +86,7 @@ class SimArm:
             "lag_resets": 0,
         }
         self._t0 = clock()
+        self._last_frame_wall = self._t0
         self._record()
 
     # -- time and state -------------------------------------------------------------------------------
@@ -165,6 +167,7 @@ class SimArm:
                 self.counters["rejected"] += 1
             return
         self.counters["frames"] += 1
+        self._last_frame_wall = self.clock()
         i = cmd.joint
         t = self.now()
         if self.silent(i, t):
@@ -238,7 +241,11 @@ class SimArm:
             self.handle(msg)
             n += 1
             msg = self.bus.recv(timeout=0.0)
-        if not self.lockstep:
+        if self.lockstep:
+            idle = self.cfg.lockstep_idle_advance_s
+            if idle is not None and self.clock() - self._last_frame_wall > idle:
+                self.advance(self.cfg.period_s)  # the host went silent: time goes on without it
+        else:
             target = self.wall()
             T = self.cfg.period_s
             steps = 0
