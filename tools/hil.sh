@@ -8,6 +8,7 @@ cd "$(dirname "$0")/.."
 PY=.venv/bin/python
 ARGS=(-m pytest tests/hil -v -s -p no:cacheprovider -rs --basetemp=out/hil)  # process logs stay in out/hil
 t0=$(date +%s)
+rm -rf out/hil && mkdir -p out  # pytest's --basetemp: the process logs of the last run stay there
 if [ -e /sys/class/net/vcan0 ]; then
   echo "HIL: native vcan0 on $(uname -r)"
   "$PY" "${ARGS[@]}"
