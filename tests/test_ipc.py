@@ -329,18 +329,52 @@ def test_huge_and_truncated_lines_and_many_clients(ndod):
     r = _raw(ndod.sock, b'{"cmd": "status"}\n{"cmd": 5}\n[1,2\n')
     assert [x["ok"] for x in r] == [True, False, False]
     results: list[bool] = []
+    errors: list[str] = []
 
     def client() -> None:
-        with Client(ndod.sock) as c:
-            for _ in range(20):
-                results.append(c.call("status")["state"] == before)
+        try:
+            with Client(ndod.sock) as c:
+                for _ in range(20):
+                    results.append(c.call("status")["state"] == before)
+        except IpcError as exc:
+            errors.append(f"{exc.code}: {exc.message}")
 
-    threads = [threading.Thread(target=client) for _ in range(12)]
+    # 8 at once: below the server's MAX_CLIENTS even while connections of the tests above still close
+    threads = [threading.Thread(target=client) for _ in range(8)]
     for t in threads:
         t.start()
     for t in threads:
-        t.join(30)
-    assert len(results) == 240 and all(results)
+        t.join(60)
+    assert errors == [] and len(results) == 160 and all(results)
+
+
+def test_more_clients_than_allowed_are_refused_cleanly(ndod):
+    from ndoarm.ipc import MAX_CLIENTS
+
+    before = ndod.status()["state"]
+    held = []
+    try:
+        for _ in range(MAX_CLIENTS + 4):
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            s.settimeout(5)
+            s.connect(str(ndod.sock))
+            held.append(s)
+        time.sleep(0.5)
+        busy = 0
+        for s in held:
+            s.settimeout(0.2)
+            try:
+                data = s.recv(4096)
+            except TimeoutError:
+                continue
+            if data and json.loads(data.splitlines()[0])["error"]["code"] == "busy":
+                busy += 1
+        assert busy >= 4
+    finally:
+        for s in held:
+            s.close()
+    time.sleep(0.5)
+    assert ndod.status()["state"] == before
 
 
 def test_sd_notify_ready_and_watchdog(tmp_path):

@@ -172,7 +172,7 @@ class Server:
         if self.gid is not None:
             with contextlib.suppress(PermissionError):
                 os.chown(self.path, -1, self.gid)
-        s.listen(8)
+        s.listen(64)
         s.settimeout(0.2)
         self.sock = s
         threading.Thread(target=self._accept_loop, name="ndod-ipc", daemon=True).start()
