@@ -331,8 +331,9 @@ def test_clock_pacing_runs_and_counts(tmp_path):
         sim_bus.shutdown()
         bus.shutdown()
     s = d.stats_summary()
-    assert s["cycles"] == 300 - 0 or s["cycles"] <= 300
-    assert s["cycles"] + s["skipped_cycles"] >= 299  # every deadline was either run or skipped and counted
+    assert s["cycles"] == 300
+    # every deadline up to the last one was either run or skipped, and the skipped ones were counted
+    assert s["cycles"] + s["skipped_cycles"] == d.k + 1
     assert all(d.have)
 
 
@@ -345,9 +346,10 @@ def test_timer_skips_missed_periods_and_counts_them():
         ks.append(k)
         if n == 2:
             time.sleep(0.0105)  # overrun by ~5 periods
-    assert ks[:3] == [0, 1, 2]
-    assert ks[3] >= 7 and t.overruns >= 1 and t.skipped >= 4
+    # (a hypervisor freeze may skip more; never fewer, and never a deadline run twice or back to back)
+    assert ks[3] - ks[2] >= 5 and t.overruns >= 1 and t.skipped >= 4
     assert all(b > a for a, b in itertools.pairwise(ks))
+    assert t.skipped == ks[-1] + 1 - len(ks)  # every deadline was run or counted as skipped
 
 
 def test_timing_config_errors():

@@ -23,6 +23,9 @@ VCAN = os.environ.get("NDOARM_HIL_CHANNEL", "vcan0")
 ACCEL = os.environ.get("VMCAN_ACCEL", "native")  # set by tools/vcan-guest.sh inside the guest
 SLOW = ACCEL == "tcg"  # software emulation: Python is 15-40x slower, frames take ~2 ms
 T_START = 240.0 if SLOW else 30.0  # seconds a process may take to come up
+# a lockstep arm goes on alone after this much host silence; in an emulated guest a live daemon can stall
+# for seconds while another process starts, which must not shift the arm's clock against the daemon's
+IDLE_ADVANCE_S = 60.0 if SLOW else 5.0
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -84,13 +87,21 @@ class Hil:
         self.spy = Spy()
         self.notifier = can.Notifier(self.bus, [self.spy], timeout=0.05)
 
-    def config(self, extra: str = "") -> Path:
+    def config(self, extra: str = "", idle_advance_s: float = IDLE_ADVANCE_S) -> Path:
+        """A vcan config for the test; ``extra`` YAML goes into its ``sim:`` section when it starts with
+        two spaces, else at the top level."""
         p = self.tmp / "hil.yaml"
+        sim = f"sim:\n  lockstep_idle_advance_s: {idle_advance_s}\n"
+        top = ""
+        if extra.startswith("  "):
+            sim += extra
+        else:
+            top = extra
         p.write_text(
             f"extends: {ROOT / 'configs' / 'vcan.yaml'}\n"
             f"bus: {{channel: {VCAN}}}\n"
             f"timing: {{throttle: false, replies_timeout_s: {2.0 if SLOW else 0.5}}}\n"
-            "safety: {approach_speed: 2.0}\n" + extra
+            "safety: {approach_speed: 2.0}\n" + sim + top
         )
         return p
 

@@ -104,8 +104,9 @@ def test_kill_9_the_arm_faults_within_3_cycles_then_a_dead_daemon_is_reported(hi
 
 
 def test_kill_9_the_daemon_and_the_motors_time_out(hil):
-    cfg = hil.config()
-    sim = hil.simarm(cfg)  # lockstep; once the host is silent for 1 s its time goes on by itself
+    idle = 10.0 if SLOW else 1.0  # a live daemon in an emulated guest can stall for seconds
+    cfg = hil.config(idle_advance_s=idle)
+    sim = hil.simarm(cfg)  # lockstep; once the host has been silent this long its time goes on by itself
     nd = hil.ndod(cfg)
     hil.ctl("enable")
     hil.ctl("start", "paper")
@@ -113,7 +114,7 @@ def test_kill_9_the_daemon_and_the_motors_time_out(hil):
     nd.signal(signal.SIGKILL)
     nd.p.wait(30)
     n_frames = len(hil.spy.frames)
-    time.sleep(15.0 if SLOW else 3.0)
+    time.sleep(idle + (15.0 if SLOW else 2.0))
     # nothing commands the bus any more
     assert not [m for m in hil.spy.frames[n_frames:] if m.arbitration_id in (1, 2, 3)]
     assert sim.stop() == 0
@@ -129,9 +130,7 @@ def test_kill_9_the_daemon_and_the_motors_time_out(hil):
 
 def test_reply_loss_is_ridden_out_and_a_silent_joint_faults(hil):
     cfg = hil.config(
-        "sim:\n  faults:\n"
-        "    drop_bursts: [{joint: 0, time: 0.8, count: 2}]\n"
-        "    silent: [{joint: 2, time: 2.0}]\n"
+        "  faults:\n    drop_bursts: [{joint: 0, time: 0.8, count: 2}]\n    silent: [{joint: 2, time: 2.0}]\n"
     )
     sim = hil.simarm(cfg, truth=False)
     hil.ndod(cfg)
@@ -152,7 +151,7 @@ def test_reply_loss_is_ridden_out_and_a_silent_joint_faults(hil):
     SLOW, reason=f"real-time HIL needs native vcan0 or a hardware-KVM guest; this guest is {ACCEL}"
 )
 def test_realtime_clock_pacing_at_1khz(hil):
-    cfg = hil.config("timing: {pacing: clock}\n")
+    cfg = hil.config("timing: {pacing: clock}\n")  # (top level: replaces the timing section's pacing)
     hil.simarm(cfg, "--pace", "realtime", truth=False)
     hil.ndod(cfg)
     hil.ctl("enable")
