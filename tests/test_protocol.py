@@ -232,7 +232,6 @@ def test_malformed_replies_are_rejected_and_counted():
         "length": 3,
         "unknown_id": 1,
         "motor_id": 1,
-        "special": 0,
         "extended": 1,
         "remote": 1,
     }

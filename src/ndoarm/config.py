@@ -279,8 +279,7 @@ class NftsmcConfig:  # controller.md 2.4; FOUND values, CHOSEN coefficient conve
     beta: float = 2.0
     gamma: float = 2.0
     p: float = 9.0
-    q: float = 5.0
-    eps: float = 1e-3  # CHOSEN: floor on |e_dot| in |e_dot|^(2 - p/q) is not needed (exponent > 0)
+    q: float = 5.0  # |e_dot|^(2 - p/q) has a positive exponent: no singular term to floor
 
 
 @dataclass(frozen=True, slots=True)
@@ -383,14 +382,13 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
 
     pn = f"{path}.nftsmc"
     nf = section(d.get("nftsmc"), pn, required=False)
-    check_keys(nf, pn, {"alpha", "beta", "gamma", "p", "q", "eps"})
+    check_keys(nf, pn, {"alpha", "beta", "gamma", "p", "q"})
     nftsmc = NftsmcConfig(
         alpha=number(nf, "alpha", pn, df.nftsmc.alpha, lo=0.0, lo_open=True),
         beta=number(nf, "beta", pn, df.nftsmc.beta, lo=0.0, lo_open=True),
         gamma=number(nf, "gamma", pn, df.nftsmc.gamma, lo=1.0),
         p=number(nf, "p", pn, df.nftsmc.p, lo=0.0, lo_open=True),
         q=number(nf, "q", pn, df.nftsmc.q, lo=0.0, lo_open=True),
-        eps=number(nf, "eps", pn, df.nftsmc.eps, lo=0.0, lo_open=True),
     )
     ratio = nftsmc.p / nftsmc.q
     if not 1.0 < ratio < 2.0:

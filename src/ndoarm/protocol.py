@@ -133,7 +133,7 @@ class JointReply(NamedTuple):
     motor_position: float  # rad, raw motor side (for zeroing, logs)
 
 
-REJECT_REASONS = ("length", "unknown_id", "motor_id", "special", "extended", "remote")
+REJECT_REASONS = ("length", "unknown_id", "motor_id", "extended", "remote")
 
 
 @dataclass(frozen=True, slots=True)
