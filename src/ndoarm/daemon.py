@@ -204,10 +204,8 @@ class Daemon:
         self.running = False
         self._stop_loop = threading.Event()
         self._exit_done = threading.Event()
-        self.started_at = 0.0
         self.lateness = 0.0
         self.compute = 0.0
-        self.state_changes = 0
         self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog (ipc issue)
         self.add_trajectory(sample_sinusoid("paper", Sinusoid(), cfg.paper_duration, self.T))
@@ -262,7 +260,6 @@ class Daemon:
         if s != self.state:
             self.log.info("state", old=self.state.name, new=s.name, why=why, k=self.k)
             self.state = s
-            self.state_changes += 1
 
     def _handle(self, req: _Request) -> tuple[list[tuple[int, bytes]] | None, Any]:
         kind, a = req.kind, req.args
@@ -444,7 +441,6 @@ class Daemon:
         rt = self.cfg.timing.rt
         setup_realtime(rt, self.log)
         self.running = True
-        self.started_at = time.time()
         flusher = threading.Thread(target=self._service_loop, name="ndod-service", daemon=True)
         flusher.start()
         freeze_gc(rt.gc_freeze)
@@ -461,25 +457,28 @@ class Daemon:
             self._fail_pending()
             self.log.info("loop_stopped", cycles=self.stats.cycles, state=self.state.name)
 
+    def _step(self, k: int, late: float, max_cycles: int | None, max_time: float | None) -> bool:
+        """Run cycle k (with its wake lateness), record its timing; True once a run bound is reached."""
+        t0 = time.perf_counter()
+        self.k = k
+        self.t = k * self.T
+        self.lateness = late
+        self.cycle(self.clock())
+        self.compute = time.perf_counter() - t0
+        self.stats.record(late, self.compute)
+        if self.on_cycle is not None:
+            self.on_cycle(self)
+        return (max_cycles is not None and self.stats.cycles >= max_cycles) or (
+            max_time is not None and self.t >= max_time
+        )
+
     def _run_clock(self, max_cycles: int | None, max_time: float | None) -> None:
         timer = self.timer
         timer.start()
         self.loop_span = (time.monotonic(), math.nan)
-        perf = time.perf_counter
         while not self._stop_loop.is_set():
             k, late = timer.wait()
-            t0 = perf()
-            self.k = k
-            self.t = k * self.T
-            self.lateness = late
-            self.cycle(self.clock())
-            self.compute = perf() - t0
-            self.stats.record(late, self.compute)
-            if self.on_cycle is not None:
-                self.on_cycle(self)
-            if (max_cycles is not None and self.stats.cycles >= max_cycles) or (
-                max_time is not None and self.t >= max_time
-            ):
+            if self._step(k, late, max_cycles, max_time):
                 break
         self.loop_span = (self.loop_span[0], time.monotonic())
 
@@ -488,7 +487,6 @@ class Daemon:
         advances exactly T per cycle; with ``throttle``, never ahead of the wall clock."""
         timeout = self.cfg.timing.replies_timeout_s
         throttle = self.cfg.timing.throttle
-        perf = time.perf_counter
         wall0 = self.clock()
         k = 0
         while not self._stop_loop.is_set():
@@ -505,18 +503,9 @@ class Daemon:
                 ahead = wall0 + k * self.T - self.clock()
                 if ahead > 0:
                     time.sleep(ahead)
-            t0 = perf()
-            self.k = k
-            self.t = k * self.T
-            self.lateness = 0.0
-            self.cycle(self.clock())
-            self.compute = perf() - t0
-            self.stats.record(0.0, self.compute)
-            if self.on_cycle is not None:
-                self.on_cycle(self)
-            k += 1
-            if (max_cycles is not None and k >= max_cycles) or (max_time is not None and self.t >= max_time):
+            if self._step(k, 0.0, max_cycles, max_time):
                 break
+            k += 1
 
     def _final_frames(self) -> None:
         """On the way out: if the motors may still be enabled, zero torque and exit motor mode, then give

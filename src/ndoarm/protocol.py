@@ -57,9 +57,6 @@ class JointMap:
     zero_offset: float = 0.0  # rad, joint angle at motor position 0
     gear_ratio: float = 1.0  # motor output rad per joint rad
 
-    def default_reply_id(self) -> int:
-        return self.can_id + 0x10 if self.motor.reply == "damiao8" else 0
-
 
 def _int(d: Any, key: str, path: str, lo: int, hi: int, default: int | None = None) -> int:
     p = f"{path}.{key}"
@@ -221,10 +218,15 @@ class Codec:
                 raise ValueError(
                     f"DBC has no command message on id {j.can_id:#x} for joint {j.name}"
                 ) from None
-            for sig, rng in (("p_des", j.motor.position), ("v_des", j.motor.velocity), ("kp", j.motor.kp)):
+            m = j.motor
+            for sig, rng in (
+                ("p_des", m.position),
+                ("v_des", m.velocity),
+                ("kp", m.kp),
+                ("kd", m.kd),
+                ("t_ff", m.torque),
+            ):
                 _check_range(cmd, sig, rng, f"joint {j.name}")
-            _check_range(cmd, "kd", j.motor.kd, f"joint {j.name}")
-            _check_range(cmd, "t_ff", j.motor.torque, f"joint {j.name}")
             self._cmd_msgs.append(cmd)
             self._cmd_fields.append({s.name: _field(s, cmd.length) for s in cmd.signals})
             try:
