@@ -11,6 +11,7 @@ Targets (issue 5): 1000.0 Hz achieved with every overrun counted and skipped; me
 from __future__ import annotations
 
 import sys
+import math
 import threading
 import time
 from dataclasses import replace
@@ -132,6 +133,15 @@ class _CannedBus:
         self.frames = frames
         self.counters = BusCounters()
         self.inbox: list[can.Message] = []
+        self.truncated = False
+
+    @staticmethod
+    def stamp(msg: can.Message) -> float:
+        return math.inf  # canned replies always answer the last command
+
+    @staticmethod
+    def now() -> float:
+        return 0.0
 
     def drain(self) -> list[can.Message]:
         return list(self.frames)

@@ -23,7 +23,7 @@ from ndoarm.protocol import EXIT_MOTOR_MODE, JointReply
 from ndoarm.safety import State
 from ndoarm.sim.config import FaultConfig, JointEvent, SimConfig
 from ndoarm.sim.server import SimArm
-from ndoarm.telemetry import COLUMNS, load_recording
+from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
 from ndoarm.timing import PeriodicTimer, parse_timing
 from ndoarm.trajectory import TrajectoryError
 
@@ -121,13 +121,17 @@ def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
     d = r.daemon
     with pytest.raises(RequestError, match="start needs HOLD"):
         d.start("paper")
-    d.record_start(tmp_path / "run.csv")
+    first_row = d.ring.count  # the recording: the rows the ring gained, written as a client would
     res = _tracking(r)
     t_start = d.t
     approach = res["approach_s"]
     r.wait(lambda d: d.state == State.HOLD, "trajectory finished", timeout=300)
     assert d.t >= t_start + approach + 10.0 - 2e-3
-    rec = d.record_stop()
+    rows, _, lost = d.ring.read(first_row)
+    writer = CsvWriter(tmp_path / "run.csv")
+    writer.write(rows)
+    writer.close()
+    rec = {"path": writer.path, "rows": writer.rows, "lost": lost}
     assert rec["lost"] == 0 and rec["rows"] > 10000
     data = load_recording(rec["path"])
     running = data["state"] == int(State.RUNNING)

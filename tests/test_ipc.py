@@ -212,7 +212,7 @@ def test_a_client_with_foreign_credentials_is_refused():
     only the peer check decides), a forked client that drops to uid/gid 65534."""
     import tempfile
 
-    from ndoarm.ipc import Server
+    from ndoarm.daemon.server import Server
     from ndoarm.logs import setup as setup_logs
 
     calls: list[str] = []
@@ -293,7 +293,7 @@ json_values = st.recursive(
 requests = st.one_of(
     json_values,
     st.fixed_dictionaries(
-        {"cmd": st.sampled_from(["start", "load", "record_start", "enable", "status", "nope"])},
+        {"cmd": st.sampled_from(["start", "load", "record", "enable", "status", "nope"])},
         optional={"args": json_values, "id": json_values, "x": json_values},
     ),
 )

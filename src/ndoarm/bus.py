@@ -1,11 +1,17 @@
 """The CAN bus edge: open a python-can bus from config, drain received frames without blocking, send
 frames and survive a full TX queue (ENOBUFS: drop and count, never crash), purge stale frames.
+
+Filtering: on SocketCAN the reply ids are a kernel filter. Elsewhere no software filter is installed:
+python-can's software filter makes ``recv(timeout=0)`` return None after a single filtered-out frame,
+which would leave the replies queued behind it; every frame is read and the codec rejects (and counts)
+what is not a reply. ``drain`` reads to the end of the queue or DRAIN_LIMIT frames, and says which.
 Torque is never sent with ``send_periodic`` (on SocketCAN that is the kernel's broadcast manager, which
 keeps sending the last torque if the process hangs)."""
 
 from __future__ import annotations
 
 import contextlib
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,34 +24,53 @@ class BusCounters:
     send_errors: int = 0
     received: int = 0
     error_frames: int = 0
+    truncated_drains: int = 0
+
+
+DRAIN_LIMIT = 4096  # frames read per drain (CHOSEN: ~0.5 s of a saturated 1 Mbit/s bus; only a flood hits it)
+HOST_CLOCK_STAMPS = ("socketcan", "virtual")  # interfaces whose msg.timestamp is time.time()'s clock
 
 
 class Bus:
-    def __init__(self, bus: can.BusABC, reply_ids: set[int] | None = None) -> None:
+    def __init__(
+        self, bus: can.BusABC, reply_ids: set[int] | None = None, *, interface: str = "virtual"
+    ) -> None:
         self.bus = bus
+        self.interface = interface
         self.counters = BusCounters()
         self.last_error = ""
         self.inbox: list[can.Message] = []
+        self.truncated = False  # the last drain stopped at DRAIN_LIMIT with frames still queued
+        self.host_stamps = interface in HOST_CLOCK_STAMPS
         if reply_ids:
             self.only(reply_ids)
 
     def only(self, ids: set[int]) -> None:
-        """Receive only these ids (a kernel-side filter on SocketCAN, software filtering elsewhere)."""
+        """Receive only these ids: a kernel filter on SocketCAN; elsewhere nothing (see the module doc)."""
+        if self.interface != "socketcan":
+            return
         with contextlib.suppress(can.CanError, NotImplementedError):
             self.bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)])
+
+    def stamp(self, msg: can.Message) -> float:
+        """When a frame was received, on ``now``'s clock: the interface's timestamp where it is on that
+        clock (SocketCAN's kernel time, the virtual bus), else the time it was read."""
+        return msg.timestamp if self.host_stamps else time.time()
+
+    @staticmethod
+    def now() -> float:
+        return time.time()
 
     @classmethod
     def open(cls, interface: str, channel: str, bitrate: float | None = None, **kw: Any) -> Bus:
         args: dict[str, Any] = {"interface": interface, "channel": channel, "receive_own_messages": False}
         if interface not in ("virtual", "socketcan") and bitrate:
             args["bitrate"] = int(bitrate)
-        return cls(can.Bus(**args), **kw)
+        return cls(can.Bus(**args), interface=interface, **kw)
 
     def foreign_commands(self, command_ids: set[int], seconds: float) -> int | None:
         """Listen for ``seconds`` before sending anything: the first of our command ids that someone
         else is sending on (another controller on this bus), or None. Our own frames are not echoed."""
-        import time
-
         t_end = time.monotonic() + seconds
         while (left := t_end - time.monotonic()) > 0:
             msg = self.bus.recv(timeout=left)
@@ -60,21 +85,31 @@ class Bus:
             self.inbox.append(msg)
         return msg
 
-    def drain(self) -> list[can.Message]:
-        """Every frame received so far, without blocking."""
+    def drain(self, limit: int = DRAIN_LIMIT) -> list[can.Message]:
+        """Every frame received so far, without blocking, up to ``limit`` (then ``truncated`` is set)."""
         out = self.inbox
         self.inbox = []
         recv = self.bus.recv
-        msg = recv(timeout=0.0)
+        n = len(out)
+        msg = recv(timeout=0.0) if n < limit else None
         while msg is not None:
             out.append(msg)
-            msg = recv(timeout=0.0)
-        self.counters.received += len(out)
+            n += 1
+            msg = recv(timeout=0.0) if n < limit else None
+        self.truncated = n >= limit
+        if self.truncated:
+            self.counters.truncated_drains += 1
+        self.counters.received += n
         return out
 
     def purge(self) -> int:
         """Drop every frame waiting to be read (stale replies after an e-stop)."""
-        return len(self.drain())
+        n = 0
+        for _ in range(4):  # bounded: a flood must not hold the loop here
+            n += len(self.drain())
+            if not self.truncated:
+                break
+        return n
 
     def send(self, arbitration_id: int, data: bytes) -> bool:
         try:

@@ -1,11 +1,13 @@
 """ndoctl: the operator's command line.
 
 Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
-load FILE [--name N], list, stats, record start|stop FILE. Local verbs: plot FILE, simulate, dbc.
+load FILE [--name N], list, stats, record start FILE | stop | run FILE [--duration S]. Local verbs:
+plot FILE, simulate, dbc. ndoctl reads trajectory files and writes recordings itself, as its user.
 Human tables by default, ``--json`` for scripts.
 
 Exit codes: 0 ok; 1 the daemon refused (wrong state, not permitted now) or a run failed its checks;
-2 bad input (arguments, config, trajectory file); 3 no daemon (not running, timeout); 4 permission denied.
+2 bad input (arguments, config, trajectory file, a bound); 3 no daemon (not running, timeout); 4 permission
+denied, or the socket's server or directory is not trusted.
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ _EXIT_FOR_CODE = {
     "timeout": EXIT_NO_DAEMON,
     "not_running": EXIT_NO_DAEMON,
     "permission_denied": EXIT_PERMISSION,
+    "untrusted_server": EXIT_PERMISSION,
+    "unsafe_dir": EXIT_PERMISSION,
+    "limit": EXIT_USAGE,
 }
 
 
@@ -78,7 +83,7 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
             f"state {res['state']}" + (f" ({res['fault']})" if res["fault"] else "")
             + f"   t {res['t']:.3f} s   pacing {res['pacing']}   controller {res['controller']}"
             + (f"   trajectory {res['trajectory']}" if res["trajectory"] else "")
-            + (f"   recording {res['recording']}" if res["recording"] else "")
+            + (f"   recording streams {res['recording_streams']}" if res.get("recording_streams") else "")
         )  # fmt: skip
         heads = f"{'q (rad)':>10} {'qd (rad/s)':>11} {'tau (N m)':>10} {'age':>5} {'fault':>6} {'temp':>6}"
         _out(f"{'joint':<10} {heads}")
@@ -113,7 +118,7 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         _out(f"loaded {res['name']}: {res['duration_s']:.3f} s, {res['samples']} samples at the loop rate")
     elif verb == "record_start":
         _out(f"recording to {res['path']}")
-    elif verb == "record_stop":
+    elif verb in ("record_stop", "record_run"):
         _out(f"wrote {res['rows']} rows to {res['path']}" + (f" (lost {res['lost']})" if res["lost"] else ""))
     else:
         extra = {k: v for k, v in res.items() if k != "state"} if isinstance(res, dict) else {}
@@ -123,33 +128,58 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         )
 
 
+def _read_trajectory(p: Path, name: str | None) -> dict[str, Any]:
+    """Read a waypoint file as the user running ndoctl (ndod opens no path a client names)."""
+    from ndoarm.daemon.plans import waypoints_to_request
+    from ndoarm.trajectory import TrajectoryError, load_waypoints
+
+    if p.exists() and not p.is_file():
+        raise TrajectoryError(f"{p}: not a regular file")
+    return {"name": name or p.stem, **waypoints_to_request(load_waypoints(p))}
+
+
+def _record(verb: str, args: argparse.Namespace, path: Path) -> Any:
+    from ndoarm import recording
+    from ndoarm.ipc import IpcError
+
+    if args.action == "stop":
+        if args.file:
+            raise IpcError("bad_argument", "record stop takes no FILE")
+        return recording.stop_background(path)
+    if not args.file:
+        raise IpcError("bad_argument", f"record {args.action}: needs FILE")
+    out = Path(args.file).resolve()
+    if args.action == "start":
+        return recording.start_background(path, out)
+    done = Path(args.done) if args.done else None
+    return recording.run_foreground(path, out, args.duration, done)
+
+
 def _cmd_daemon(args: argparse.Namespace) -> int:
     from ndoarm.config import ConfigError
     from ndoarm.ipc import Client, IpcError
+    from ndoarm.trajectory import TrajectoryError
 
     verb = args.verb
     call_args: dict[str, Any] = {}
-    if verb == "start" and args.trajectory:
-        call_args["trajectory"] = args.trajectory
-    elif verb == "load":
-        p = Path(args.file)
-        if not p.is_file():
-            _err(f"ndoctl load: {p}: no such file")
-            return EXIT_USAGE
-        call_args["path"] = str(p.resolve())
-        if args.name:
-            call_args["name"] = args.name
-    elif verb == "record":
-        verb = f"record_{args.action}"
-        if args.action == "start":
-            if not args.file:
-                _err("ndoctl record start: needs FILE")
-                return EXIT_USAGE
-            call_args["path"] = str(Path(args.file).resolve())
     try:
+        if verb == "start" and args.trajectory:
+            call_args["trajectory"] = args.trajectory
+        elif verb == "load":
+            call_args = _read_trajectory(Path(args.file), args.name)
         path = _socket_path(args)
-        with Client(path, timeout=args.timeout) as c:
-            res = c.call(verb, **call_args)
+        if verb == "record":
+            verb = f"record_{args.action}"
+            res = _record(verb, args, path)
+        else:
+            with Client(path, timeout=args.timeout) as c:
+                res = c.call(verb, **call_args)
+    except TrajectoryError as exc:
+        if args.json:
+            _out(json.dumps({"ok": False, "error": {"code": "invalid_trajectory", "message": str(exc)}}))
+        else:
+            _err(f"ndoctl {args.verb}: {exc}")
+        return EXIT_USAGE
     except ConfigError as exc:
         _err(f"ndoctl {args.verb}: config error: {exc}")
         return EXIT_USAGE
@@ -274,9 +304,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("file")
     s.add_argument("--name", help="store under this name (default: the file's stem)")
     s.set_defaults(func=_cmd_daemon)
-    s = sub.add_parser("record", help="record telemetry to a CSV file", parents=[common, daemon])
-    s.add_argument("action", choices=["start", "stop"])
+    s = sub.add_parser(
+        "record",
+        help="record telemetry to a CSV file (written by ndoctl: start in the background, stop, or run"
+        " in the foreground until Ctrl-C / --duration)",
+        parents=[common, daemon],
+    )
+    s.add_argument("action", choices=["start", "stop", "run"])
     s.add_argument("file", nargs="?")
+    s.add_argument("--duration", type=float, help="run: stop after this many seconds")
+    s.add_argument("--done", help=argparse.SUPPRESS)  # run: write the result here (record start's child)
     s.set_defaults(func=_cmd_daemon)
 
     s = sub.add_parser("plot", help="PNG plots of a telemetry recording", parents=[common])

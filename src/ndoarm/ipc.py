@@ -1,29 +1,33 @@
-"""The control socket: a Unix stream socket (no TCP listener), mode 0660, peer credentials checked
-(root, the daemon's own uid, or a member of the configured group), JSON lines with a size limit, every
-request validated before it reaches the daemon.
+"""The control socket's protocol, both ends share it: where the socket lives (one function for ndod and
+ndoctl), which directories may hold it, request validation, peer credentials, and the client.
+
+A Unix stream socket (no TCP listener), mode 0660, in a directory only its owner (root or the daemon's
+user) can write; the server checks its clients' credentials (daemon/server.py) and the client checks the
+server's before it believes an answer. JSON lines with a size limit; no request names a file: ndoctl reads
+trajectory files and writes recordings itself.
 
 Request:  {"cmd": "start", "args": {"trajectory": "paper"}, "id": 7}
 Replies:  {"ok": true, "id": 7, "result": {...}}
           {"ok": false, "id": 7, "error": {"code": "bad_state", "message": "start needs HOLD, ..."}}
+Streams (``record``): the first reply, then one {"rows": [[...], ...], "lost": n} line per batch.
 """
 
 from __future__ import annotations
 
 import contextlib
-import grp
 import json
 import math
 import os
 import socket
 import struct
-import threading
-from collections.abc import Callable
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-MAX_LINE = 64 * 1024  # bytes per request line
-MAX_CLIENTS = 16
-IDLE_TIMEOUT_S = 60.0
+MAX_LINE = 16 * 1024 * 1024  # bytes per request line (CHOSEN: a 300 s, 1 kHz waypoint set fits)
+MAX_CLIENTS = 32  # connections served at once; more get one request's worth of attention (estop)
+IDLE_TIMEOUT_S = 10.0  # an idle connection is closed after this (CHOSEN)
+DAEMON_USER = "ndoarm"  # the shipped unit's User=: a server running as this user is believed
 
 # cmd -> {arg: (type, required)}
 SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
@@ -34,11 +38,16 @@ SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
     "stop": {},
     "estop": {},
     "reset": {},
-    "load": {"path": (str, True), "name": (str, False)},
+    "load": {
+        "name": (str, True),
+        "t": (list, True),
+        "q": (list, True),
+        "qd": (list, False),
+        "qdd": (list, False),
+    },
     "list": {},
     "stats": {},
-    "record_start": {"path": (str, True)},
-    "record_stop": {},
+    "record": {},
     "ping": {},
 }
 
@@ -85,10 +94,6 @@ def validate(req: Any) -> tuple[str, dict[str, Any], Any]:
     for k, (_, required) in schema.items():
         if required and k not in args:
             raise IpcError("bad_argument", f"{cmd}: missing argument {k!r}")
-    if cmd in ("load", "record_start") and not os.path.isabs(args["path"]):
-        raise IpcError(
-            "bad_argument", f"{cmd}: path must be absolute (ndoctl resolves it), got {args['path']!r}"
-        )
     return cmd, args, rid
 
 
@@ -119,184 +124,83 @@ def _peer_groups(pid: int) -> set[int]:
     return set()
 
 
-class Server:
-    """Accepts clients on ``path`` and answers each request with ``handler(cmd, args)``."""
+def socket_path_for(channel: str) -> Path:
+    """Where ndod listens and ndoctl looks, for one bus: $RUNTIME_DIRECTORY/ndod.sock under systemd;
+    else /run/ndod/CHANNEL.sock for root; else $XDG_RUNTIME_DIR/ndod/CHANNEL.sock, or
+    /tmp/ndod-UID/CHANNEL.sock (a directory that ``check_dir`` refuses unless this user made it)."""
+    rd = os.environ.get("RUNTIME_DIRECTORY")
+    if rd:
+        return Path(rd.split(":")[0]) / "ndod.sock"
+    if os.getuid() == 0:
+        return Path("/run/ndod") / f"{channel}.sock"
+    xdg = os.environ.get("XDG_RUNTIME_DIR")
+    return (Path(xdg) / "ndod" if xdg else Path(f"/tmp/ndod-{os.getuid()}")) / f"{channel}.sock"
 
-    def __init__(
-        self,
-        path: str | Path,
-        handler: Callable[[str, dict[str, Any]], Any],
-        *,
-        group: str | None = None,
-        log: Any,
-    ) -> None:
-        self.path = Path(path)
-        self.handler = handler
-        self.log = log
-        self.gid: int | None = None
-        if group:
-            try:
-                self.gid = grp.getgrnam(group).gr_gid
-            except KeyError:
-                raise IpcError("config", f"ipc.group: no group named {group!r}") from None
-        self.uid = os.getuid()
-        self.sock: socket.socket | None = None
-        self.clients = 0
-        self.lock = threading.Lock()
-        self.stopped = threading.Event()
-        self.counters = {"accepted": 0, "refused": 0, "requests": 0, "errors": 0}
 
-    def allowed(self, pid: int, uid: int, gid: int) -> bool:
-        if uid in (0, self.uid):
-            return True
-        return self.gid is not None and (gid == self.gid or self.gid in _peer_groups(pid))
+def check_dir(path: Path, owners: set[int]) -> None:
+    """The socket's directory must be a real directory (no symlink) owned by one of ``owners`` that no
+    one else can write: else another user could swap the socket for a fake. IpcError("unsafe_dir")."""
+    try:
+        st_ = os.lstat(path)
+    except FileNotFoundError:
+        raise IpcError("no_daemon", f"{path}: no such directory (is ndod running?)") from None
+    import stat
 
-    def start(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        if self.path.exists() or self.path.is_symlink():
-            probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            try:
-                probe.connect(str(self.path))
-                raise IpcError("in_use", f"{self.path}: another ndod is answering on this socket")
-            except (ConnectionRefusedError, FileNotFoundError):
-                self.path.unlink()  # a stale socket of a dead daemon
-            finally:
-                probe.close()
-        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM | socket.SOCK_CLOEXEC)
-        old = os.umask(0o117)  # created 0660: never world-accessible, not even for a moment
-        try:
-            s.bind(str(self.path))
-        finally:
-            os.umask(old)
-        os.chmod(self.path, 0o660)
-        if self.gid is not None:
-            with contextlib.suppress(PermissionError):
-                os.chown(self.path, -1, self.gid)
-        s.listen(64)
-        s.settimeout(0.2)
-        self.sock = s
-        threading.Thread(target=self._accept_loop, name="ndod-ipc", daemon=True).start()
-        self.log.info("ipc_listening", path=str(self.path))
+    if not stat.S_ISDIR(st_.st_mode):
+        raise IpcError("unsafe_dir", f"{path}: not a directory (a symlink or a file): refusing to use it")
+    if st_.st_uid not in owners:
+        raise IpcError(
+            "unsafe_dir",
+            f"{path}: owned by uid {st_.st_uid}, not by root or the daemon's user: refusing to use it"
+            " (remove it, or set ipc.socket)",
+        )
+    if st_.st_mode & 0o022:
+        raise IpcError(
+            "unsafe_dir",
+            f"{path}: mode {st_.st_mode & 0o7777:04o} lets others write to it: refusing to use it"
+            " (chmod go-w, or remove it)",
+        )
 
-    def stop(self) -> None:
-        self.stopped.set()
-        if self.sock is not None:
-            self.sock.close()
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()
 
-    def _accept_loop(self) -> None:
-        assert self.sock is not None
-        while not self.stopped.is_set():
-            try:
-                conn, _ = self.sock.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            pid, uid, gid = peer_credentials(conn)
-            if not self.allowed(pid, uid, gid):
-                self.counters["refused"] += 1
-                self.log.warning("ipc_refused", pid=pid, uid=uid, gid=gid)
-                self._send(
-                    conn,
-                    {
-                        "ok": False,
-                        "error": {
-                            "code": "permission_denied",
-                            "message": f"uid {uid} may not command this daemon",
-                        },
-                    },
-                )
-                conn.close()
-                continue
-            with self.lock:
-                if self.clients >= MAX_CLIENTS:
-                    self._send(
-                        conn,
-                        {
-                            "ok": False,
-                            "error": {"code": "busy", "message": f"more than {MAX_CLIENTS} clients"},
-                        },
-                    )
-                    conn.close()
-                    continue
-                self.clients += 1
-            self.counters["accepted"] += 1
-            threading.Thread(target=self._client, args=(conn,), daemon=True).start()
+def make_dir(path: Path) -> None:
+    """Create the socket's directory (0755: group members must reach the 0660 socket) if it is missing,
+    then check it as ``check_dir`` does for this process's uid."""
+    try:
+        os.mkdir(path, 0o755)
+    except FileExistsError:
+        pass
+    except FileNotFoundError:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with contextlib.suppress(FileExistsError):
+            os.mkdir(path, 0o755)
+    check_dir(path, {0, os.getuid()})
 
-    @staticmethod
-    def _send(conn: socket.socket, obj: dict[str, Any]) -> bool:
-        try:
-            conn.sendall((json.dumps(_clean(obj), allow_nan=False) + "\n").encode())
-            return True
-        except OSError:
-            return False
 
-    def _client(self, conn: socket.socket) -> None:
-        conn.settimeout(IDLE_TIMEOUT_S)
-        buf = b""
-        try:
-            while not self.stopped.is_set():
-                try:
-                    chunk = conn.recv(65536)
-                except (TimeoutError, OSError):
-                    return
-                if not chunk:
-                    return
-                buf += chunk
-                while b"\n" in buf:
-                    line, buf = buf.split(b"\n", 1)
-                    if line.strip() and not self._send(conn, self.answer(line)):
-                        return
-                if len(buf) > MAX_LINE:
-                    self._send(
-                        conn,
-                        {
-                            "ok": False,
-                            "error": {"code": "too_long", "message": f"request line over {MAX_LINE} bytes"},
-                        },
-                    )
-                    return
-        finally:
-            conn.close()
-            with self.lock:
-                self.clients -= 1
+def trusted_server_uids(daemon_user: str | None = DAEMON_USER) -> set[int]:
+    """Whose server ndoctl believes: root, its own user, and the daemon's service user if it exists."""
+    uids = {0, os.getuid()}
+    if daemon_user:
+        import pwd
 
-    def answer(self, line: bytes) -> dict[str, Any]:
-        self.counters["requests"] += 1
-        rid = None
-        try:
-            if len(line) > MAX_LINE:
-                raise IpcError("too_long", f"request line over {MAX_LINE} bytes")
-            try:
-                req = json.loads(line.decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-                raise IpcError("bad_json", f"not a JSON line: {str(exc)[:120]}") from None
-            cmd, args, rid = validate(req)
-            return {"ok": True, "id": rid, "result": self.handler(cmd, args)}
-        except IpcError as exc:
-            self.counters["errors"] += 1
-            return {"ok": False, "id": rid, "error": {"code": exc.code, "message": exc.message}}
-        except Exception as exc:  # a bug must not kill the socket thread or the daemon
-            self.counters["errors"] += 1
-            self.log.exception("ipc_handler_error")
-            return {
-                "ok": False,
-                "id": rid,
-                "error": {"code": "internal", "message": f"{type(exc).__name__}: {exc}"},
-            }
+        with contextlib.suppress(KeyError):
+            uids.add(pwd.getpwnam(daemon_user).pw_uid)
+    return uids
 
 
 class Client:
-    def __init__(self, path: str | Path, timeout: float = 10.0) -> None:
+    """One connection to ndod. Before it believes an answer it checks that the socket's directory is
+    safe and that the process answering runs as a trusted uid (root, this user, the daemon's user)."""
+
+    def __init__(self, path: str | Path, timeout: float = 10.0, trusted: set[int] | None = None) -> None:
         self.path = Path(path)
         self.timeout = timeout
+        self.trusted = trusted if trusted is not None else trusted_server_uids()
         self.sock: socket.socket | None = None
         self.buf = b""
         self.n = 0
 
     def connect(self) -> Client:
+        check_dir(self.path.parent, self.trusted)
         s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         s.settimeout(self.timeout)
         try:
@@ -312,6 +216,13 @@ class Client:
             raise IpcError(
                 "permission_denied", f"{self.path}: permission denied (join the daemon's group)"
             ) from None
+        _, uid, _ = peer_credentials(s)
+        if uid not in self.trusted:
+            s.close()
+            raise IpcError(
+                "untrusted_server",
+                f"{self.path}: answered by uid {uid}, not root, you or the daemon's user: not believed",
+            )
         self.sock = s
         return self
 
@@ -348,8 +259,29 @@ class Client:
 
     def call(self, cmd: str, **args: Any) -> Any:
         self.n += 1
-        reply = self.raw((json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode())
-        if not reply.get("ok"):
-            err = reply.get("error") or {}
-            raise IpcError(str(err.get("code", "error")), str(err.get("message", "")))
-        return reply.get("result")
+        return _result(self.raw((json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode()))
+
+    def stream(self, cmd: str, **args: Any) -> Iterator[dict[str, Any]]:
+        """A streaming request: its first answer, then every line the daemon sends until it closes."""
+        first = self.call(cmd, **args)
+        yield first
+        assert self.sock is not None
+        self.sock.settimeout(None)
+        while True:
+            while b"\n" not in self.buf:
+                try:
+                    chunk = self.sock.recv(1 << 20)
+                except OSError:
+                    return
+                if not chunk:
+                    return
+                self.buf += chunk
+            line, self.buf = self.buf.split(b"\n", 1)
+            yield json.loads(line)
+
+
+def _result(reply: dict[str, Any]) -> Any:
+    if not reply.get("ok"):
+        err = reply.get("error") or {}
+        raise IpcError(str(err.get("code", "error")), str(err.get("message", "")))
+    return reply.get("result")

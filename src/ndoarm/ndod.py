@@ -1,21 +1,25 @@
 """ndod: the control daemon. ``ndod --config FILE [--bus CHANNEL] [--socket PATH] [--pacing clock|replies]``
 
-Runs the 1 kHz loop in the main thread, the control socket in a thread, and, with a config whose
-``sim.embedded`` is true (configs/sim.yaml), the simulated arm in a thread on python-can's virtual bus.
-Under systemd (Type=notify): READY=1 once every motor has answered, WATCHDOG=1 from the loop itself,
-STATUS= on each state change. SIGTERM / SIGINT: zero torque, exit motor mode, then exit.
+Two processes: the 1 kHz loop in the main process (with, for a config whose ``sim.embedded`` is true, the
+simulated arm answering inside its bus's send), and the service process it forks (the control socket,
+trajectory loading, plan building, recording streams; docs/architecture.md). Under systemd
+(Type=notify): READY=1 once every motor has answered, WATCHDOG=1 from the loop itself, STATUS= on each
+state change. SIGTERM, SIGINT, SIGHUP, SIGQUIT, an exception escaping the loop, and interpreter exit all
+end with zero torque, then exit motor mode, for every joint that may be enabled.
 
-Exit codes: 0 clean stop, 2 bad config or arguments, 3 bus error, 4 control socket in use or refused,
-5 another controller is already commanding these motors on this bus.
+Exit codes: 0 clean stop, 1 the loop crashed (after zero torque and exit frames), 2 bad config or
+arguments, 3 bus error, 4 control socket in use, refused or in an unsafe directory, 5 another controller
+is already commanding these motors on this bus, 6 the service process died (after a FAULT).
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
+import multiprocessing
 import os
 import signal
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -25,25 +29,20 @@ import can
 
 from ndoarm.bus import Bus
 from ndoarm.config import ConfigError, check_keys, load_yaml, section
-from ndoarm.daemon import Daemon, DaemonConfig, RequestError, load_config
+from ndoarm.daemon import Daemon, DaemonConfig, load_config
+from ndoarm.daemon.link import LoopLink, ServiceLink
+from ndoarm.daemon.server import Server
+from ndoarm.daemon.service import Handler, serve
 from ndoarm.dbcgen import codec_for_config
-from ndoarm.ipc import IpcError, Server
+from ndoarm.ipc import IpcError, socket_path_for
 from ndoarm.logs import setup as setup_logs
 from ndoarm.safety import State
 from ndoarm.sdnotify import Notifier
+from ndoarm.telemetry import Ring
 from ndoarm.trajectory import TrajectoryError
 
-
-def default_socket(channel: str) -> Path:
-    """$RUNTIME_DIRECTORY/ndod.sock under systemd; else /run/ndod/CHANNEL.sock for root, else
-    $XDG_RUNTIME_DIR/ndod/CHANNEL.sock (or /tmp/ndod-UID/CHANNEL.sock)."""
-    rd = os.environ.get("RUNTIME_DIRECTORY")
-    if rd:
-        return Path(rd.split(":")[0]) / "ndod.sock"
-    if os.getuid() == 0:
-        return Path("/run/ndod") / f"{channel}.sock"
-    xdg = os.environ.get("XDG_RUNTIME_DIR")
-    return (Path(xdg) / "ndod" if xdg else Path(f"/tmp/ndod-{os.getuid()}")) / f"{channel}.sock"
+SHUTDOWN_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
+EMBEDDED_TRUTH_ROWS = 60_000  # ground-truth rows the embedded arm keeps (the last minute)
 
 
 def ipc_settings(config_path: Path, channel: str) -> tuple[Path, str | None]:
@@ -55,47 +54,7 @@ def ipc_settings(config_path: Path, channel: str) -> tuple[Path, str | None]:
         raise ConfigError("ipc.socket", f"expected a path, got {sock!r}")
     if group is not None and not isinstance(group, str):
         raise ConfigError("ipc.group", f"expected a group name, got {group!r}")
-    return (Path(sock) if sock else default_socket(channel)), group
-
-
-def make_handler(d: Daemon) -> Any:
-    def handle(cmd: str, args: dict[str, Any]) -> Any:
-        try:
-            if cmd == "ping":
-                return {"pong": True, "pid": os.getpid()}
-            if cmd == "status":
-                return d.status()
-            if cmd == "stats":
-                return d.stats_summary()
-            if cmd == "list":
-                return d.list_trajectories()
-            if cmd == "enable":
-                return d.enable()
-            if cmd == "disable":
-                return d.disable()
-            if cmd == "start":
-                return d.start(args.get("trajectory", "paper"))
-            if cmd == "stop":
-                return d.stop_motion()
-            if cmd == "estop":
-                return d.estop()
-            if cmd == "reset":
-                return d.reset()
-            if cmd == "load":
-                return d.load(args["path"], args.get("name"))
-            if cmd == "record_start":
-                return d.record_start(args["path"])
-            if cmd == "record_stop":
-                return d.record_stop()
-        except RequestError as exc:
-            raise IpcError(exc.code, exc.message) from None
-        except TrajectoryError as exc:
-            raise IpcError("invalid_trajectory", str(exc)) from None
-        except (RuntimeError, OSError) as exc:
-            raise IpcError("failed", str(exc)) from None
-        raise IpcError("unknown_command", cmd)
-
-    return handle
+    return (Path(sock) if sock else socket_path_for(channel)), group
 
 
 class SystemdHooks:
@@ -125,6 +84,18 @@ class SystemdHooks:
                 self.n.watchdog()
 
 
+def install_shutdown_signals(d: Daemon, log: Any) -> None:
+    """Every signal Python can catch that would end the process ends the loop the safe way instead."""
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        name = signal.Signals(signum).name
+        d.request_shutdown(why=f"signal {name}")  # reentrant: a queue put, the loop does the rest
+        log.info("signal", signal=name)
+
+    for sig in SHUTDOWN_SIGNALS:
+        signal.signal(sig, on_signal)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ndod", description="ndoarm control daemon")
     p.add_argument(
@@ -141,6 +112,48 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--log-level", default="info")
     return p
+
+
+def _open_bus(cfg: DaemonConfig, log: Any) -> Bus:
+    b = cfg.bus
+    if cfg.sim is None:
+        return Bus.open(b.interface, b.channel, b.bitrate)
+    if b.interface != "virtual":
+        raise ConfigError("sim.embedded", "needs bus.interface: virtual")
+    from ndoarm.sim.embedded import EmbeddedBus
+    from ndoarm.sim.server import SimArm
+
+    def make_arm(arm_bus: can.BusABC) -> SimArm:
+        codec = codec_for_config(cfg.path, cfg.joints)
+        return SimArm(cfg.arm, cfg.joints, codec, cfg.sim, arm_bus, log=log, truth_limit=EMBEDDED_TRUTH_ROWS)
+
+    log.info("embedded_simarm", pace=cfg.sim.pace, answers="inside the daemon's send")
+    return EmbeddedBus(b.channel, make_arm)
+
+
+def _fork_service(d: Daemon, server: Server, log: Any) -> int:
+    """Fork the service process (before any thread exists); the loop keeps its end of the pipes."""
+    ctrl_loop, ctrl_svc = multiprocessing.Pipe(duplex=True)
+    bulk_rx, bulk_tx = multiprocessing.Pipe(duplex=False)
+    main_pid = os.getpid()
+    pid = os.fork()
+    if pid == 0:  # the service process
+        try:
+            ctrl_loop.close()
+            bulk_rx.close()
+            link = ServiceLink(ctrl_svc, bulk_tx, on_lost=server.stop)
+            handler = Handler(d.store, link, d.ring, main_pid)
+            server.handler = handler
+            serve(server, handler, lambda: None, log)
+        finally:
+            os._exit(0)
+    ctrl_svc.close()
+    bulk_tx.close()
+    assert server.sock is not None
+    server.sock.close()  # the service process accepts; the loop's copy would only keep it open
+    d.link = LoopLink(ctrl_loop, bulk_rx)
+    log.info("service_forked", pid=pid)
+    return pid
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,24 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         observer_eigenvalues_per_s=[round(lo, 1), round(hi, 1)],
         observer_lambda_T_max=round(hi * cfg.controller.period, 3),
     )
-    sim_parts: list[Any] = []
     try:
-        if cfg.sim is not None:
-            if bus_cfg.interface != "virtual":
-                log.error("config_error", error="sim.embedded needs bus.interface: virtual")
-                return 2
-            from ndoarm.sim.server import SimArm
-
-            sim_bus = can.Bus(interface="virtual", channel=bus_cfg.channel)
-            sim = SimArm(
-                cfg.arm, cfg.joints, codec_for_config(cfg.path, cfg.joints), cfg.sim, sim_bus, log=log
-            )
-            stop_sim = threading.Event()
-            th = threading.Thread(target=sim.serve_forever, args=(stop_sim,), name="simarm", daemon=True)
-            th.start()
-            sim_parts = [sim_bus, stop_sim, th]
-            log.info("embedded_simarm", pace=cfg.sim.pace)
-        bus = Bus.open(bus_cfg.interface, bus_cfg.channel, bus_cfg.bitrate)
+        bus = _open_bus(cfg, log)
         cmd_ids = {j.can_id for j in cfg.joints}
         other = bus.foreign_commands(cmd_ids, args.listen_s)
         if other is not None:
@@ -200,43 +197,54 @@ def main(argv: list[str] | None = None) -> int:
             bus.shutdown()
             return 5
         bus.only({j.reply_id for j in cfg.joints})
+    except ConfigError as exc:
+        log.error("config_error", error=str(exc))
+        return 2
     except (can.CanError, OSError, ValueError) as exc:
         log.error("bus_error", interface=bus_cfg.interface, channel=bus_cfg.channel, error=str(exc))
         return 3
     try:
-        d = Daemon(cfg, bus, codec, log, pacing=args.pacing)
+        d = Daemon(cfg, bus, codec, log, pacing=args.pacing, ring=Ring(cfg.ring_size, shared=True))
     except TrajectoryError as exc:
         log.error("config_error", error=f"the built-in paper trajectory does not fit this config: {exc}")
         bus.shutdown()
         return 2
-    server = Server(sock_path, make_handler(d), group=group, log=log)
+    server = Server(sock_path, lambda c, a: None, group=group, log=log)
     try:
-        server.start()
+        server.bind()
     except (IpcError, OSError) as exc:
         log.error("ipc_error", path=str(sock_path), error=str(exc))
         bus.shutdown()
         return 4
+    child = _fork_service(d, server, log)
     notifier = Notifier()
     d.on_cycle = SystemdHooks(notifier)
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        log.info("signal", signal=signal.Signals(signum).name)
-        d.request_shutdown()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    install_shutdown_signals(d, log)
+    atexit.register(d.final_frames)  # idempotent: a no-op once the loop has sent them
     try:
         d.run()
+    except Exception:
+        log.exception("loop_crashed")
+        return 1
     finally:
         notifier.stopping()
+        d.link.ctrl.close()  # the service process sees the pipe close and exits
+        d.link.bulk.close()
+        _reap(child)
         server.stop()
         bus.shutdown()
-        if sim_parts:
-            sim_bus, stop_sim, th = sim_parts
-            stop_sim.set()
-            th.join(2)
-            sim_bus.shutdown()
-    return 0
+    return d.exit_code
+
+
+def _reap(pid: int, timeout: float = 2.0) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        done, _ = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return
+        time.sleep(0.01)
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
 
 
 if __name__ == "__main__":

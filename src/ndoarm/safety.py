@@ -39,6 +39,13 @@ class SafetyConfig:
     approach_speed: float = 0.5  # rad/s: peak speed of the approach move (CHOSEN)
     stop_time_s: float = 0.5  # duration of the smooth stop (CHOSEN)
     torque_margin: float = 0.8  # trajectory validation: the model torque must fit this share of the limit
+    # consistency of consecutive replies (docs/safety.md): |dqd| <= a*dt + tol_v,
+    # |dq| <= max|qd|*dt + a*dt^2/2 + tol_q
+    feedback_accel_limit: Vec3 = (5000.0, 5000.0, 5000.0)  # rad/s^2, CHOSEN: ~3x a torque-limited joint
+    feedback_velocity_tolerance: float = 0.5  # rad/s, CHOSEN: velocity noise of a real motor's reply
+    feedback_position_tolerance: float = 0.01  # rad, CHOSEN: >> one 16-bit position LSB through the gear
+    hold_error_limit: float = 0.2  # rad, |q - q_hold| while HOLDing (CHOSEN)
+    max_saturated_s: float = 0.25  # a joint may sit at its torque limit this long, then FAULT (CHOSEN)
 
 
 def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyConfig:
@@ -57,6 +64,11 @@ def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyCo
             "approach_speed",
             "stop_time_s",
             "torque_margin",
+            "feedback_accel_limit",
+            "feedback_velocity_tolerance",
+            "feedback_position_tolerance",
+            "hold_error_limit",
+            "max_saturated_s",
         },
     )
     tl = vec3(d, "torque_limit", path, default_torque, lo=0.0, lo_open=True)
@@ -91,6 +103,13 @@ def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyCo
         approach_speed=number(d, "approach_speed", path, 0.5, lo=0.0, lo_open=True),
         stop_time_s=number(d, "stop_time_s", path, 0.5, lo=0.01),
         torque_margin=number(d, "torque_margin", path, 0.8, lo=0.0, lo_open=True, hi=1.0),
+        feedback_accel_limit=vec3(
+            d, "feedback_accel_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True
+        ),
+        feedback_velocity_tolerance=number(d, "feedback_velocity_tolerance", path, 0.5, lo=0.0),
+        feedback_position_tolerance=number(d, "feedback_position_tolerance", path, 0.01, lo=0.0),
+        hold_error_limit=number(d, "hold_error_limit", path, 0.2, lo=0.0, lo_open=True),
+        max_saturated_s=number(d, "max_saturated_s", path, 0.25, lo=0.0, lo_open=True),
     )
 
 
@@ -98,6 +117,7 @@ def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyCo
 class SafetyCounters:
     clamped: list[int] = field(default_factory=lambda: [0, 0, 0])
     faults: int = 0
+    stale_cycles: int = 0  # active cycles sent as zero torque: some joint's reply was not fresh
 
 
 def _finite3(v: Vec3) -> bool:
@@ -108,9 +128,11 @@ class Safety:
     """Per-cycle checks and the torque clamp. ``check`` returns a fault reason or None; ``clamp`` limits
     a torque vector (counting clamps); the state machine itself lives in the daemon, which calls these."""
 
-    def __init__(self, cfg: SafetyConfig) -> None:
+    def __init__(self, cfg: SafetyConfig, period: float = 1e-3) -> None:
         self.cfg = cfg
         self.counters = SafetyCounters()
+        self.saturated = [0, 0, 0]  # consecutive cycles each joint's torque was clamped
+        self.max_saturated_cycles = max(1, round(cfg.max_saturated_s / period))
 
     def check_feedback(
         self,
@@ -147,28 +169,47 @@ class Safety:
         return None
 
     def check_command(self, q: Vec3, ref_q: Vec3, tau: Vec3, tracking: bool) -> str | None:
+        """``tracking``: RUNNING / STOPPING (tracking_error_limit); else HOLD (hold_error_limit)."""
         if not _finite3(tau):
             return f"nonfinite_torque: {tau}"
         if not _finite3(ref_q):
             return f"nonfinite_reference: {ref_q}"
-        if tracking:
-            lim = self.cfg.tracking_error_limit
-            for i in range(3):
-                if abs(q[i] - ref_q[i]) > lim:
-                    return f"tracking_error: joint {i} off by {q[i] - ref_q[i]:+.4f} rad (limit {lim:g})"
+        lim = self.cfg.tracking_error_limit if tracking else self.cfg.hold_error_limit
+        what = "tracking_error" if tracking else "hold_error"
+        for i in range(3):
+            if abs(q[i] - ref_q[i]) > lim:
+                return f"{what}: joint {i} off by {q[i] - ref_q[i]:+.4f} rad (limit {lim:g})"
         return None
 
     def clamp(self, tau: Vec3) -> Vec3:
+        """Limit the torque (counting clamps and how long each joint has sat at its limit)."""
         lim = self.cfg.torque_limit
         out = [tau[0], tau[1], tau[2]]
         for i in range(3):
             if out[i] > lim[i]:
                 out[i] = lim[i]
-                self.counters.clamped[i] += 1
             elif out[i] < -lim[i]:
                 out[i] = -lim[i]
-                self.counters.clamped[i] += 1
+            else:
+                self.saturated[i] = 0
+                continue
+            self.counters.clamped[i] += 1
+            self.saturated[i] += 1
         return (out[0], out[1], out[2])
+
+    def check_saturation(self) -> str | None:
+        """A joint held at its torque limit for longer than ``max_saturated_s``: it cannot follow."""
+        n = self.max_saturated_cycles
+        for i in range(3):
+            if self.saturated[i] > n:
+                return (
+                    f"torque_saturated: joint {i} at its {self.cfg.torque_limit[i]:g} N m limit for"
+                    f" {self.saturated[i]} cycles (limit {self.cfg.max_saturated_s:g} s)"
+                )
+        return None
+
+    def reset_saturation(self) -> None:
+        self.saturated = [0, 0, 0]
 
     def check_enable(self, q: Vec3, ages: list[int], faults: list[int], have_reply: list[bool]) -> str | None:
         """Refuse to enable when a joint is silent, outside its limits or reports an error."""

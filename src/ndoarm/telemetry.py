@@ -1,10 +1,10 @@
-"""Telemetry: a preallocated ring buffer of per-cycle records (written by the RT thread, one row per
-cycle, no allocation), a recorder that streams new rows to a CSV file from the service thread, and the
-plots of a recording."""
+"""Telemetry: a preallocated ring buffer of per-cycle records (written by the loop, one row per cycle, no
+allocation; shared with the service process), the CSV writer a client records with, and the plots of a
+recording."""
 
 from __future__ import annotations
 
-import threading
+import mmap
 from pathlib import Path
 from typing import Any
 
@@ -29,79 +29,67 @@ NCOL = len(COLUMNS)
 
 class Ring:
     """``push`` writes row ``count % size``; readers copy rows [a, b) by absolute index. A reader that
-    falls more than ``size`` rows behind loses the oldest ones and is told how many."""
+    falls more than ``size`` rows behind loses the oldest ones and is told how many.
 
-    def __init__(self, size: int = 1 << 16) -> None:
+    ``shared=True`` places the rows and the count in an anonymous shared mapping, so a process forked
+    after it was made (ndod's service process) reads what the loop writes without costing the loop
+    anything. The writer stores the row, then the count; a reader copies rows below the count it read,
+    skipping the few oldest that the writer may be overwriting meanwhile."""
+
+    MARGIN = 64  # rows a cross-process reader leaves to the writer at the old end
+
+    def __init__(self, size: int = 1 << 16, *, shared: bool = False) -> None:
         self.size = size
-        self.buf = np.zeros((size, NCOL))
-        self.count = 0
+        if shared:
+            self._map = mmap.mmap(-1, 8 * (size * NCOL + 1))
+            flat = np.frombuffer(self._map, dtype=np.float64)
+            self._count = flat[:1].view(np.int64)
+            self.buf = flat[1:].reshape(size, NCOL)
+        else:
+            self._count = np.zeros(1, dtype=np.int64)
+            self.buf = np.zeros((size, NCOL))
+
+    @property
+    def count(self) -> int:
+        return int(self._count[0])
 
     def push(self, row: tuple[float, ...]) -> None:
-        self.buf[self.count % self.size] = row
-        self.count += 1
+        c = int(self._count[0])
+        self.buf[c % self.size] = row
+        self._count[0] = c + 1
 
     def read(self, start: int) -> tuple[np.ndarray, int, int]:
         """Rows from absolute index ``start`` to now: (rows, next start, rows lost)."""
         end = self.count
         lost = 0
-        if end - start > self.size:
-            lost = end - start - self.size
-            start = end - self.size
+        if end - start > self.size - self.MARGIN:
+            lost = max(0, end - start - self.size + self.MARGIN)
+            start = end - self.size + self.MARGIN if lost else start
         idx = np.arange(start, end) % self.size
         return self.buf[idx].copy(), end, lost
 
     def last(self, n: int) -> np.ndarray:
-        return self.read(max(0, self.count - min(n, self.size)))[0]
+        return self.read(max(0, self.count - min(n, self.size - self.MARGIN)))[0]
 
 
-class Recorder:
-    """Streams the ring to a CSV file while recording (call ``flush`` periodically from a non-RT thread)."""
+class CsvWriter:
+    """A telemetry recording as CSV: the header, then rows as they come (a client writes its own file)."""
 
-    def __init__(self, ring: Ring) -> None:
-        self.ring = ring
-        self.lock = threading.Lock()
-        self.path: Path | None = None
-        self._f: Any = None
-        self._next = 0
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._f = self.path.open("w")
+        self._f.write(",".join(COLUMNS) + "\n")
         self.rows = 0
-        self.lost = 0
 
-    @property
-    def active(self) -> bool:
-        return self._f is not None
-
-    def start(self, path: str | Path) -> Path:
-        with self.lock:
-            if self._f is not None:
-                raise RuntimeError(f"already recording to {self.path}")
-            p = Path(path)
-            p.parent.mkdir(parents=True, exist_ok=True)
-            self._f = p.open("w")
-            self._f.write(",".join(COLUMNS) + "\n")
-            self.path = p
-            self._next = self.ring.count
-            self.rows = self.lost = 0
-            return p
-
-    def flush(self) -> None:
-        with self.lock:
-            if self._f is None:
-                return
-            rows, self._next, lost = self.ring.read(self._next)
-            self.lost += lost
-            if len(rows):
-                np.savetxt(self._f, rows, delimiter=",", fmt="%.9g")
-                self.rows += len(rows)
+    def write(self, rows: Any) -> None:
+        rows = np.asarray(rows, dtype=float).reshape(-1, NCOL)
+        if len(rows):
+            np.savetxt(self._f, rows, delimiter=",", fmt="%.9g")
+            self.rows += len(rows)
             self._f.flush()
 
-    def stop(self) -> dict[str, Any]:
-        self.flush()
-        with self.lock:
-            if self._f is None:
-                raise RuntimeError("not recording")
-            self._f.close()
-            self._f = None
-            return {"path": str(self.path), "rows": self.rows, "lost": self.lost}
+    def close(self) -> None:
+        self._f.close()
 
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:

@@ -19,6 +19,7 @@ import math
 import random
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,7 @@ class SimArm:
         *,
         clock: Callable[[], float] = time.monotonic,
         log: Any = None,
+        truth_limit: int | None = None,
     ) -> None:
         self.joints = joints
         self.codec = codec
@@ -73,7 +75,7 @@ class SimArm:
         self._bursts_started: set[int] = set()
         self._malformed_done: set[int] = set()
         self.applied: Vec3 = (0.0, 0.0, 0.0)  # joint torques over the last integration step
-        self.truth: list[tuple[float, ...]] = []
+        self.truth: deque[tuple[float, ...]] = deque(maxlen=truth_limit)  # ground truth, newest rows
         self.counters = {
             "frames": 0,
             "rejected": 0,

@@ -1,0 +1,86 @@
+"""ndod's configuration: one file (with ``extends:``) to the frozen DaemonConfig; each section is parsed
+by the module that owns it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ndoarm.config import (
+    ConfigError,
+    ControllerConfig,
+    check_keys,
+    load_yaml,
+    number,
+    parse_arm,
+    parse_controller,
+    parse_hbar,
+    resolve_config,
+    section,
+)
+from ndoarm.control.observer import eigenvalue_range
+from ndoarm.model import ArmParams
+from ndoarm.protocol import JointMap, check_bus_load, parse_joints
+from ndoarm.safety import SafetyConfig, parse_safety
+from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
+from ndoarm.timing import TimingConfig, parse_timing
+
+
+@dataclass(frozen=True, slots=True)
+class DaemonConfig:
+    path: Path
+    arm: ArmParams
+    controller: ControllerConfig
+    joints: tuple[JointMap, JointMap, JointMap]
+    bus: BusConfig
+    timing: TimingConfig
+    safety: SafetyConfig
+    ring_size: int
+    paper_duration: float
+    sim: SimConfig | None  # the embedded simulated arm (configs/sim.yaml), None on a real bus
+    observer_eigenvalues: tuple[float, float, float]
+
+
+def load_config(name_or_path: str | Path) -> DaemonConfig:
+    path = resolve_config(str(name_or_path))
+    d = load_yaml(path)
+    hbar = parse_hbar(d.get("model_error"))
+    ctrl = parse_controller(d.get("controller"), hbar=hbar)
+    arm = parse_arm(d.get("arm"))
+    joints = parse_joints(d.get("joints"))
+    bus = parse_bus(d.get("bus"))
+    check_bus_load(joints, ctrl.rate_hz, bus.bitrate)
+    peak = (joints[0].motor.peak_torque, joints[1].motor.peak_torque, joints[2].motor.peak_torque)
+    # the motor's peak torque is on its output; the joint sees it through the gear ratio
+    peak = tuple(p * j.gear_ratio for p, j in zip(peak, joints, strict=True))
+    safety = parse_safety(d.get("safety"), peak)  # type: ignore[arg-type]
+    ctrl = replace(
+        ctrl,
+        torque_limit=tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True)),
+    )
+    tel = section(d.get("telemetry"), "telemetry", required=False)
+    check_keys(tel, "telemetry", {"ring_size"})
+    ring = tel.get("ring_size", 1 << 16)
+    if isinstance(ring, bool) or not isinstance(ring, int) or not 1000 <= ring <= 1 << 22:
+        raise ConfigError("telemetry.ring_size", f"expected an integer 1000..4194304, got {ring!r}")
+    tr = section(d.get("trajectories"), "trajectories", required=False)
+    check_keys(tr, "trajectories", {"paper_duration_s"})
+    sim_d = d.get("sim")
+    embedded = isinstance(sim_d, dict) and bool(sim_d.get("embedded"))
+    sim = parse_sim(sim_d) if embedded else None
+    if isinstance(sim_d, dict) and not isinstance(sim_d.get("embedded", False), bool):
+        raise ConfigError("sim.embedded", f"expected true or false, got {sim_d['embedded']!r}")
+    ev = eigenvalue_range(arm.scaled(hbar), ctrl.observer.gain, ctrl.observer.structure, n=100)
+    return DaemonConfig(
+        path=path,
+        arm=arm,
+        controller=ctrl,
+        joints=joints,
+        bus=bus,
+        timing=parse_timing(d.get("timing")),
+        safety=safety,
+        ring_size=ring,
+        paper_duration=number(tr, "paper_duration_s", "trajectories", 10.0, lo=0.1, hi=3600.0),
+        sim=sim,
+        observer_eigenvalues=ev,
+    )

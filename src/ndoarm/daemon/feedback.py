@@ -1,0 +1,127 @@
+"""Joint feedback: the newest reply per joint, whether it answers the previous cycle's command, its age,
+and the physical consistency of consecutive replies (pure: frames and times come in as arguments).
+
+A reply is *fresh* in cycle k when it was received (its bus timestamp) after the commands of cycle k-1
+were handed to the bus, and the cycle's drain read the receive queue to its end. Torque is computed only
+when every joint is fresh (docs/safety.md); otherwise the cycle sends zero torque and the reply ages
+grow until ``max_missed_replies`` faults.
+
+Consistency (checked on each fresh reply against the joint's previous fresh one, dt = cycles * T):
+  |qd_k - qd_p| <= a_max * dt + tol_v
+  |q_k - q_p|   <= max(|qd_k|, |qd_p|) * dt + a_max * dt^2 / 2 + tol_q
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ndoarm.protocol import JointReply
+from ndoarm.safety import SafetyConfig
+
+NEVER = 1 << 30
+CONSISTENCY_WINDOW = 20  # cycles: replies further apart than this are not compared (CHOSEN)
+
+
+@dataclass(slots=True)
+class FeedbackCounters:
+    stale_replies: int = 0  # received before the previous cycle's command was sent
+    truncated_drains: int = 0  # the drain hit its frame budget (a flood): nothing read that cycle trusted
+    inconsistent: int = 0
+
+
+class JointFeedback:
+    def __init__(self, cfg: SafetyConfig, period: float) -> None:
+        self.cfg = cfg
+        self.T = period
+        self.q = [math.nan, math.nan, math.nan]
+        self.qd = [math.nan, math.nan, math.nan]
+        self.ages = [NEVER, NEVER, NEVER]
+        self.fresh = [False, False, False]
+        self.have = [False, False, False]
+        self.wall_last = [-math.inf, -math.inf, -math.inf]
+        self.faults = [0, 0, 0]
+        self.enabled: list[bool | None] = [None, None, None]
+        self.temperature = [math.nan, math.nan, math.nan]
+        self.sent_at = -math.inf  # bus-clock time just before the last cycle's commands were sent
+        self.counters = FeedbackCounters()
+        self.inconsistency: str | None = None  # this cycle's first failed consistency check
+        self._prev: list[tuple[int, float, float] | None] = [None, None, None]  # (k, q, qd)
+
+    # -- per frame ------------------------------------------------------------------------------------
+
+    def on_reply(self, r: JointReply, stamp: float, wall: float) -> None:
+        i = r.joint
+        self.q[i] = r.position
+        self.qd[i] = r.velocity
+        self.faults[i] = r.fault
+        self.enabled[i] = r.enabled
+        self.temperature[i] = r.temperature
+        self.have[i] = True
+        if stamp < self.sent_at:
+            self.counters.stale_replies += 1  # an answer to an older command, read late: never fresh
+            return
+        self.fresh[i] = True
+        self.wall_last[i] = wall
+
+    # -- per cycle ------------------------------------------------------------------------------------
+
+    def end_read(self, k: int, truncated: bool) -> None:
+        """Close cycle k's read: ages, and the consistency of each fresh reply with the previous one."""
+        if truncated:
+            self.counters.truncated_drains += 1
+            self.fresh = [False, False, False]
+        self.inconsistency = None
+        for i in range(3):
+            if not self.fresh[i]:
+                self.ages[i] = self.ages[i] + 1 if self.ages[i] < NEVER else NEVER
+                continue
+            self.ages[i] = 0
+            why = self._consistent(i, k)
+            if why is not None and self.inconsistency is None:
+                self.counters.inconsistent += 1
+                self.inconsistency = why
+            self._prev[i] = (k, self.q[i], self.qd[i])
+
+    def _consistent(self, i: int, k: int) -> str | None:
+        prev = self._prev[i]
+        q, qd = self.q[i], self.qd[i]
+        if prev is None or not (math.isfinite(q) and math.isfinite(qd)):
+            return None  # nothing to compare with; non-finite values are the limit checks' business
+        kp, qp, qdp = prev
+        n = k - kp
+        if n <= 0 or n > CONSISTENCY_WINDOW:
+            return None
+        dt = n * self.T
+        c = self.cfg
+        a = c.feedback_accel_limit[i]
+        dv = abs(qd - qdp)
+        v_lim = a * dt + c.feedback_velocity_tolerance
+        if dv > v_lim:
+            return (
+                f"implausible_feedback: joint {i} velocity {qdp:+.3f} -> {qd:+.3f} rad/s in {dt * 1e3:g} ms"
+                f" (at most {v_lim:.3f} rad/s at {a:g} rad/s^2)"
+            )
+        dq = abs(q - qp)
+        q_lim = max(abs(qd), abs(qdp)) * dt + 0.5 * a * dt * dt + c.feedback_position_tolerance
+        if dq > q_lim:
+            return (
+                f"implausible_feedback: joint {i} position {qp:+.4f} -> {q:+.4f} rad in {dt * 1e3:g} ms"
+                f" (at most {q_lim:.4f} rad at the replied velocities)"
+            )
+        return None
+
+    def commanded(self, stamp: float) -> None:
+        """The cycle's commands are about to be sent: replies stamped before this answer older ones."""
+        self.sent_at = stamp
+        self.fresh = [False, False, False]
+
+    @property
+    def all_fresh(self) -> bool:
+        return self.fresh[0] and self.fresh[1] and self.fresh[2]
+
+    def position(self) -> tuple[float, float, float]:
+        return (self.q[0], self.q[1], self.q[2])
+
+    def velocity(self) -> tuple[float, float, float]:
+        return (self.qd[0], self.qd[1], self.qd[2])

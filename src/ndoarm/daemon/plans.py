@@ -1,0 +1,130 @@
+"""Trajectories the daemon stores, and the plans it builds from them (approach + trajectory), with the
+work a request may cause bounded: waypoint rows, duration, samples and stored plans. Runs in the service
+process (ndod) or the caller's thread (in-process use); never in the control loop."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ndoarm.model import ArmParams, Vec3
+from ndoarm.safety import SafetyConfig
+from ndoarm.trajectory import (
+    Sampled,
+    TrajectoryError,
+    Waypoints,
+    check_waypoints,
+    sample_waypoints,
+    validate,
+    with_approach,
+)
+
+MAX_WAYPOINTS = 300_000  # rows of one waypoint set (CHOSEN: a 1 kHz file of 300 s)
+MAX_DURATION_S = 600.0  # one trajectory (CHOSEN)
+MAX_PLANS = 16  # stored trajectories, the built-in paper one included (CHOSEN)
+MAX_TOTAL_SAMPLES = 4_000_000  # all stored trajectories at the loop rate: ~290 MB of float64 (CHOSEN)
+
+
+class PlanError(Exception):
+    """A request the store refuses; ``code`` is the ipc error code."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+def check_name(name: str) -> str:
+    if not (0 < len(name) <= 64 and name.replace("-", "_").isidentifier()):
+        raise TrajectoryError(f"trajectory name {name[:70]!r}: use 1-64 letters, digits, - and _")
+    return name
+
+
+def _rows(v: Any, what: str, n: int | None) -> np.ndarray:
+    if not isinstance(v, list):
+        raise TrajectoryError(f"{what}: expected a list of [j1, j2, j3] rows, got {type(v).__name__}")
+    if n is not None and len(v) != n:
+        raise TrajectoryError(f"{what}: {len(v)} rows, but t has {n}")
+    for r, row in enumerate(v):
+        if not (isinstance(row, list) and len(row) == 3) or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in row
+        ):
+            raise TrajectoryError(f"{what}: row {r + 1}: expected 3 numbers, got {str(row)[:60]}")
+    return np.array(v, dtype=float).reshape(len(v), 3)
+
+
+def waypoints_from_request(args: dict[str, Any]) -> Waypoints:
+    """Waypoints sent over the socket ({t: [...], q: [[...]...], qd?, qdd?}), checked for shape and size
+    before anything is computed from them."""
+    t = args.get("t")
+    if not isinstance(t, list) or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in t):
+        raise TrajectoryError("t: expected a list of times in seconds")
+    if len(t) > MAX_WAYPOINTS:
+        raise TrajectoryError(f"{len(t)} waypoints: at most {MAX_WAYPOINTS} per trajectory")
+    n = len(t)
+    q = _rows(args.get("q"), "q", n)
+    qd = _rows(args["qd"], "qd", n) if args.get("qd") is not None else None
+    qdd = _rows(args["qdd"], "qdd", n) if args.get("qdd") is not None else None
+    if qdd is not None and qd is None:
+        raise TrajectoryError("qdd given without qd")
+    return Waypoints(np.array(t, dtype=float), q, qd, qdd)
+
+
+def waypoints_to_request(wp: Waypoints) -> dict[str, Any]:
+    out: dict[str, Any] = {"t": wp.t.tolist(), "q": wp.q.tolist()}
+    if wp.qd is not None:
+        out["qd"] = wp.qd.tolist()
+    if wp.qdd is not None:
+        out["qdd"] = wp.qdd.tolist()
+    return out
+
+
+class TrajectoryStore:
+    def __init__(self, safety: SafetyConfig, nominal: ArmParams, period: float) -> None:
+        self.safety = safety
+        self.nominal = nominal
+        self.T = period
+        self.items: dict[str, Sampled] = {}
+
+    def add(self, tr: Sampled) -> dict[str, Any]:
+        others = sum(t.n for name, t in self.items.items() if name != tr.name)
+        if tr.name not in self.items and len(self.items) >= MAX_PLANS:
+            raise PlanError("limit", f"{len(self.items)} trajectories stored: at most {MAX_PLANS}")
+        if others + tr.n > MAX_TOTAL_SAMPLES:
+            raise PlanError(
+                "limit", f"{others + tr.n} samples stored with {tr.name!r}: at most {MAX_TOTAL_SAMPLES}"
+            )
+        validate(tr, self.safety, self.nominal)
+        self.items = {**self.items, tr.name: tr}  # a new dict: readers of the old one are untouched
+        return {"name": tr.name, "duration_s": tr.duration, "samples": tr.n}
+
+    def load(self, name: str, wp: Waypoints) -> dict[str, Any]:
+        """Check, bound, interpolate, pre-sample and validate waypoints; store them under ``name``.
+        Raises TrajectoryError naming the row / time and joint, PlanError for a bound."""
+        check_name(name)
+        check_waypoints(wp, name)
+        span = float(wp.t[-1] - wp.t[0])
+        if span > MAX_DURATION_S:
+            raise PlanError("limit", f"{name}: lasts {span:g} s, at most {MAX_DURATION_S:g} s")
+        return self.add(sample_waypoints(name, wp, self.T))
+
+    def get(self, name: str) -> Sampled:
+        tr = self.items.get(name)
+        if tr is None:
+            raise PlanError(
+                "unknown_trajectory", f"no trajectory named {name!r}; loaded: {', '.join(sorted(self.items))}"
+            )
+        return tr
+
+    def plan(self, name: str, from_q: Vec3) -> tuple[Sampled, int]:
+        """The approach from ``from_q`` followed by the trajectory, validated: (plan, approach samples)."""
+        plan, n = with_approach(self.get(name), from_q, self.safety)
+        try:
+            validate(plan, self.safety, self.nominal)
+        except TrajectoryError as exc:
+            raise PlanError("invalid_trajectory", f"approach from {list(from_q)}: {exc}") from None
+        return plan, n
+
+    def listing(self) -> list[dict[str, Any]]:
+        return [{"name": t.name, "duration_s": t.duration, "samples": t.n} for t in self.items.values()]

@@ -1,0 +1,108 @@
+"""ndod's service process: the control socket, trajectory loading and plan building, recording streams.
+
+Forked by ndod before the loop starts, it shares nothing with the loop's interpreter: requests reach the
+loop through ``link`` (bounded work per cycle), telemetry is read from the ring in shared memory. It
+never opens a path a client names: ``load`` carries the waypoints, ``record`` streams rows to the client,
+which writes its own file. Signals are the loop's business: this process ignores them and exits when
+the loop's end of the pipe closes.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from collections.abc import Iterator
+from typing import Any
+
+from ndoarm.daemon.link import LinkError, ServiceLink
+from ndoarm.daemon.plans import PlanError, TrajectoryStore, waypoints_from_request
+from ndoarm.daemon.server import Server
+from ndoarm.ipc import IpcError
+from ndoarm.telemetry import COLUMNS, Ring
+from ndoarm.trajectory import TrajectoryError
+
+RECORD_BATCH_S = 0.05  # a recording stream sends what the ring gained this often (CHOSEN)
+DAEMON_VERBS = ("enable", "disable", "stop", "estop", "reset")
+
+
+class Handler:
+    """cmd, args -> result (or an iterator, for a stream); raises IpcError with the loop's own codes."""
+
+    def __init__(self, store: TrajectoryStore, link: ServiceLink, ring: Ring, main_pid: int) -> None:
+        self.store = store
+        self.link = link
+        self.ring = ring
+        self.main_pid = main_pid
+        self.streams = 0
+        self.server: Server | None = None
+
+    def __call__(self, cmd: str, args: dict[str, Any]) -> Any:
+        try:
+            return self._dispatch(cmd, args)
+        except LinkError as exc:
+            raise IpcError(exc.code, exc.message) from None
+        except PlanError as exc:
+            raise IpcError(exc.code, exc.message) from None
+        except TrajectoryError as exc:
+            raise IpcError("invalid_trajectory", str(exc)) from None
+
+    def _dispatch(self, cmd: str, args: dict[str, Any]) -> Any:
+        if cmd == "ping":
+            return {"pong": True, "pid": self.main_pid}
+        if cmd == "status":
+            return {**self.link.snapshot("status"), "recording_streams": self.streams}
+        if cmd == "stats":
+            out = dict(self.link.snapshot("stats"))
+            if self.server is not None:
+                out["ipc"] = dict(self.server.counters)
+            return out
+        if cmd == "list":
+            return self.store.listing()
+        if cmd == "load":
+            return self.store.load(args["name"], waypoints_from_request(args))
+        if cmd == "start":
+            return self._start(args.get("trajectory", "paper"))
+        if cmd in DAEMON_VERBS:
+            return self.link.call(cmd)
+        if cmd == "record":
+            return self._record()
+        raise IpcError("unknown_command", cmd)
+
+    def _start(self, name: str) -> Any:
+        self.store.get(name)  # an unknown name is the first thing to say
+        st = self.link.snapshot("status", max_age=0.0)
+        if st["state"] != "HOLD":
+            raise IpcError("bad_state", f"start needs HOLD, the daemon is {st['state']}")
+        from_q = tuple(st["hold_q"])
+        plan, n = self.store.plan(name, from_q)  # the heavy part, here and not in the loop
+        pid = self.link.send_plan(plan)
+        return self.link.call(
+            "start", {"plan_id": pid, "approach_n": n, "name": name, "from_q": list(from_q)}, timeout=5.0
+        )
+
+    def _record(self) -> Iterator[dict[str, Any]]:
+        ring = self.ring
+        nxt = ring.count
+        self.streams += 1
+        try:
+            yield {"columns": list(COLUMNS), "from_row": nxt}
+            while True:
+                time.sleep(RECORD_BATCH_S)
+                rows, nxt, lost = ring.read(nxt)
+                yield {"rows": rows.tolist(), "lost": lost}
+        finally:
+            self.streams -= 1
+
+
+def serve(server: Server, handler: Handler, link_ready: Any, log: Any) -> None:
+    """The service process's main: never returns (exits when the loop is gone)."""
+    for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    handler.server = server
+    link_ready()
+    server.serve()
+    log.info("service_started", pid=os.getpid())
+    while not server.stopped.wait(1.0):
+        pass
+    os._exit(0)
