@@ -94,12 +94,8 @@ class ClockRig:
         def step(state, ref):
             self.steps += 1
             self.max_qd = [max(a, abs(b)) for a, b in zip(self.max_qd, state.qd, strict=True)]
-            used = [self.codec.decode(0x11 + i, self.codec.encode_reply(i, state.q[i], 0, 0, 30, 0)[1]).position
-                    for i in range(3)]  # fmt: skip
-            newest = [
-                None if p is None else self.codec.decode(0x11 + i, self.codec.encode_reply(i, p, 0, 0, 30, 0)[1]).position
-                for i, p in enumerate(self.replied)
-            ]  # fmt: skip
+            used = list(state.q)  # both decoded from the reply's bytes: equal when it is the same reply
+            newest = list(self.replied)
             if used != newest:
                 self.stale_steps.append((self.daemon.k, tuple(state.q), list(self.replied)))
             return real_step(state, ref)
