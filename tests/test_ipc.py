@@ -40,12 +40,15 @@ def _config(tmp: Path, throttle: bool = False) -> Path:
 
 
 class Ndod:
-    def __init__(self, tmp: Path, env: dict[str, str] | None = None, throttle: bool = False) -> None:
+    def __init__(
+        self, tmp: Path, env: dict[str, str] | None = None, throttle: bool = False, pacing: str | None = None
+    ) -> None:
         self.sock = tmp / "ndod.sock"
         self.cfg = _config(tmp, throttle)
         self.log = (tmp / "ndod.log").open("w")
+        extra = ["--pacing", pacing] if pacing else []
         self.proc = subprocess.Popen(
-            [str(BIN / "ndod"), "--config", str(self.cfg), "--socket", str(self.sock)],
+            [str(BIN / "ndod"), "--config", str(self.cfg), "--socket", str(self.sock), *extra],
             stdout=self.log,
             stderr=subprocess.STDOUT,
             env={**os.environ, **(env or {})},

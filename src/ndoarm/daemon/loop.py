@@ -229,7 +229,9 @@ class Daemon:
         if kind == "shutdown":
             frames = self._zero_and_exit() if s in ACTIVE else None
             if s in ACTIVE:
-                self._set_state(State.IDLE, a.get("why", "shutdown"))
+                why = a.get("why", "shutdown")
+                self._set_state(State.IDLE, why)
+                self.log.info("final_frames", why=why, frames="zero torque then exit motor mode, every joint")
             self._stop_loop.set()
             return frames, {"state": self.state.name}
         raise RequestError("unknown_request", f"unknown request {kind!r}")

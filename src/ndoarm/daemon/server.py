@@ -13,6 +13,7 @@ import grp
 import json
 import os
 import queue
+import selectors
 import socket
 import threading
 import time
@@ -102,7 +103,7 @@ class Server:
         if self.gid is not None:
             with contextlib.suppress(PermissionError):
                 os.chown(self.path, -1, self.gid)
-        s.listen(64)
+        s.listen(512)
         s.settimeout(0.2)
         self.sock = s
 
@@ -156,42 +157,52 @@ class Server:
             threading.Thread(target=self._client, args=(conn,), daemon=True).start()
 
     def _overflow_loop(self) -> None:
-        """Connections beyond MAX_CLIENTS: read one request (briefly); an e-stop is carried out."""
+        """Connections beyond MAX_CLIENTS, all at once (a selector): each may send one request within
+        OVERFLOW_READ_S; an e-stop is carried out, anything else (or silence) is answered ``busy``."""
+        sel = selectors.DefaultSelector()
+        pending: dict[Any, tuple[float, bytearray]] = {}
+        busy = _error("busy", f"more than {MAX_CLIENTS} clients: only {', '.join(URGENT)} is served")
+
+        def done(conn: socket.socket, reply: dict[str, Any]) -> None:
+            sel.unregister(conn)
+            del pending[conn]
+            conn.setblocking(True)
+            conn.settimeout(1.0)
+            self._send(conn, reply)
+            conn.close()
+
         while not self.stopped.is_set():
-            try:
-                conn = self.overflow.get(timeout=0.2)
-            except queue.Empty:
+            while True:
+                try:
+                    conn = self.overflow.get_nowait()
+                except queue.Empty:
+                    break
+                conn.setblocking(False)
+                pending[conn] = (time.monotonic() + OVERFLOW_READ_S, bytearray())
+                sel.register(conn, selectors.EVENT_READ)
+            if not pending:
+                time.sleep(0.02)
                 continue
-            try:
-                line = self._one_line(conn, time.monotonic() + OVERFLOW_READ_S)
-                reply = _error("busy", f"more than {MAX_CLIENTS} clients: only {', '.join(URGENT)} is served")
-                if line is not None:
+            for key, _ in sel.select(timeout=0.02):
+                conn = key.fileobj
+                _, buf = pending[conn]
+                try:
+                    chunk = conn.recv(4096)
+                except OSError:
+                    chunk = b""
+                buf += chunk
+                if b"\n" in buf:
+                    line = bytes(buf.split(b"\n", 1)[0])
                     try:
                         cmd = json.loads(line).get("cmd")
                     except (ValueError, AttributeError, RecursionError):
                         cmd = None
-                    if cmd in URGENT:
-                        reply = self.answer(line)
-                self._send(conn, reply)
-            finally:
-                conn.close()
-
-    @staticmethod
-    def _one_line(conn: socket.socket, deadline: float) -> bytes | None:
-        buf = bytearray()
-        while b"\n" not in buf and len(buf) <= 4096:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return None
-            conn.settimeout(left)
-            try:
-                chunk = conn.recv(4096)
-            except OSError:
-                return None
-            if not chunk:
-                return None
-            buf += chunk
-        return bytes(buf.split(b"\n", 1)[0]) if b"\n" in buf else None
+                    done(conn, self.answer(line) if cmd in URGENT else busy)
+                elif not chunk or len(buf) > 4096:
+                    done(conn, busy)
+            now = time.monotonic()
+            for conn in [c for c, (deadline, _) in pending.items() if deadline < now]:
+                done(conn, busy)
 
     @staticmethod
     def _send(conn: socket.socket, obj: dict[str, Any]) -> bool:
