@@ -10,8 +10,8 @@ Targets (issue 5): 1000.0 Hz achieved with every overrun counted and skipped; me
 
 from __future__ import annotations
 
-import sys
 import math
+import sys
 import threading
 import time
 from dataclasses import replace

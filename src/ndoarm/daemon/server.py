@@ -172,18 +172,18 @@ class Server:
             conn.close()
 
         while not self.stopped.is_set():
-            while True:
-                try:
+            try:  # block for a new connection only while none is pending
+                conn = self.overflow.get(timeout=0.0 if pending else 0.2)
+                while True:
+                    conn.setblocking(False)
+                    pending[conn] = (time.monotonic() + OVERFLOW_READ_S, bytearray())
+                    sel.register(conn, selectors.EVENT_READ)
                     conn = self.overflow.get_nowait()
-                except queue.Empty:
-                    break
-                conn.setblocking(False)
-                pending[conn] = (time.monotonic() + OVERFLOW_READ_S, bytearray())
-                sel.register(conn, selectors.EVENT_READ)
+            except queue.Empty:
+                pass
             if not pending:
-                time.sleep(0.02)
                 continue
-            for key, _ in sel.select(timeout=0.02):
+            for key, _ in sel.select(timeout=0.002):
                 conn = key.fileobj
                 _, buf = pending[conn]
                 try:
