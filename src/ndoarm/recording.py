@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ndoarm.ipc import Client, IpcError
+from ndoarm.ipc import Client, IpcError, check_dir
 from ndoarm.telemetry import COLUMNS, CsvWriter
 
 
@@ -53,8 +53,13 @@ def record(
 
 
 def _state_file(sock: Path) -> Path:
-    base = Path(os.environ.get("XDG_RUNTIME_DIR") or f"/tmp/ndoctl-{os.getuid()}") / "ndoctl"
-    base.mkdir(mode=0o700, parents=True, exist_ok=True)
+    """In the user's runtime directory, or /tmp/ndoctl-UID: a directory only this user may write (a
+    state file someone else could swap would tell ``record stop`` which process to signal)."""
+    xdg = os.environ.get("XDG_RUNTIME_DIR")
+    base = Path(xdg) / "ndoctl" if xdg else Path(f"/tmp/ndoctl-{os.getuid()}")
+    with contextlib.suppress(FileExistsError):
+        os.mkdir(base, 0o700)
+    check_dir(base, {os.getuid()})
     return base / f"record-{hashlib.sha1(str(sock.resolve()).encode()).hexdigest()[:12]}.json"
 
 
