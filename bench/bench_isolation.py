@@ -15,30 +15,15 @@ measure an older tree in the same session). Figures, not pass/fail.  Target (iss
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import socket
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
 
 from ndoarm.ipc import Client, IpcError
-
-BIN = Path(sys.executable).parent
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def ctl(sock: Path, *args: str) -> dict:
-    p = subprocess.run(
-        [str(BIN / "ndoctl"), *args, "--json", "--socket", str(sock)], capture_output=True, text=True
-    )
-    try:
-        return json.loads(p.stdout)
-    except ValueError:
-        return {"ok": False, "error": {"message": p.stderr.strip()}}
+from ndod_proc import ctl, ndod  # bench/ is on sys.path when a bench runs
 
 
 def stats(sock: Path) -> dict:
@@ -90,79 +75,63 @@ def flood(sock: Path, seconds: float) -> None:
 
 
 def main() -> int:
-    tmp = Path(tempfile.mkdtemp(prefix="bench-iso-"))
-    sock = tmp / "ndod.sock"
-    cfg = tmp / "iso.yaml"
+    fifo = "--fifo" in sys.argv  # the loop at SCHED_FIFO 50 with mlockall, as configs/can0.yaml asks
+    rt = "timing: {rt: {sched_fifo_priority: 50, mlockall: true}}\n" if fifo else ""
+    print(f"scheduler: {'SCHED_FIFO 50 + mlockall' if fifo else 'SCHED_OTHER (configs/sim.yaml)'}")
     # the embedded arm integrates (10 kHz RK4) inside the loop's send: ~450 us of every cycle that a real
     # arm does not cost, so deadlines are missed in hypervisor hiccups that a lighter cycle rides out:
     # compare each window with the idle one of the same run
-    fifo = "--fifo" in sys.argv  # the loop at SCHED_FIFO 50 with mlockall, as configs/can0.yaml asks
-    rt = "timing: {rt: {sched_fifo_priority: 50, mlockall: true}}\n" if fifo else ""
-    cfg.write_text(f"extends: {ROOT / 'configs' / 'sim.yaml'}\n{rt}")
-    print(f"scheduler: {'SCHED_FIFO 50 + mlockall' if fifo else 'SCHED_OTHER (configs/sim.yaml)'}")
+    with ndod(rt, "--pacing", "clock", prefix="bench-iso-") as (sock, tmp):
+        run_windows(sock, tmp)
+    return 0
+
+
+def run_windows(sock: Path, tmp: Path) -> None:
     csv = tmp / "long240.csv"
     with csv.open("w") as f:
         f.write("t,q1,q2,q3\n")
         for k in range(4_801):  # 20 Hz rows (a 1 kHz CSV with 6 decimals is refused: issue 13)
             t = k / 20
             f.write(f"{t:.3f},{0.2 * math.sin(0.5 * t):.6f},{-1.2 + 0.1 * math.sin(0.3 * t):.6f},0\n")
-    log = (tmp / "ndod.log").open("w")
-    d = subprocess.Popen(
-        [str(BIN / "ndod"), "--config", str(cfg), "--socket", str(sock), "--pacing", "clock"],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-    try:
-        for _ in range(300):
-            if sock.exists() and ctl(sock, "status").get("ok"):
-                break
-            time.sleep(0.1)
-        time.sleep(1.0)
-        print(ctl(sock, "enable").get("ok") and "enabled (HOLD), clock pacing, embedded arm")
-        rows = []
-        rows.append(("idle, 3 s", *window(sock, lambda: time.sleep(3.0))))
-        res: dict = {}
-        rows.append(("load 240 s trajectory", *window(sock, lambda: res.update(ctl(sock, "load", str(csv))))))
-        print("load:", "ok" if res.get("ok") else res.get("error", {}).get("message", "")[:200])
-        rows.append(("status flood, 3 s", *window(sock, lambda: flood(sock, 3.0))))
-        print(f"\n{'window':<24} {'deadlines run %':>16} {'seconds':>8} {'skipped':>8}")
-        for name, pct, dt, skipped in rows:
-            print(f"{name:<24} {pct:>16.2f} {dt:>8.2f} {skipped:>8d}")
-        idle = []
-        for _ in range(50):
-            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            s.connect(str(sock))
-            idle.append(s)
-        lat = []
-        for _ in range(10):
-            ctl(sock, "reset")
-            ctl(sock, "enable")
-            t0 = time.monotonic()
-            try:
-                with Client(sock) as c:  # a fresh connection, as ndoctl makes
-                    c.call("estop")
-                lat.append((time.monotonic() - t0) * 1e3)
-            except IpcError:
-                lat.append(math.inf)
-        lat.sort()
-        ok = sum(math.isfinite(x) for x in lat)
-        print(
-            f"\nestop with 50 idle clients (connect + answer): median {lat[5]:.1f} ms, max {lat[-1]:.1f} ms"
-        )
-        print(f"  ({ok}/10 answered; the ndoctl process adds its own start-up, ~0.2-0.4 s here)")
-        for s in idle:
-            s.close()
-        time.sleep(0.3)
-        s0 = stats(sock)
-        co = s0["compute"]
-        print(f"loop compute over the run: median {co['median_us']:.0f} us, p99 {co['p99_us']:.0f} us")
-        st = ctl(sock, "status").get("result", {})
-        print(f"daemon state at the end: {st.get('state')} {st.get('fault', '')}")
-    finally:
-        d.terminate()
-        d.wait(10)
-        log.close()
-    return 0
+    time.sleep(1.0)
+    print(ctl(sock, "enable").get("ok") and "enabled (HOLD), clock pacing, embedded arm")
+    rows = []
+    rows.append(("idle, 3 s", *window(sock, lambda: time.sleep(3.0))))
+    res: dict = {}
+    rows.append(("load 240 s trajectory", *window(sock, lambda: res.update(ctl(sock, "load", str(csv))))))
+    print("load:", "ok" if res.get("ok") else res.get("error", {}).get("message", "")[:200])
+    rows.append(("status flood, 3 s", *window(sock, lambda: flood(sock, 3.0))))
+    print(f"\n{'window':<24} {'deadlines run %':>16} {'seconds':>8} {'skipped':>8}")
+    for name, pct, dt, skipped in rows:
+        print(f"{name:<24} {pct:>16.2f} {dt:>8.2f} {skipped:>8d}")
+    idle = []
+    for _ in range(50):
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.connect(str(sock))
+        idle.append(s)
+    lat = []
+    for _ in range(10):
+        ctl(sock, "reset")
+        ctl(sock, "enable")
+        t0 = time.monotonic()
+        try:
+            with Client(sock) as c:  # a fresh connection, as ndoctl makes
+                c.call("estop")
+            lat.append((time.monotonic() - t0) * 1e3)
+        except IpcError:
+            lat.append(math.inf)
+    lat.sort()
+    ok = sum(math.isfinite(x) for x in lat)
+    print(f"\nestop with 50 idle clients (connect + answer): median {lat[5]:.1f} ms, max {lat[-1]:.1f} ms")
+    print(f"  ({ok}/10 answered; the ndoctl process adds its own start-up, ~0.2-0.4 s here)")
+    for s in idle:
+        s.close()
+    time.sleep(0.3)
+    s0 = stats(sock)
+    co = s0["compute"]
+    print(f"loop compute over the run: median {co['median_us']:.0f} us, p99 {co['p99_us']:.0f} us")
+    st = ctl(sock, "status").get("result", {})
+    print(f"daemon state at the end: {st.get('state')} {st.get('fault', '')}")
 
 
 if __name__ == "__main__":

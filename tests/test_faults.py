@@ -271,16 +271,20 @@ def test_a_pushed_arm_in_hold_faults_on_the_hold_error(clock_rig):
 # --- item 3: every way out ends with zero torque then exit -------------------------------------------------
 
 
+def _running(clock_rig) -> tuple[ClockRig, Daemon, int]:
+    """A rig 100 cycles into the paper trajectory, and the spy's frame count then."""
+    r = clock_rig()
+    r.daemon.enable()
+    r.daemon.start("paper")
+    r.cycles(100)
+    return r, r.daemon, len(r.spy.frames)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM, signal.SIGINT])
 def test_a_signal_while_running_ends_with_zero_then_exit_for_every_joint(clock_rig, sig):
     from ndoarm.ndod import install_shutdown_signals
 
-    r = clock_rig()
-    d = r.daemon
-    d.enable()
-    d.start("paper")
-    r.cycles(100)
-    n0 = len(r.spy.frames)
+    r, d, n0 = _running(clock_rig)
     old = {s: signal.getsignal(s) for s in (signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM, signal.SIGINT)}
     try:
         install_shutdown_signals(d, LOG)
@@ -300,12 +304,7 @@ def test_a_signal_while_running_ends_with_zero_then_exit_for_every_joint(clock_r
 def test_an_exception_escaping_the_loop_ends_with_zero_then_exit(clock_rig, monkeypatch):
     escaped: list[BaseException] = []
     monkeypatch.setattr(threading, "excepthook", lambda a: escaped.append(a.exc_value))
-    r = clock_rig()
-    d = r.daemon
-    d.enable()
-    d.start("paper")
-    r.cycles(100)
-    n0 = len(r.spy.frames)
+    r, d, n0 = _running(clock_rig)
     real = d.controller.step
 
     def broken(state, ref):

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.loop import Daemon, Request
 from ndoarm.trajectory import Sampled
 
@@ -128,13 +129,6 @@ class LoopLink:
             self.lost = True
 
 
-class LinkError(Exception):
-    def __init__(self, code: str, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-
 class ServiceLink:
     """The service process's end: blocking calls into the loop from any server thread. One ordinary
     request is in flight at a time; an e-stop never waits for it. Status and stats come from snapshots
@@ -172,10 +166,10 @@ class ServiceLink:
             self.ctrl.send(msg)
         if not w[0].wait(timeout):
             self._waiters.pop(rid, None)
-            raise LinkError("timeout", f"the control loop did not answer {msg[0]} within {timeout:g} s")
+            raise RequestError("timeout", f"the control loop did not answer {msg[0]} within {timeout:g} s")
         if not w[1]:
             code, message = w[2]
-            raise LinkError(code, message)
+            raise RequestError(code, message)
         return w[2]
 
     def call(self, kind: str, args: dict[str, Any] | None = None, timeout: float = 2.0) -> Any:
@@ -184,7 +178,7 @@ class ServiceLink:
             if kind == "estop":
                 return self._roundtrip(msg, timeout)
             if not self._one.acquire(timeout=timeout):
-                raise LinkError("busy", f"another request is being carried out; {kind} not sent")
+                raise RequestError("busy", f"another request is being carried out; {kind} not sent")
             try:
                 return self._roundtrip(msg, timeout)
             finally:

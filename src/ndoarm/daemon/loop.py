@@ -23,9 +23,10 @@ import can
 
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.daemon.config import DaemonConfig
+from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.motion import ZERO3, Motion
-from ndoarm.daemon.plans import PlanError, TrajectoryStore
+from ndoarm.daemon.plans import TrajectoryStore
 from ndoarm.model import Vec3
 from ndoarm.protocol import Codec, JointReply
 from ndoarm.safety import ACTIVE, Safety, State
@@ -36,15 +37,6 @@ from ndoarm.trajectory import Sinusoid, load_waypoints, sample_sinusoid
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 EXIT_SERVICE_LOST = 6  # ndod's exit code when its service process died
 MAX_PENDING = 64  # requests taken off the queue per cycle to look for an e-stop among them
-
-
-class RequestError(Exception):
-    """A request the daemon refuses; ``code`` is a short machine-readable reason."""
-
-    def __init__(self, code: str, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
 
 
 class Request:
@@ -488,10 +480,7 @@ class Daemon:
         if self.state != State.HOLD:
             raise RequestError("bad_state", f"start needs HOLD, the daemon is {self.state.name}")
         from_q = self.motion.hold_q
-        try:
-            plan, n = self.store.plan(name, from_q)
-        except PlanError as exc:
-            raise RequestError(exc.code, exc.message) from None
+        plan, n = self.store.plan(name, from_q)
         return self._call("start", plan=plan, approach_n=n, name=name, from_q=from_q)
 
     def add_trajectory(self, tr: Any) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ndoarm.daemon.errors import RequestError
 from ndoarm.model import ArmParams, Vec3
 from ndoarm.safety import SafetyConfig
 from ndoarm.trajectory import (
@@ -24,15 +25,6 @@ MAX_WAYPOINTS = 300_000  # rows of one waypoint set (CHOSEN: a 1 kHz file of 300
 MAX_DURATION_S = 600.0  # one trajectory (CHOSEN)
 MAX_PLANS = 16  # stored trajectories, the built-in paper one included (CHOSEN)
 MAX_TOTAL_SAMPLES = 4_000_000  # all stored trajectories at the loop rate: ~290 MB of float64 (CHOSEN)
-
-
-class PlanError(Exception):
-    """A request the store refuses; ``code`` is the ipc error code."""
-
-    def __init__(self, code: str, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
 
 
 def check_name(name: str) -> str:
@@ -90,9 +82,9 @@ class TrajectoryStore:
     def add(self, tr: Sampled) -> dict[str, Any]:
         others = sum(t.n for name, t in self.items.items() if name != tr.name)
         if tr.name not in self.items and len(self.items) >= MAX_PLANS:
-            raise PlanError("limit", f"{len(self.items)} trajectories stored: at most {MAX_PLANS}")
+            raise RequestError("limit", f"{len(self.items)} trajectories stored: at most {MAX_PLANS}")
         if others + tr.n > MAX_TOTAL_SAMPLES:
-            raise PlanError(
+            raise RequestError(
                 "limit", f"{others + tr.n} samples stored with {tr.name!r}: at most {MAX_TOTAL_SAMPLES}"
             )
         validate(tr, self.safety, self.nominal)
@@ -101,18 +93,18 @@ class TrajectoryStore:
 
     def load(self, name: str, wp: Waypoints) -> dict[str, Any]:
         """Check, bound, interpolate, pre-sample and validate waypoints; store them under ``name``.
-        Raises TrajectoryError naming the row / time and joint, PlanError for a bound."""
+        Raises TrajectoryError naming the row / time and joint, RequestError for a bound."""
         check_name(name)
         check_waypoints(wp, name)
         span = float(wp.t[-1] - wp.t[0])
         if span > MAX_DURATION_S:
-            raise PlanError("limit", f"{name}: lasts {span:g} s, at most {MAX_DURATION_S:g} s")
+            raise RequestError("limit", f"{name}: lasts {span:g} s, at most {MAX_DURATION_S:g} s")
         return self.add(sample_waypoints(name, wp, self.T))
 
     def get(self, name: str) -> Sampled:
         tr = self.items.get(name)
         if tr is None:
-            raise PlanError(
+            raise RequestError(
                 "unknown_trajectory", f"no trajectory named {name!r}; loaded: {', '.join(sorted(self.items))}"
             )
         return tr
@@ -123,7 +115,7 @@ class TrajectoryStore:
         try:
             validate(plan, self.safety, self.nominal)
         except TrajectoryError as exc:
-            raise PlanError("invalid_trajectory", f"approach from {list(from_q)}: {exc}") from None
+            raise RequestError("invalid_trajectory", f"approach from {list(from_q)}: {exc}") from None
         return plan, n
 
     def listing(self) -> list[dict[str, Any]]:

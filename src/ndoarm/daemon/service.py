@@ -15,8 +15,9 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-from ndoarm.daemon.link import LinkError, ServiceLink
-from ndoarm.daemon.plans import PlanError, TrajectoryStore, waypoints_from_request
+from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.link import ServiceLink
+from ndoarm.daemon.plans import TrajectoryStore, waypoints_from_request
 from ndoarm.daemon.server import Server
 from ndoarm.ipc import IpcError
 from ndoarm.telemetry import COLUMNS, Ring
@@ -40,9 +41,7 @@ class Handler:
     def __call__(self, cmd: str, args: dict[str, Any]) -> Any:
         try:
             return self._dispatch(cmd, args)
-        except LinkError as exc:
-            raise IpcError(exc.code, exc.message) from None
-        except PlanError as exc:
+        except RequestError as exc:
             raise IpcError(exc.code, exc.message) from None
         except TrajectoryError as exc:
             raise IpcError("invalid_trajectory", str(exc)) from None
