@@ -13,7 +13,7 @@ from pathlib import Path
 import can
 import yaml
 
-from ndoarm.protocol import Codec, parse_joints
+from ndoarm.motor import Codec, parse_joints
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 20000

@@ -22,8 +22,8 @@ import numpy as np
 
 from ndoarm.bus import Bus
 from ndoarm.daemon import Daemon, load_config
-from ndoarm.dbcgen import codec_for_config
 from ndoarm.logs import setup as setup_logs
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.config import SimConfig
 from ndoarm.sim.server import SimArm
 

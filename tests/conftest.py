@@ -4,8 +4,10 @@ from pathlib import Path
 
 import pytest
 
-from ndoarm.config import load_yaml, parse_arm, parse_controller, parse_hbar
-from ndoarm.model import ArmParams
+from ndoarm.config import load_yaml
+from ndoarm.control.gains import parse_controller
+from ndoarm.control.model import ArmParams
+from ndoarm.control.params import parse_arm, parse_hbar
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

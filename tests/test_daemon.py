@@ -17,14 +17,14 @@ import pytest
 
 from ndoarm.bus import Bus
 from ndoarm.daemon import Daemon, RequestError, load_config
-from ndoarm.dbcgen import codec_for_config
+from ndoarm.daemon.safety import State
+from ndoarm.daemon.timing import PeriodicTimer, parse_timing
 from ndoarm.logs import setup as setup_logs
-from ndoarm.protocol import EXIT_MOTOR_MODE, JointReply
-from ndoarm.safety import State
+from ndoarm.motor import EXIT_MOTOR_MODE, JointReply
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.config import FaultConfig, JointEvent, SimConfig
 from ndoarm.sim.server import SimArm
 from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
-from ndoarm.timing import PeriodicTimer, parse_timing
 from ndoarm.trajectory import TrajectoryError
 
 from .conftest import CONFIGS
@@ -123,11 +123,12 @@ def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
         d.start("paper")
     first_row = d.ring.count  # the recording: the rows the ring gained, written as a client would
     res = _tracking(r)
-    t_start = d.t
     approach = res["approach_s"]
     r.wait(lambda d: d.state == State.HOLD, "trajectory finished", timeout=300)
-    assert d.t >= t_start + approach + 10.0 - 2e-3
     rows, _, lost = d.ring.read(first_row)
+    # the cycle that started the plan (read from the telemetry: d.t after start() returns may be later)
+    t_start = rows[rows[:, COLUMNS.index("state")] == int(State.RUNNING), COLUMNS.index("t")][0]
+    assert d.t >= t_start + approach + 10.0 - 2e-3
     writer = CsvWriter(tmp_path / "run.csv")
     writer.write(rows)
     writer.close()

@@ -17,10 +17,10 @@ import pytest
 
 from ndoarm.bus import Bus
 from ndoarm.daemon import Daemon, load_config
-from ndoarm.dbcgen import codec_for_config
+from ndoarm.daemon.safety import State
 from ndoarm.logs import setup as setup_logs
-from ndoarm.protocol import EXIT_MOTOR_MODE, JointReply
-from ndoarm.safety import State
+from ndoarm.motor import EXIT_MOTOR_MODE, JointReply
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.config import SimConfig
 from ndoarm.sim.server import SimArm
 
@@ -282,7 +282,7 @@ def _running(clock_rig) -> tuple[ClockRig, Daemon, int]:
 
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM, signal.SIGINT])
 def test_a_signal_while_running_ends_with_zero_then_exit_for_every_joint(clock_rig, sig):
-    from ndoarm.ndod import install_shutdown_signals
+    from ndoarm.daemon.main import install_shutdown_signals
 
     r, d, n0 = _running(clock_rig)
     old = {s: signal.getsignal(s) for s in (signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM, signal.SIGINT)}

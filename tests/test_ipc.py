@@ -401,7 +401,7 @@ def test_sd_notify_ready_and_watchdog(tmp_path):
 
 
 def test_sdnotify_unit():
-    from ndoarm.sdnotify import Notifier
+    from ndoarm.daemon.sdnotify import Notifier
 
     n = Notifier({"WATCHDOG_USEC": "2000000"})
     assert not n.enabled and n.watchdog_interval_s == 1.0 and n.ready() is False
@@ -460,7 +460,7 @@ def test_config_errors_name_the_key_path_value_and_expectation(tmp_path, yaml_te
 
 
 def test_ipc_config_errors(tmp_path):
-    from ndoarm.ndod import ipc_settings
+    from ndoarm.daemon.main import ipc_settings
 
     p = tmp_path / "c.yaml"
     p.write_text("ipc: {socket: 5}\n")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ndoarm.config import ConfigError
-from ndoarm.model import (
+from ndoarm.control.model import (
     ArmParams,
     consts,
     coriolis_matrix,
@@ -16,11 +16,11 @@ from ndoarm.model import (
     friction,
     gravity,
     kinetic_energy,
-    load_arm,
     mass_matrix,
     potential_energy,
 )
-from ndoarm.plant import rk4_hold
+from ndoarm.control.params import load_arm
+from ndoarm.control.plant import rk4_hold
 
 from .conftest import CONFIGS
 

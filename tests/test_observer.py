@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ndoarm.control.model import consts, coriolis_times, terms
 from ndoarm.control.observer import NDO, eigenvalue_range, gain_matrix
-from ndoarm.model import consts, coriolis_times, terms
-from ndoarm.plant import rk4_hold
+from ndoarm.control.plant import rk4_hold
 
 D_CONST = (5.0, -3.0, 2.0)
 

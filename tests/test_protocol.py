@@ -14,9 +14,7 @@ import cantools
 import pytest
 
 from ndoarm.config import ConfigError
-from ndoarm.dbcgen import build_database, check_all
-from ndoarm.motors import MOTORS
-from ndoarm.protocol import (
+from ndoarm.motor import (
     ENTER_MOTOR_MODE,
     EXIT_MOTOR_MODE,
     SET_ZERO,
@@ -30,6 +28,8 @@ from ndoarm.protocol import (
     is_special,
     parse_joints,
 )
+from ndoarm.motor.dbcgen import build_database, check_all
+from ndoarm.motor.table import MOTORS
 
 from .conftest import ROOT
 

@@ -9,8 +9,8 @@ from dataclasses import replace
 import pytest
 
 from ndoarm.daemon.feedback import JointFeedback
-from ndoarm.protocol import JointReply
-from ndoarm.safety import Safety, SafetyConfig
+from ndoarm.daemon.safety import Safety, SafetyConfig
+from ndoarm.motor import JointReply
 
 LIMITS = ((-3.0, 3.0), (-1.7, 1.7), (-2.6, 2.6))
 CFG = SafetyConfig(torque_limit=(18.0, 18.0, 7.0), position_limits=LIMITS)

@@ -10,10 +10,11 @@ import can
 import numpy as np
 import pytest
 
-from ndoarm.config import ConfigError, load_yaml, parse_arm
-from ndoarm.dbcgen import codec_for_config
-from ndoarm.model import kinetic_energy, potential_energy
-from ndoarm.protocol import JointReply, Rejected, parse_joints
+from ndoarm.config import ConfigError, load_yaml
+from ndoarm.control.model import kinetic_energy, potential_energy
+from ndoarm.control.params import parse_arm
+from ndoarm.motor import JointReply, Rejected, parse_joints
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.cli import main as simarm_main
 from ndoarm.sim.config import Disturbance, FaultConfig, JointEvent, SimConfig, parse_sim
 from ndoarm.sim.plant import SimPlant, disturbance_at
@@ -96,7 +97,7 @@ def test_closed_loop_tracks_a_sinusoid_in_lockstep(rig):
     """A PD + gravity-compensation controller written here tracks q_d = sin t through the simulated
     arm, its three motors and the CAN frames, on the platform config."""
     r = rig(SimConfig(pace="lockstep", q0=(0.0, 0.0, 0.0)))
-    from ndoarm.model import consts, terms
+    from ndoarm.control.model import consts, terms
 
     k = consts(r.arm.scaled(0.98))
     replies = r.enter_all()

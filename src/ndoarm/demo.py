@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def tracking_metrics(path: Path) -> dict:
-    from ndoarm.safety import State
+    from ndoarm.daemon.safety import State
     from ndoarm.telemetry import load_recording
 
     d = load_recording(path)

@@ -9,7 +9,8 @@ trajectory files and writes recordings itself.
 Request:  {"cmd": "start", "args": {"trajectory": "paper"}, "id": 7}
 Replies:  {"ok": true, "id": 7, "result": {...}}
           {"ok": false, "id": 7, "error": {"code": "bad_state", "message": "start needs HOLD, ..."}}
-Streams (``record``): the first reply, then one {"rows": [[...], ...], "lost": n} line per batch.
+Streams (``record``): the first reply, then one {"n": N, "rows_b64": "...", "lost": n} line per batch
+(N rows of float64, little-endian, base64).
 """
 
 from __future__ import annotations

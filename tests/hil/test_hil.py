@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from ndoarm.config import load_yaml
-from ndoarm.dbcgen import codec_for_config
-from ndoarm.protocol import EXIT_MOTOR_MODE, parse_joints
+from ndoarm.motor import EXIT_MOTOR_MODE, parse_joints
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.telemetry import load_recording
 
 from .conftest import ACCEL, SLOW, T_START

@@ -19,12 +19,12 @@ import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
-from ndoarm.config import ControllerConfig
+from ndoarm.control.gains import ControllerConfig
+from ndoarm.control.model import ArmParams, Terms, Vec3, consts, coriolis_times, mass_times, terms
 from ndoarm.control.observer import NDO
 from ndoarm.control.reaching import hybrid
 from ndoarm.control.surfaces import gftsm, linear, nftsm
 from ndoarm.control.switching import ImpFal, sgn
-from ndoarm.model import ArmParams, Terms, Vec3, consts, coriolis_times, mass_times, terms
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
 

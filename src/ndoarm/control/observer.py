@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ndoarm.model import ArmParams, Terms, Vec3
+from ndoarm.control.model import ArmParams, Terms, Vec3
 
 
 class NDO:
@@ -154,7 +154,7 @@ class NDO:
 
 def gain_matrix(params_nominal: ArmParams, gain: float, structure: str, q: Vec3) -> np.ndarray:
     """D_NL(q) = lam L M0(q)^-1 (eq. 7), as a numpy array (analysis and config validation)."""
-    from ndoarm.model import mass_matrix
+    from ndoarm.control.model import mass_matrix
 
     L = np.tril(np.ones((3, 3))) if structure == "lower-triangular" else np.eye(3)
     return gain * L @ np.linalg.inv(mass_matrix(params_nominal, q))

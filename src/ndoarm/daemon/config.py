@@ -6,24 +6,15 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ndoarm.config import (
-    ConfigError,
-    ControllerConfig,
-    check_keys,
-    load_yaml,
-    number,
-    parse_arm,
-    parse_controller,
-    parse_hbar,
-    resolve_config,
-    section,
-)
+from ndoarm.config import ConfigError, check_keys, load_yaml, number, resolve_config, section
+from ndoarm.control.gains import ControllerConfig, parse_controller
+from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
-from ndoarm.model import ArmParams
-from ndoarm.protocol import JointMap, check_bus_load, parse_joints
-from ndoarm.safety import SafetyConfig, parse_safety
+from ndoarm.control.params import parse_arm, parse_hbar
+from ndoarm.daemon.safety import SafetyConfig, parse_safety
+from ndoarm.daemon.timing import TimingConfig, parse_timing
+from ndoarm.motor import JointMap, check_bus_load, parse_joints
 from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
-from ndoarm.timing import TimingConfig, parse_timing
 
 
 @dataclass(frozen=True, slots=True)

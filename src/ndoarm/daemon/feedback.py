@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ndoarm.protocol import JointReply
-from ndoarm.safety import SafetyConfig
+from ndoarm.daemon.safety import SafetyConfig
+from ndoarm.motor import JointReply
 
 NEVER = 1 << 30
 CONSISTENCY_WINDOW = 20  # cycles: replies further apart than this are not compared (CHOSEN)

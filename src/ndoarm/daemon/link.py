@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from ndoarm.daemon.errors import RequestError
-from ndoarm.daemon.loop import Daemon, Request
+from ndoarm.daemon.loop import Daemon
+from ndoarm.daemon.requests import Request
 from ndoarm.trajectory import Sampled
 
 BULK_PER_CYCLE = 4  # plan chunks the loop copies per cycle (CHOSEN: ~0.25 MB, tens of us)

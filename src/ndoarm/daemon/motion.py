@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 from ndoarm.control.controllers import RefSample
-from ndoarm.model import Vec3
+from ndoarm.control.model import Vec3
 from ndoarm.trajectory import Sampled, eval_quintic, quintic
 
 NAN3: Vec3 = (math.nan, math.nan, math.nan)

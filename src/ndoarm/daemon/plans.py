@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from ndoarm.control.model import ArmParams, Vec3
 from ndoarm.daemon.errors import RequestError
-from ndoarm.model import ArmParams, Vec3
-from ndoarm.safety import SafetyConfig
+from ndoarm.daemon.safety import SafetyConfig
 from ndoarm.trajectory import (
     Sampled,
     TrajectoryError,

@@ -13,7 +13,6 @@ import grp
 import json
 import os
 import queue
-import selectors
 import socket
 import threading
 import time
@@ -21,6 +20,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from ndoarm.daemon.overflow import OVERFLOW_QUEUE, OverflowDesk, _error
 from ndoarm.ipc import (
     IDLE_TIMEOUT_S,
     MAX_CLIENTS,
@@ -35,13 +35,6 @@ from ndoarm.ipc import (
 
 RATE_PER_S = 200.0  # requests per second per connection, sustained (CHOSEN)
 RATE_BURST = 50.0  # and in a burst (CHOSEN)
-OVERFLOW_QUEUE = 256  # connections waiting for the overflow thread; beyond, closed at once
-OVERFLOW_READ_S = 0.5  # how long the overflow thread waits for a connection's one request (CHOSEN)
-URGENT = ("estop",)  # what the overflow thread carries out
-
-
-def _error(code: str, message: str, rid: Any = None) -> dict[str, Any]:
-    return {"ok": False, "id": rid, "error": {"code": code, "message": message}}
 
 
 class Server:
@@ -109,19 +102,23 @@ class Server:
 
     def serve(self) -> None:
         threading.Thread(target=self._accept_loop, name="ndod-ipc", daemon=True).start()
-        threading.Thread(target=self._overflow_loop, name="ndod-ipc-overflow", daemon=True).start()
+        desk = OverflowDesk(self.overflow, self.stopped, self.answer, self._send)
+        threading.Thread(target=desk.run, name="ndod-ipc-overflow", daemon=True).start()
         self.log.info("ipc_listening", path=str(self.path))
 
     def start(self) -> None:
         self.bind()
         self.serve()
 
-    def stop(self) -> None:
+    def stop(self, unlink: bool = True) -> None:
+        """Stop serving; ``unlink=False`` leaves the socket file (the daemon died: a client then hears
+        "connection refused", and the next ndod replaces it)."""
         self.stopped.set()
         if self.sock is not None:
             self.sock.close()
-        with contextlib.suppress(FileNotFoundError):
-            self.path.unlink()
+        if unlink:
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
 
     # -- connections ----------------------------------------------------------------------------------
 
@@ -155,54 +152,6 @@ class Server:
                 continue
             self.counters["accepted"] += 1
             threading.Thread(target=self._client, args=(conn,), daemon=True).start()
-
-    def _overflow_loop(self) -> None:
-        """Connections beyond MAX_CLIENTS, all at once (a selector): each may send one request within
-        OVERFLOW_READ_S; an e-stop is carried out, anything else (or silence) is answered ``busy``."""
-        sel = selectors.DefaultSelector()
-        pending: dict[Any, tuple[float, bytearray]] = {}
-        busy = _error("busy", f"more than {MAX_CLIENTS} clients: only {', '.join(URGENT)} is served")
-
-        def done(conn: socket.socket, reply: dict[str, Any]) -> None:
-            sel.unregister(conn)
-            del pending[conn]
-            conn.setblocking(True)
-            conn.settimeout(1.0)
-            self._send(conn, reply)
-            conn.close()
-
-        while not self.stopped.is_set():
-            try:  # block for a new connection only while none is pending
-                conn = self.overflow.get(timeout=0.0 if pending else 0.2)
-                while True:
-                    conn.setblocking(False)
-                    pending[conn] = (time.monotonic() + OVERFLOW_READ_S, bytearray())
-                    sel.register(conn, selectors.EVENT_READ)
-                    conn = self.overflow.get_nowait()
-            except queue.Empty:
-                pass
-            if not pending:
-                continue
-            for key, _ in sel.select(timeout=0.002):
-                conn = key.fileobj
-                _, buf = pending[conn]
-                try:
-                    chunk = conn.recv(4096)
-                except OSError:
-                    chunk = b""
-                buf += chunk
-                if b"\n" in buf:
-                    line = bytes(buf.split(b"\n", 1)[0])
-                    try:
-                        cmd = json.loads(line).get("cmd")
-                    except (ValueError, AttributeError, RecursionError):
-                        cmd = None
-                    done(conn, self.answer(line) if cmd in URGENT else busy)
-                elif not chunk or len(buf) > 4096:
-                    done(conn, busy)
-            now = time.monotonic()
-            for conn in [c for c, (deadline, _) in pending.items() if deadline < now]:
-                done(conn, busy)
 
     @staticmethod
     def _send(conn: socket.socket, obj: dict[str, Any]) -> bool:

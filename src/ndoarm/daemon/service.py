@@ -9,6 +9,7 @@ the loop's end of the pipe closes.
 
 from __future__ import annotations
 
+import base64
 import os
 import signal
 import time
@@ -85,11 +86,16 @@ class Handler:
         nxt = ring.count
         self.streams += 1
         try:
-            yield {"columns": list(COLUMNS), "from_row": nxt}
+            yield {"columns": list(COLUMNS), "from_row": nxt, "encoding": "base64 <f8 rows"}
             while True:
                 time.sleep(RECORD_BATCH_S)
                 rows, nxt, lost = ring.read(nxt)
-                yield {"rows": rows.tolist(), "lost": lost}
+                # float64 rows, little-endian, base64: exact, and ~50x cheaper than JSON numbers
+                yield {
+                    "n": len(rows),
+                    "rows_b64": base64.b64encode(rows.astype("<f8").tobytes()).decode(),
+                    "lost": lost,
+                }
         finally:
             self.streams -= 1
 

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import can
 
-from ndoarm.config import ConfigError, load_yaml, parse_arm, resolve_config
-from ndoarm.dbcgen import codec_for_config
+from ndoarm.config import ConfigError, load_yaml, resolve_config
+from ndoarm.control.params import parse_arm
 from ndoarm.logs import setup as setup_logs
-from ndoarm.protocol import parse_joints
+from ndoarm.motor import parse_joints
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.config import parse_bus, parse_sim
 from ndoarm.sim.server import SimArm
 

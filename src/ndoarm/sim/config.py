@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ndoarm.config import ConfigError, as_number, check_keys, choice, number, section, vec3
-from ndoarm.model import Vec3
+from ndoarm.control.model import Vec3
 
 PACES = ("realtime", "lockstep")
 DISTURBANCE_KINDS = ("step", "sine", "impulse")

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ndoarm.motors import MotorModel
-from ndoarm.protocol import MotorCommand
+from ndoarm.motor import MotorCommand
+from ndoarm.motor.table import MotorModel
 
 DAMIAO_DISABLED, DAMIAO_ENABLED, DAMIAO_LOST_COMM = 0x0, 0x1, 0xD
 

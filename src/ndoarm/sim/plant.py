@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 
-from ndoarm.model import ArmParams, Vec3
-from ndoarm.plant import rk4_hold
+from ndoarm.control.model import ArmParams, Vec3
+from ndoarm.control.plant import rk4_hold
 from ndoarm.sim.config import Disturbance
 
 

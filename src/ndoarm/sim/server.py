@@ -27,11 +27,12 @@ from typing import Any
 import can
 import numpy as np
 
-from ndoarm.model import ArmParams, Vec3
-from ndoarm.protocol import Codec, JointMap, Rejected
+from ndoarm.control.model import ArmParams, Vec3
+from ndoarm.motor import Codec, JointMap, Rejected
 from ndoarm.sim.config import SimConfig
 from ndoarm.sim.motor import MotorEmulator
 from ndoarm.sim.plant import SimPlant
+from ndoarm.sim.replies import ReplyFaults
 
 MAX_STEPS_PER_PUMP = 5  # realtime pacing: integrate at most this many periods between frame checks
 MAX_LAG_S = 0.05  # realtime pacing: fall further behind the wall clock than this and the clock is re-anchored
@@ -47,7 +48,7 @@ TRUTH_COLUMNS = (
 )
 
 
-class SimArm:
+class SimArm(ReplyFaults):
     def __init__(
         self,
         arm: ArmParams,
@@ -120,14 +121,6 @@ class SimArm:
         self.applied = (out[0], out[1], out[2])
         return self.applied
 
-    def _apply_faults(self, i: int, t: float) -> None:
-        for e in self.cfg.faults.errors:
-            if e.joint == i and t >= e.time and not self.motors[i].fault_code:
-                self.motors[i].fault_code = e.code
-
-    def silent(self, i: int, t: float) -> bool:
-        return any(e.joint == i and t >= e.time for e in self.cfg.faults.silent)
-
     def advance(self, duration: float) -> None:
         """Integrate the plant over ``duration`` (the motors' torque re-evaluated at every internal step,
         so the command timeout and kp/kd act between frames)."""
@@ -185,52 +178,6 @@ class SimArm:
             if all(self.commanded[k] for k in reachable):
                 self.commanded = [False, False, False]
                 self.advance(self.cfg.period_s)
-
-    def _reply(self, i: int, t: float) -> None:
-        f = self.cfg.faults
-        for k, e in enumerate(f.drop_bursts):
-            if e.joint == i and t >= e.time and k not in self._bursts_started:
-                self._bursts_started.add(k)
-                self.burst_left[i] += e.count
-        if self.burst_left[i] > 0:
-            self.burst_left[i] -= 1
-            self.counters["dropped"] += 1
-            return
-        if f.drop_probability[i] > 0.0 and self.rng.random() < f.drop_probability[i]:
-            self.counters["dropped"] += 1
-            return
-        j = self.joints[i]
-        for k, e in enumerate(f.malformed):
-            if e.joint == i and t >= e.time and k not in self._malformed_done:
-                self._malformed_done.add(k)
-                self.counters["malformed"] += 1
-                self._send(j.reply_id, b"\x00\x01\x02")
-                return
-        m = self.motors[i]
-        p, v = self._motor_side(i, self.plant.q, self.plant.qd)
-        tau_m = self.applied[i] / (j.direction * j.gear_ratio)
-        arb, data = self.codec.encode_reply(i, p - m.zero, v, tau_m, self.cfg.temperature, m.code())
-        if f.reply_delay_s > 0.0:
-            self.counters["delayed"] += 1
-            self.pending.append((t + f.reply_delay_s, arb, data))
-        else:
-            self._send(arb, data)
-
-    def _release(self, t: float) -> None:
-        if not self.pending:
-            return
-        due = [x for x in self.pending if x[0] <= t + 1e-12]
-        self.pending = [x for x in self.pending if x[0] > t + 1e-12]
-        for _, arb, data in due:
-            self._send(arb, data)
-
-    def _send(self, arb: int, data: bytes) -> None:
-        try:
-            self.bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
-            self.counters["replies"] += 1
-        except can.CanError as exc:  # a full TX queue drops the reply, as a real bus would
-            if self.log:
-                self.log.warning("reply_dropped", error=str(exc))
 
     # -- loops ----------------------------------------------------------------------------------------
 

@@ -17,7 +17,7 @@ from cantools.database import Database, Message, Signal
 from cantools.database.can.node import Node
 from cantools.database.conversion import LinearConversion
 
-from ndoarm.motors import MotorModel, Range
+from ndoarm.motor.table import MotorModel, Range, reply_length
 
 HOST = "HOST"
 
@@ -102,10 +102,6 @@ def _id_signals(m: MotorModel, mux: bool) -> list[Signal]:
     return [_sig("motor_id", 7, 8, None, "", HOST, mux=mux)]
 
 
-def reply_length(m: MotorModel) -> int:
-    return 6 if m.reply == "katz6" else 8
-
-
 def build_database(joints: list[tuple[str, MotorModel, int, int]]) -> Database:
     """joints: (name, motor model, can_id, reply_id) per joint."""
     nodes = [n.upper() for n, *_ in joints]
@@ -183,12 +179,12 @@ def shipped_configs(config_dir: Path) -> dict[str, Path]:
 
 
 def _repo_configs() -> Path:
-    return Path(__file__).resolve().parents[2] / "configs"
+    return Path(__file__).resolve().parents[3] / "configs"
 
 
 def generate_for(config: Path) -> str:
     from ndoarm.config import load_yaml
-    from ndoarm.protocol import parse_joints
+    from ndoarm.motor import parse_joints
 
     joints = parse_joints(load_yaml(config).get("joints"))
     return dbc_text([(j.name, j.motor, j.can_id, j.reply_id) for j in joints])
@@ -220,7 +216,7 @@ def codec_for_config(config: Path, joints: tuple, dbc: str | Path | None = None,
     ``bus.dbc`` (relative to the config file), or the shipped ``dbc/<config name>.dbc``; each is checked
     against the motor table. Without any of them, the DBC is generated in memory from the table."""
     from ndoarm.config import load_yaml
-    from ndoarm.protocol import Codec
+    from ndoarm.motor import Codec
 
     if dbc is None:
         bus = load_yaml(config).get("bus") or {}
@@ -228,7 +224,7 @@ def codec_for_config(config: Path, joints: tuple, dbc: str | Path | None = None,
         if isinstance(bus, dict) and bus.get("dbc"):
             dbc = (here / str(bus["dbc"])).resolve()
             if not dbc.exists():  # an installed package: the DBC ships beside the configs
-                packaged = Path(__file__).resolve().parent / "data" / dbc.name
+                packaged = Path(__file__).resolve().parents[1] / "data" / dbc.name
                 dbc = packaged if packaged.exists() else dbc
         else:
             shipped = here.parent / "dbc" / f"{config.stem}.dbc"

@@ -284,10 +284,3 @@ def potential_energy(params: ArmParams, q: object) -> float:
 def kinetic_energy(params: ArmParams, q: object, qd: object) -> float:
     v = np.array(_as3(qd, "qd"))
     return 0.5 * float(v @ mass_matrix(params, q) @ v)
-
-
-def load_arm(path: str) -> ArmParams:
-    """Read the `arm:` section of a YAML config into ArmParams (errors name the key path)."""
-    from ndoarm.config import load_yaml, parse_arm
-
-    return parse_arm(load_yaml(path).get("arm"), "arm")

@@ -5,6 +5,7 @@ it through a small state file in the user's runtime directory."""
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import hashlib
 import json
@@ -18,8 +19,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ndoarm.ipc import Client, IpcError, check_dir
-from ndoarm.telemetry import COLUMNS, CsvWriter
+from ndoarm.telemetry import COLUMNS, NCOL, CsvWriter
+
+
+def decode_rows(item: dict[str, Any]) -> np.ndarray:
+    """The rows of one stream item (base64 little-endian float64, NCOL columns)."""
+    raw = base64.b64decode(item["rows_b64"])
+    return np.frombuffer(raw, dtype="<f8").reshape(int(item["n"]), NCOL)
 
 
 def record(
@@ -43,7 +52,7 @@ def record(
             if on_started is not None:
                 on_started()
             for item in stream:
-                writer.write(item["rows"])
+                writer.write(decode_rows(item))
                 lost += int(item.get("lost", 0))
                 if stop.is_set() or (t_end is not None and time.monotonic() >= t_end):
                     break

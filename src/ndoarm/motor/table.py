@@ -103,3 +103,8 @@ def motor(name: str) -> MotorModel:
         return MOTORS[name]
     except KeyError:
         raise KeyError(f"unknown motor model {name!r}; known: {', '.join(MOTORS)}") from None
+
+
+def reply_length(m: MotorModel) -> int:
+    """Bytes in the model's reply frame."""
+    return 6 if m.reply == "katz6" else 8

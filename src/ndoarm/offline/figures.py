@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 if TYPE_CHECKING:
-    from ndoarm.offline import Trace
+    from ndoarm.offline.trace import Trace
 
 JOINTS = ("joint 1", "joint 2", "joint 3")
 

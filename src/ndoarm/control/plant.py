@@ -4,7 +4,7 @@ Pure (no clock, no IO): the offline simulator and ndo-simarm both drive it."""
 
 from __future__ import annotations
 
-from ndoarm.model import ArmParams, Vec3, consts, forward_dynamics
+from ndoarm.control.model import ArmParams, Vec3, consts, forward_dynamics
 
 State6 = tuple[float, float, float, float, float, float]
 

@@ -31,13 +31,13 @@ from ndoarm.bus import Bus
 from ndoarm.config import ConfigError, check_keys, load_yaml, section
 from ndoarm.daemon import Daemon, DaemonConfig, load_config
 from ndoarm.daemon.link import LoopLink, ServiceLink
+from ndoarm.daemon.safety import State
+from ndoarm.daemon.sdnotify import Notifier
 from ndoarm.daemon.server import Server
 from ndoarm.daemon.service import Handler, serve
-from ndoarm.dbcgen import codec_for_config
 from ndoarm.ipc import IpcError, socket_path_for
 from ndoarm.logs import setup as setup_logs
-from ndoarm.safety import State
-from ndoarm.sdnotify import Notifier
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.telemetry import Ring
 from ndoarm.trajectory import TrajectoryError
 
@@ -141,7 +141,7 @@ def _fork_service(d: Daemon, server: Server, log: Any) -> int:
         try:
             ctrl_loop.close()
             bulk_rx.close()
-            link = ServiceLink(ctrl_svc, bulk_tx, on_lost=server.stop)
+            link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
             handler = Handler(d.store, link, d.ring, main_pid)
             server.handler = handler
             serve(server, handler, lambda: None, log)

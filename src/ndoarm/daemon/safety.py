@@ -13,7 +13,7 @@ from enum import IntEnum
 from typing import Any
 
 from ndoarm.config import ConfigError, as_number, check_keys, number, section, vec3
-from ndoarm.model import Vec3
+from ndoarm.control.model import Vec3
 
 
 class State(IntEnum):

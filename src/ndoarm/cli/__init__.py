@@ -1,0 +1,100 @@
+"""ndoctl: the operator's command line.
+
+Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
+load FILE [--name N], list, stats, record start FILE | stop | run FILE [--duration S]. Local verbs:
+plot FILE, simulate, dbc. ndoctl reads trajectory files and writes recordings itself, as its user.
+Human tables by default, ``--json`` for scripts.
+
+Exit codes: 0 ok; 1 the daemon refused (wrong state, not permitted now) or a run failed its checks;
+2 bad input (arguments, config, trajectory file, a bound); 3 no daemon (not running, timeout); 4 permission
+denied, or the socket's server or directory is not trusted.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+from ndoarm.cli.daemon_verbs import _cmd_daemon
+from ndoarm.cli.local import _cmd_dbc, _cmd_plot, _cmd_simulate
+
+
+def build_parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--json", action="store_true", help="machine-readable output")
+    daemon = argparse.ArgumentParser(add_help=False)
+    daemon.add_argument("--socket", help="control socket (default: $NDOD_SOCKET, else from --config)")
+    daemon.add_argument(
+        "--config", default="sim", help="the daemon's config, to find its socket (default: sim)"
+    )
+    daemon.add_argument("--bus", help="the daemon's CAN channel, if it was started with --bus")
+    daemon.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the daemon")
+
+    p = argparse.ArgumentParser(
+        prog="ndoctl", description="Operate ndod, simulate offline, generate DBC files."
+    )
+    sub = p.add_subparsers(dest="verb", required=True)
+    for verb, help_ in (
+        ("status", "state, joints, reply ages"),
+        ("enable", "enter motor mode and hold the current position (IDLE -> HOLD)"),
+        ("disable", "zero torque and exit motor mode (-> IDLE)"),
+        ("stop", "smooth stop of the running trajectory (-> HOLD)"),
+        ("estop", "zero torque and exit motor mode in the next cycle (-> FAULT)"),
+        ("reset", "clear a FAULT (-> IDLE)"),
+        ("list", "trajectories loaded in the daemon"),
+        ("stats", "loop timing and counters"),
+    ):
+        s = sub.add_parser(verb, help=help_, parents=[common, daemon])
+        s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "start", help="approach and run a trajectory (HOLD -> RUNNING)", parents=[common, daemon]
+    )
+    s.add_argument("trajectory", nargs="?", help="a loaded trajectory (default: paper)")
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "load", help="validate a CSV / YAML waypoint file and store it", parents=[common, daemon]
+    )
+    s.add_argument("file")
+    s.add_argument("--name", help="store under this name (default: the file's stem)")
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "record",
+        help="record telemetry to a CSV file (written by ndoctl: start in the background, stop, or run"
+        " in the foreground until Ctrl-C / --duration)",
+        parents=[common, daemon],
+    )
+    s.add_argument("action", choices=["start", "stop", "run"])
+    s.add_argument("file", nargs="?")
+    s.add_argument("--duration", type=float, help="run: stop after this many seconds")
+    s.add_argument("--done", help=argparse.SUPPRESS)  # run: write the result here (record start's child)
+    s.set_defaults(func=_cmd_daemon)
+
+    s = sub.add_parser("plot", help="PNG plots of a telemetry recording", parents=[common])
+    s.add_argument("file")
+    s.add_argument("--out", help="output directory (default: FILE without its suffix)")
+    s.set_defaults(func=_cmd_plot)
+
+    s = sub.add_parser(
+        "simulate", help="offline closed-loop comparison of the controllers (no CAN)", parents=[common]
+    )
+    s.add_argument("--scenario", default="paper-sim", help="paper-sim, platform, or a config file path")
+    s.add_argument(
+        "--controller", default="all", help="all, paper, or a comma list (ndo-bgftsmc,bgftsmc,...)"
+    )
+    s.add_argument("--mode", default="sampled", choices=["continuous", "sampled", "both"])
+    s.add_argument("--out", default="out/simulate", help="output directory")
+    s.add_argument("--disturbance-step", action="store_true", help="add the scenario's external torque step")
+    s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: one per core)")
+    s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.set_defaults(func=_cmd_simulate)
+
+    d = sub.add_parser("dbc", help="generate or check the DBC files from the motor table")
+    d.add_argument("action", choices=["generate", "check"])
+    d.add_argument("--dir", default="dbc", help="directory of the DBC files")
+    d.set_defaults(func=_cmd_dbc)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))

@@ -1,0 +1,146 @@
+"""ndoctl's daemon verbs: find the socket, read trajectory files as the user, call the daemon (or run the
+client-side recorder), print the answer as a table or JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from ndoarm.cli.output import _EXIT_FOR_CODE, EXIT_FAILED, EXIT_OK, EXIT_USAGE, _err, _f, _out
+
+
+def _socket_path(args: argparse.Namespace) -> Path:
+    if args.socket:
+        return Path(args.socket)
+    if os.environ.get("NDOD_SOCKET"):
+        return Path(os.environ["NDOD_SOCKET"])
+    from ndoarm.config import load_yaml, resolve_config
+    from ndoarm.daemon.main import ipc_settings
+    from ndoarm.sim.config import parse_bus
+
+    path = resolve_config(args.config)
+    channel = args.bus or parse_bus(load_yaml(path).get("bus")).channel
+    return ipc_settings(path, channel)[0]
+
+
+def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
+    if verb == "status":
+        _out(
+            f"state {res['state']}" + (f" ({res['fault']})" if res["fault"] else "")
+            + f"   t {res['t']:.3f} s   pacing {res['pacing']}   controller {res['controller']}"
+            + (f"   trajectory {res['trajectory']}" if res["trajectory"] else "")
+            + (f"   recording streams {res['recording_streams']}" if res.get("recording_streams") else "")
+        )  # fmt: skip
+        heads = f"{'q (rad)':>10} {'qd (rad/s)':>11} {'tau (N m)':>10} {'age':>5} {'fault':>6} {'temp':>6}"
+        _out(f"{'joint':<10} {heads}")
+        for j in res["joints"]:
+            _out(
+                f"{j['name']:<10} {_f(j['q'], '10.4f')} {_f(j['qd'], '11.4f')} {_f(j['tau'], '10.3f')} "
+                f"{_f(j['reply_age_cycles'], '5d')} {j['fault']:>#6x} {_f(j['temperature'], '6.0f')}"
+            )
+    elif verb == "list":
+        _out(f"{'trajectory':<20} {'duration (s)':>12} {'samples':>9}")
+        for t in res:
+            _out(f"{t['name']:<20} {t['duration_s']:>12.3f} {t['samples']:>9d}")
+    elif verb == "stats":
+        la, co = res["lateness"], res["compute"]
+        rate = f"   rate {res['achieved_rate_hz']:.1f} Hz" if res.get("achieved_rate_hz") else ""
+        _out(f"cycles {res['cycles']}   overruns {res['overruns']}   skipped {res['skipped_cycles']}{rate}")
+        if res.get("pacing") == "replies":
+            _out(
+                "(replies pacing: cycles wait for the motors' replies, there are no deadlines to be late for)"
+            )
+        _out(f"{'':<10} {'median us':>10} {'p99 us':>10} {'p99.9 us':>10} {'max us':>10}")
+        for name, x in (("lateness", la), ("compute", co)):
+            _out(
+                f"{name:<10} {_f(x['median_us'], '10.1f')} {_f(x['p99_us'], '10.1f')} "
+                f"{_f(x['p999_us'], '10.1f')} {_f(x['max_us'], '10.1f')}"
+            )
+        _out(f"clamped (safety / codec): {res['clamped']['safety']} / {res['clamped']['codec']}")
+        rej = {k: v for k, v in res["rejected_frames"].items() if v}
+        _out(f"rejected frames: {rej or 'none'}   motor fault replies: {res['motor_fault_replies']}")
+        _out(f"faults: {res['faults']}   bus: {res['bus']}")
+    elif verb == "load":
+        _out(f"loaded {res['name']}: {res['duration_s']:.3f} s, {res['samples']} samples at the loop rate")
+    elif verb == "record_start":
+        _out(f"recording to {res['path']}")
+    elif verb in ("record_stop", "record_run"):
+        _out(f"wrote {res['rows']} rows to {res['path']}" + (f" (lost {res['lost']})" if res["lost"] else ""))
+    else:
+        extra = {k: v for k, v in res.items() if k != "state"} if isinstance(res, dict) else {}
+        _out(
+            f"state {res.get('state', '?')}"
+            + ("   " + "   ".join(f"{k} {v}" for k, v in extra.items()) if extra else "")
+        )
+
+
+def _read_trajectory(p: Path, name: str | None) -> dict[str, Any]:
+    """Read a waypoint file as the user running ndoctl (ndod opens no path a client names)."""
+    from ndoarm.daemon.plans import waypoints_to_request
+    from ndoarm.trajectory import TrajectoryError, load_waypoints
+
+    if p.exists() and not p.is_file():
+        raise TrajectoryError(f"{p}: not a regular file")
+    return {"name": name or p.stem, **waypoints_to_request(load_waypoints(p))}
+
+
+def _record(verb: str, args: argparse.Namespace, path: Path) -> Any:
+    from ndoarm.cli.record import run_foreground, start_background, stop_background
+    from ndoarm.ipc import IpcError
+
+    if args.action == "stop":
+        if args.file:
+            raise IpcError("bad_argument", "record stop takes no FILE")
+        return stop_background(path)
+    if not args.file:
+        raise IpcError("bad_argument", f"record {args.action}: needs FILE")
+    out = Path(args.file).resolve()
+    if args.action == "start":
+        return start_background(path, out)
+    done = Path(args.done) if args.done else None
+    return run_foreground(path, out, args.duration, done)
+
+
+def _cmd_daemon(args: argparse.Namespace) -> int:
+    from ndoarm.config import ConfigError
+    from ndoarm.ipc import Client, IpcError
+    from ndoarm.trajectory import TrajectoryError
+
+    verb = args.verb
+    call_args: dict[str, Any] = {}
+    try:
+        if verb == "start" and args.trajectory:
+            call_args["trajectory"] = args.trajectory
+        elif verb == "load":
+            call_args = _read_trajectory(Path(args.file), args.name)
+        path = _socket_path(args)
+        if verb == "record":
+            verb = f"record_{args.action}"
+            res = _record(verb, args, path)
+        else:
+            with Client(path, timeout=args.timeout) as c:
+                res = c.call(verb, **call_args)
+    except TrajectoryError as exc:
+        if args.json:
+            _out(json.dumps({"ok": False, "error": {"code": "invalid_trajectory", "message": str(exc)}}))
+        else:
+            _err(f"ndoctl {args.verb}: {exc}")
+        return EXIT_USAGE
+    except ConfigError as exc:
+        _err(f"ndoctl {args.verb}: config error: {exc}")
+        return EXIT_USAGE
+    except IpcError as exc:
+        code = _EXIT_FOR_CODE.get(exc.code, EXIT_FAILED)
+        if args.json:
+            _out(json.dumps({"ok": False, "error": {"code": exc.code, "message": exc.message}}))
+        else:
+            _err(f"ndoctl {args.verb}: {exc.message} [{exc.code}]")
+        return code
+    if args.json:
+        _out(json.dumps({"ok": True, "result": res}))
+    else:
+        _human(verb, res, args)
+    return EXIT_OK

@@ -1,0 +1,76 @@
+"""ndoctl's local verbs: plot a recording, the offline simulator, DBC generation and checks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ndoarm.cli.output import EXIT_FAILED, EXIT_OK, EXIT_USAGE, _err, _out
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from ndoarm.telemetry import plot_recording
+
+    try:
+        files = plot_recording(args.file, args.out or Path(args.file).with_suffix(""))
+    except (OSError, ValueError) as exc:
+        _err(f"ndoctl plot: {args.file}: {exc}")
+        return EXIT_USAGE
+    if args.json:
+        _out(json.dumps({"ok": True, "result": [str(f) for f in files]}))
+    else:
+        for f in files:
+            _out(f"wrote {f}")
+    return EXIT_OK
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from ndoarm.config import ConfigError
+    from ndoarm.offline import MODES, default_controllers, run_comparison, stderr_progress
+
+    try:
+        names = default_controllers(args.controller)
+    except ValueError as exc:
+        _err(f"ndoctl simulate: {exc}")
+        return EXIT_USAGE
+    modes = list(MODES) if args.mode == "both" else [args.mode]
+    status = EXIT_OK
+    for mode in modes:
+        out = args.out if len(modes) == 1 else f"{args.out}/{mode}"
+        try:
+            res = run_comparison(
+                args.scenario,
+                names,
+                mode,
+                out,
+                with_step=args.disturbance_step,
+                jobs=args.jobs,
+                figures=not args.no_figures,
+                progress=stderr_progress,
+            )
+        except (ConfigError, KeyError) as exc:
+            _err(f"ndoctl simulate: config error: {exc}")
+            return EXIT_USAGE
+        if args.json:
+            _out(json.dumps(res))
+        else:
+            sys.stdout.write(Path(out, "table.md").read_text())
+            _out(f"\nwrote {out}/metrics.json, {out}/table.md and figures ({res['wall_s']:.1f} s)\n")
+        if not all(m["stable"] for m in res["controllers"].values()):
+            status = EXIT_FAILED
+    return status
+
+
+def _cmd_dbc(args: argparse.Namespace) -> int:
+    from ndoarm.motor import dbcgen
+
+    if args.action == "generate":
+        for path in dbcgen.write_all(args.dir):
+            _out(f"wrote {path}")
+        return EXIT_OK
+    stale = dbcgen.check_all(args.dir)
+    for path in stale:
+        _err(f"ndoctl dbc check: {path} differs from the motor table (run: ndoctl dbc generate)")
+    return EXIT_FAILED if stale else EXIT_OK

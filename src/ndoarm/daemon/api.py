@@ -1,0 +1,136 @@
+"""The in-process request API of the loop (tests, the benches, embedding): blocking calls from any thread
+into the loop's request queue, trajectory loading in the caller's thread, status and statistics. ndod's
+service process reaches the same requests through ``link`` instead."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.requests import Request
+from ndoarm.daemon.safety import State
+from ndoarm.trajectory import load_waypoints
+
+
+class RequestApi:
+    """The in-process API (a mixin of Daemon)."""
+
+    def _call(self, kind: str, timeout: float = 2.0, **args: Any) -> Any:
+        if not self.running:
+            raise RequestError("not_running", "the control loop is not running")
+        req = Request(kind, args)
+        self.requests.put(req)
+        if not req.done.wait(timeout):
+            raise RequestError(
+                "timeout", f"the control loop did not take the {kind} request within {timeout:g} s"
+            )
+        if req.error is not None:
+            raise req.error
+        return req.result
+
+    def enable(self) -> Any:
+        return self._call("enable")
+
+    def disable(self) -> Any:
+        return self._call("disable")
+
+    def estop(self) -> Any:
+        return self._call("estop")
+
+    def reset(self) -> Any:
+        return self._call("reset")
+
+    def stop_motion(self) -> Any:
+        return self._call("stop")
+
+    def shutdown(self, timeout: float = 2.0) -> None:
+        """Stop the loop: zero torque, exit motor mode, return once the frames are out."""
+        if self.running:
+            try:
+                self._call("shutdown", timeout=timeout)
+            except RequestError:
+                self._stop_loop.set()
+        else:
+            self._stop_loop.set()
+        self._exit_done.wait(timeout)
+
+    def request_shutdown(self, why: str = "shutdown") -> None:
+        """Non-blocking and reentrant (signal handlers): the loop zeroes torque, exits motor mode, returns."""
+        self.requests.put(Request("shutdown", {"why": why}))
+        if not self.running:
+            self._stop_loop.set()
+
+    def start(self, name: str = "paper") -> Any:
+        if self.state != State.HOLD:
+            raise RequestError("bad_state", f"start needs HOLD, the daemon is {self.state.name}")
+        from_q = self.motion.hold_q
+        plan, n = self.store.plan(name, from_q)
+        return self._call("start", plan=plan, approach_n=n, name=name, from_q=from_q)
+
+    def add_trajectory(self, tr: Any) -> dict[str, Any]:
+        return self.store.add(tr)
+
+    def load(self, path: str | Path, name: str | None = None) -> dict[str, Any]:
+        """In-process convenience: read a waypoint file in the caller's process and store it (ndod itself
+        never opens a path a client names: ndoctl reads the file and sends the waypoints)."""
+        p = Path(path)
+        return self.store.load(name or p.stem, load_waypoints(p))
+
+    def list_trajectories(self) -> list[dict[str, Any]]:
+        return self.store.listing()
+
+    def status(self) -> dict[str, Any]:
+        fb = self.feedback
+        return {
+            "state": self.state.name,
+            "fault": self.fault_reason,
+            "pacing": self.pacing,
+            "controller": self.controller.name,
+            "k": self.k,
+            "t": self.t,
+            "trajectory": self.motion.plan_name if self.state in (State.RUNNING, State.STOPPING) else "",
+            "hold_q": list(self.motion.hold_q),
+            "joints": [
+                {
+                    "name": j.name,
+                    "q": fb.q[i],
+                    "qd": fb.qd[i],
+                    "tau": self.tau[i],
+                    "reply_age_cycles": fb.ages[i] if fb.have[i] else None,
+                    "fault": fb.faults[i],
+                    "temperature": fb.temperature[i],
+                }
+                for i, j in enumerate(self.cfg.joints)
+            ],
+        }
+
+    def stats_summary(self) -> dict[str, Any]:
+        c = self.codec.counters
+        fc = self.feedback.counters
+        return {
+            **self.stats.summary(),
+            "pacing": self.pacing,
+            "achieved_rate_hz": (self.k + 1) / (self.loop_span[1] - self.loop_span[0])
+            if self.pacing == "clock" and math.isfinite(self.loop_span[1])
+            else None,
+            "overruns": self.timer.overruns,
+            "skipped_cycles": self.timer.skipped,
+            "clamped": {"safety": list(self.safety.counters.clamped), "codec": list(c.clamped)},
+            "rejected_frames": dict(c.rejected),
+            "motor_fault_replies": list(c.motor_faults),
+            "faults": self.safety.counters.faults,
+            "feedback": {
+                "stale_cycles": self.safety.counters.stale_cycles,
+                "stale_replies": fc.stale_replies,
+                "truncated_drains": fc.truncated_drains,
+                "inconsistent": fc.inconsistent,
+            },
+            "bus": {
+                "sent": self.bus.counters.sent,
+                "send_errors": self.bus.counters.send_errors,
+                "received": self.bus.counters.received,
+                "error_frames": self.bus.counters.error_frames,
+            },
+        }

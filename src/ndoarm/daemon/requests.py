@@ -1,0 +1,165 @@
+"""Requests and the state machine, on the loop's thread: the Request a caller waits on, and the mixin that
+takes one per cycle (an e-stop before anything else waiting) and carries it out: enable, disable, start,
+stop, estop, reset, shutdown, and a lost service process. Any failed check ends in ``_fault``: zero
+torque to every joint, then exit motor mode.
+
+States: IDLE (motors disabled, replies read) -> HOLD (enabled, tracking the position captured at enable)
+-> RUNNING (tracking a plan, entered through an approach move) -> STOPPING (smooth stop) -> HOLD; any
+failed check -> FAULT, latched until ``reset``.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from ndoarm.control.controllers import ArmState
+from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.motion import ZERO3
+from ndoarm.daemon.safety import ACTIVE, State
+
+EXIT_SERVICE_LOST = 6  # ndod's exit code when its service process died
+MAX_PENDING = 64  # requests taken off the queue per cycle to look for an e-stop among them
+
+
+class Request:
+    __slots__ = ("args", "done", "error", "kind", "on_done", "result")
+
+    def __init__(self, kind: str, args: dict[str, Any], on_done: Callable[[Request], None] | None = None):
+        self.kind = kind
+        self.args = args
+        self.done = threading.Event()
+        self.on_done = on_done
+        self.result: Any = None
+        self.error: RequestError | None = None
+
+    def finish(self) -> None:
+        if self.on_done is not None:
+            self.on_done(self)
+        self.done.set()
+
+
+class RequestHandling:
+    """The loop's request side (a mixin of Daemon: it acts on the loop's own state)."""
+
+    requests: queue.SimpleQueue[Request]
+
+    def _poll_request(self) -> list[tuple[int, bytes]] | None:
+        if self.link is not None:
+            self.link.pump(self)
+        pend = self._pending
+        while len(pend) < MAX_PENDING:
+            try:
+                pend.append(self.requests.get_nowait())
+            except queue.Empty:
+                break
+        if not pend:
+            return None
+        req = next((r for r in pend if r.kind == "estop"), pend[0])
+        pend.remove(req)
+        frames: list[tuple[int, bytes]] | None = None
+        try:
+            frames, req.result = self._handle(req)
+        except RequestError as exc:
+            req.error = exc
+        finally:
+            req.finish()
+        return frames
+
+    def _set_state(self, s: State, why: str = "") -> None:
+        if s != self.state:
+            self.log.info("state", old=self.state.name, new=s.name, why=why, k=self.k)
+            self.state = s
+
+    def _handle(self, req: Request) -> tuple[list[tuple[int, bytes]] | None, Any]:
+        kind, a = req.kind, req.args
+        s = self.state
+        if kind == "estop":
+            frames = self._fault("estop: requested by operator")
+            self.bus.purge()  # stale replies must not be mistaken for fresh ones
+            return frames, {"state": self.state.name}
+        if kind == "enable":
+            if s != State.IDLE:
+                raise RequestError("bad_state", f"enable needs IDLE, the daemon is {s.name}")
+            fb = self.feedback
+            why = self.safety.check_enable(fb.position(), fb.ages, fb.faults, fb.have) or fb.inconsistency
+            if why:
+                raise RequestError("refused", f"not enabling: {why}")
+            q = fb.position()
+            self.motion.hold(q)
+            self.safety.reset_saturation()
+            self.controller.reset(ArmState(q, fb.velocity()))
+            self._set_state(State.HOLD, "enable")
+            return [self.codec.special(i, "enter") for i in range(3)], {"state": "HOLD", "hold_q": list(q)}
+        if kind == "disable":
+            if s not in ACTIVE:
+                raise RequestError(
+                    "bad_state", f"disable needs HOLD, RUNNING or STOPPING, the daemon is {s.name}"
+                )
+            self.motion.clear()
+            self._set_state(State.IDLE, "disable")
+            return self._zero_and_exit(), {"state": "IDLE"}
+        if kind == "start":
+            if s != State.HOLD:
+                raise RequestError("bad_state", f"start needs HOLD, the daemon is {s.name}")
+            if tuple(a["from_q"]) != self.motion.hold_q:
+                raise RequestError("retry", "the hold position changed while the plan was built; start again")
+            self.motion.run(a["plan"], a["approach_n"], a["name"], self.k)
+            self._set_state(State.RUNNING, f"start {a['name']}")
+            return None, {"state": "RUNNING", "trajectory": a["name"], "approach_s": a["approach_n"] * self.T}
+        if kind == "stop":
+            if s != State.RUNNING:
+                raise RequestError("bad_state", f"stop needs RUNNING, the daemon is {s.name}")
+            stop_s = self.motion.begin_stop(self.k, self.cfg.safety.stop_time_s)
+            self._set_state(State.STOPPING, "stop")
+            return None, {"state": "STOPPING", "stop_s": stop_s}
+        if kind == "reset":
+            if s != State.FAULT:
+                raise RequestError("bad_state", f"reset clears a FAULT, the daemon is {s.name}")
+            self.fault_reason = ""
+            self._set_state(State.IDLE, "reset")
+            return None, {"state": "IDLE"}
+        if kind == "service_lost":  # nobody can reach the daemon (nor e-stop it) through its socket
+            frames = self._fault("service_lost: the control socket's process died") if s in ACTIVE else None
+            self.exit_code = EXIT_SERVICE_LOST
+            self._stop_loop.set()
+            return frames, None
+        if kind == "shutdown":
+            frames = self._zero_and_exit() if s in ACTIVE else None
+            if s in ACTIVE:
+                why = a.get("why", "shutdown")
+                self._set_state(State.IDLE, why)
+                self.log.info("final_frames", why=why, frames="zero torque then exit motor mode, every joint")
+            self._stop_loop.set()
+            return frames, {"state": self.state.name}
+        raise RequestError("unknown_request", f"unknown request {kind!r}")
+
+    def _fault(self, reason: str) -> list[tuple[int, bytes]]:
+        self.fault_reason = reason
+        self.safety.counters.faults += 1
+        self.motion.clear()
+        self._set_state(State.FAULT, reason)
+        fb = self.feedback
+        self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))
+        return self._zero_and_exit()
+
+    def _zero_and_exit(self) -> list[tuple[int, bytes]]:
+        """Zero torque at once, then exit motor mode (the order matters: a motor that misses the exit frame
+        still holds zero torque)."""
+        self.tau = ZERO3
+        return [self.codec.encode_torque(i, 0.0) for i in range(3)] + [
+            self.codec.special(i, "exit") for i in range(3)
+        ]
+
+    def _fail_pending(self) -> None:
+        while True:
+            try:
+                self._pending.append(self.requests.get_nowait())
+            except queue.Empty:
+                break
+        while self._pending:
+            req = self._pending.popleft()
+            req.error = RequestError("not_running", "the control loop has stopped")
+            req.finish()

@@ -1,0 +1,161 @@
+"""Offline closed-loop simulator: the paper's comparison (NDO-BGFTSMC vs BGFTSMC, NDO-LSMC, NDO-NFTSMC,
+plus the CTPD baseline) with the very controller objects the daemon runs (docs/controller.md decision 1).
+
+Two modes:
+- ``continuous``: the controller and observer inside the ODE right-hand side, fixed-step RK4 at
+  ``scenario.continuous_dt`` (<= 1e-4 s): the paper's Simulink/ode45 setting.
+- ``sampled``: ``Controller.step`` at the loop rate with zero-order hold, feedback one sample old and
+  quantized to the configured motors' MIT-mode reply resolution, plant RK4 at ``plant_rate_hz``.
+
+Pure computation (offline/compare.py writes the files).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ndoarm.control.controllers import ArmState, RefSample, make_controller
+from ndoarm.control.model import Vec3, consts, coriolis_times, forward_dynamics, mass_times, terms
+from ndoarm.control.plant import rk4_hold
+from ndoarm.offline.scenario import MODES, SimSetup
+from ndoarm.offline.trace import Trace
+
+
+def _torque_limit(setup: SimSetup) -> Vec3:
+    lim = setup.controller.torque_limit
+    if setup.scenario.use_motor_torque_limits:
+        m = setup.motors
+        lim = (min(lim[0], m[0].peak_torque), min(lim[1], m[1].peak_torque), min(lim[2], m[2].peak_torque))
+    return lim
+
+
+def _disturbance(setup: SimSetup, with_step: bool) -> Callable[[float], Vec3]:
+    sc = setup.scenario
+    step = sc.step_torque if with_step else (0.0, 0.0, 0.0)
+    zero = (0.0, 0.0, 0.0)
+
+    def tau_d(t: float) -> Vec3:
+        return step if t >= sc.step_time else zero
+
+    return tau_d
+
+
+def _true_disturbance(nom_k: Any, q: Vec3, qd: Vec3, qdd: Vec3, tau: Vec3) -> Vec3:
+    t = terms(nom_k, q[1], q[2])
+    m = mass_times(t, qdd)
+    c = coriolis_times(t, qd, qd)
+    return (m[0] + c[0] - tau[0], m[1] + c[1] + t.G2 - tau[1], m[2] + c[2] + t.G3 - tau[2])
+
+
+def simulate(setup: SimSetup, controller: str, mode: str, with_step: bool = False) -> Trace:
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    from dataclasses import replace
+
+    cfg = replace(setup.controller, torque_limit=_torque_limit(setup))
+    ctrl = make_controller(cfg, setup.arm, controller)
+    wall = time.perf_counter()
+    out = (_continuous if mode == "continuous" else _sampled)(setup, ctrl, _disturbance(setup, with_step))
+    wall = time.perf_counter() - wall
+    return Trace(controller, mode, *out, has_observer=ctrl.observer is not None, wall_s=wall)
+
+
+def _continuous(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> tuple[np.ndarray, ...]:
+    sc = setup.scenario
+    arm = setup.arm
+    k_true = consts(arm)
+    k_nom = ctrl.k
+    traj = sc.trajectory
+    dt = sc.continuous_dt
+    n = round(sc.duration / dt)
+    ctrl.reset(ArmState(sc.q0, (0.0, 0.0, 0.0)))
+    obs = ctrl.observer
+    z0 = obs.z if obs is not None else (0.0, 0.0, 0.0)
+    log = np.empty((n + 1, 25))
+
+    def rhs(t: float, x: Sequence[float]) -> tuple[tuple[float, ...], tuple[Vec3, Vec3, RefSample, Vec3]]:
+        q = (x[0], x[1], x[2])
+        qd = (x[3], x[4], x[5])
+        ref = traj.at(t)
+        tau, zd, dhat = ctrl.continuous(ArmState(q, qd), ref, (x[6], x[7], x[8]))
+        d = tau_d(t)
+        qdd = forward_dynamics(arm, k_true, q, qd, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]))
+        return (*qd, *qdd, *zd), (tau, dhat, ref, qdd)
+
+    x = (*sc.q0, 0.0, 0.0, 0.0, *z0)
+    for i in range(n + 1):
+        t = i * dt
+        k1, (tau, dhat, ref, qdd) = rhs(t, x)
+        q, qd = x[0:3], x[3:6]
+        D = _true_disturbance(k_nom, q, qd, qdd, tau)
+        log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *dhat, *D, *ctrl.last_s)
+        if i == n:
+            break
+        h = 0.5 * dt
+        k2, _ = rhs(t + h, [a + h * b for a, b in zip(x, k1, strict=True)])
+        k3, _ = rhs(t + h, [a + h * b for a, b in zip(x, k2, strict=True)])
+        k4, _ = rhs(t + dt, [a + dt * b for a, b in zip(x, k3, strict=True)])
+        x = tuple(
+            a + dt / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
+            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)
+        )
+    return _split(log)
+
+
+def _sampled(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> tuple[np.ndarray, ...]:
+    sc = setup.scenario
+    arm = setup.arm
+    k_true = consts(arm)
+    k_nom = ctrl.k
+    T = ctrl.dt
+    n = round(sc.duration / T)
+    sub = max(1, math.ceil(sc.plant_rate_hz * T - 1e-9))
+    h = T / sub
+    pos = [m.position for m in setup.motors]
+    vel = [m.velocity for m in setup.motors]
+    traj = sc.trajectory
+
+    def measure(x: Sequence[float]) -> ArmState:
+        return ArmState(
+            (pos[0].quantize(x[0]), pos[1].quantize(x[1]), pos[2].quantize(x[2])),
+            (vel[0].quantize(x[3]), vel[1].quantize(x[4]), vel[2].quantize(x[5])),
+        )
+
+    x = (*sc.q0, 0.0, 0.0, 0.0)
+    y = measure(x)  # the reply to the previous command: one sample old
+    ctrl.reset(y)
+    log = np.empty((n + 1, 25))
+    for i in range(n + 1):
+        t = i * T
+        ref = traj.at(t)
+        tau = ctrl.step(y, ref)
+        d = tau_d(t)
+        tau_in = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
+        q, qd = x[0:3], x[3:6]
+        qdd = forward_dynamics(arm, k_true, q, qd, tau_in)
+        D = _true_disturbance(k_nom, q, qd, qdd, tau)
+        log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *ctrl.last_dhat, *D, *ctrl.last_s)
+        if i == n:
+            break
+        y = measure(x)
+        x = rk4_hold(arm, x, tau_in, h, sub)
+    return _split(log)
+
+
+def _split(log: np.ndarray) -> tuple[np.ndarray, ...]:
+    return (
+        log[:, 0],
+        log[:, 1:4],
+        log[:, 4:7],
+        log[:, 7:10],
+        log[:, 10:13],
+        log[:, 13:16],
+        log[:, 16:19],
+        log[:, 19:22],
+        log[:, 22:25],
+    )

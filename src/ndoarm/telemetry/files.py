@@ -1,0 +1,37 @@
+"""Telemetry recordings as CSV files: the writer a client records with, and the reader."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ndoarm.telemetry.ring import COLUMNS, NCOL
+
+
+class CsvWriter:
+    """A telemetry recording as CSV: the header, then rows as they come (a client writes its own file)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._f = self.path.open("w")
+        self._f.write(",".join(COLUMNS) + "\n")
+        self.rows = 0
+
+    def write(self, rows: Any) -> None:
+        rows = np.asarray(rows, dtype=float).reshape(-1, NCOL)
+        if len(rows):
+            np.savetxt(self._f, rows, delimiter=",", fmt="%.9g")
+            self.rows += len(rows)
+            self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def load_recording(path: str | Path) -> dict[str, np.ndarray]:
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    if data.dtype.names is None or tuple(data.dtype.names) != COLUMNS:
+        raise ValueError(f"{path}: not an ndod telemetry recording (columns differ)")
+    return {name: np.atleast_1d(data[name]) for name in COLUMNS}

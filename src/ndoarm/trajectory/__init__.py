@@ -1,0 +1,24 @@
+"""Reference trajectories, pure: sources (the paper's sinusoid, waypoints, pre-sampled references),
+waypoint files, spline interpolation, validation against the limits, quintic moves."""
+
+from ndoarm.trajectory.files import check_waypoints, load_waypoints
+from ndoarm.trajectory.quintic import eval_quintic, quintic, with_approach
+from ndoarm.trajectory.sources import Sampled, Sinusoid, TrajectoryError, Waypoints, sample_sinusoid
+from ndoarm.trajectory.spline import sample_waypoints, spline
+from ndoarm.trajectory.validate import validate
+
+__all__ = [
+    "Sampled",
+    "Sinusoid",
+    "TrajectoryError",
+    "Waypoints",
+    "check_waypoints",
+    "eval_quintic",
+    "load_waypoints",
+    "quintic",
+    "sample_sinusoid",
+    "sample_waypoints",
+    "spline",
+    "validate",
+    "with_approach",
+]

@@ -1,0 +1,108 @@
+"""The package's structure is its architecture (docs/architecture.md): no import cycles, the pure layers
+import no IO, and every file and class fits on a few screens."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+PURE = ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor")
+IO = ("ndoarm.daemon", "ndoarm.bus", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.sim", "ndoarm.cli")
+MAX_FILE_LINES = 350
+MAX_CLASS_LINES = 200
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for p in sorted((SRC / "ndoarm").rglob("*.py")):
+        parts = list(p.relative_to(SRC).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = p
+    return out
+
+
+def _imports(path: Path, mods: dict[str, Path]) -> set[str]:
+    """Every ndoarm module this one imports, at the top or inside a function."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        names = []
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        out |= {n for n in names if n in mods}
+    return out
+
+
+def _graph() -> dict[str, set[str]]:
+    mods = _modules()
+    g = {m: _imports(p, mods) for m, p in mods.items()}
+    return g
+
+
+def _cycles(g: dict[str, set[str]]) -> list[list[str]]:
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in g[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1 or v in g[v]:
+                out.append(sorted(comp))
+
+    for v in g:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _reach(g: dict[str, set[str]], start: str) -> set[str]:
+    seen, todo = set(), [start]
+    while todo:
+        for w in g[todo.pop()]:
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
+
+
+def test_no_import_cycles():
+    assert _cycles(_graph()) == []
+
+
+def test_the_pure_layers_import_no_io():
+    g = _graph()
+    bad = {m: sorted(x for x in _reach(g, m) if x.startswith(IO)) for m in g if m.startswith(PURE)}
+    assert {m: v for m, v in bad.items() if v} == {}
+
+
+def test_files_and_classes_fit_on_a_few_screens():
+    long_files = {
+        m: n for m, p in _modules().items() if (n := len(p.read_text().splitlines())) > MAX_FILE_LINES
+    }
+    long_classes = {}
+    for m, p in _modules().items():
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ClassDef) and node.end_lineno - node.lineno + 1 > MAX_CLASS_LINES:
+                long_classes[f"{m}.{node.name}"] = node.end_lineno - node.lineno + 1
+    assert long_files == {} and long_classes == {}
