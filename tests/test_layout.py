@@ -106,3 +106,30 @@ def test_files_and_classes_fit_on_a_few_screens():
             if isinstance(node, ast.ClassDef) and node.end_lineno - node.lineno + 1 > MAX_CLASS_LINES:
                 long_classes[f"{m}.{node.name}"] = node.end_lineno - node.lineno + 1
     assert long_files == {} and long_classes == {}
+
+
+LAYERS = (  # docs/architecture.md, top to bottom: a module may import its own layer and the ones above
+    ("ndoarm", "ndoarm.config", "ndoarm.logs"),
+    ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor"),
+    ("ndoarm.bus", "ndoarm.ipc", "ndoarm.telemetry"),
+    ("ndoarm.sim",),
+    ("ndoarm.offline",),
+    ("ndoarm.daemon",),
+    ("ndoarm.cli", "ndoarm.demo"),
+)
+
+
+def _layer(m: str) -> int:
+    best = (-1, 0)
+    for i, prefixes in enumerate(LAYERS):
+        for p in prefixes:
+            if (m == p or m.startswith(p + ".")) and len(p) > best[1]:
+                best = (i, len(p))
+    assert best[0] >= 0, m
+    return best[0]
+
+
+def test_each_layer_imports_only_the_layers_above_it():
+    g = _graph()
+    bad = sorted(f"{m} -> {x}" for m in g for x in g[m] if _layer(x) > _layer(m))
+    assert bad == []

@@ -118,6 +118,18 @@ class Controller(ABC):
     @abstractmethod
     def _law(self, t: Terms, cqd: Vec3, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3: ...
 
+    def _computed_torque(
+        self, t: Terms, cqd: Vec3, a: list[float], s: list[float], sw: list[float], dhat: Vec3
+    ) -> Vec3:
+        """M0 a + C0 qd + G0 - D_hat + tau_sw, recording s (the ablations' common form, controller.md 2.4)."""
+        m = mass_times(t, (a[0], a[1], a[2]))
+        self.last_s = (s[0], s[1], s[2])
+        return (
+            m[0] + cqd[0] - dhat[0] + sw[0],
+            m[1] + cqd[1] + t.G2 - dhat[1] + sw[1],
+            m[2] + cqd[2] + t.G3 - dhat[2] + sw[2],
+        )
+
 
 class _Gftsmc(Controller):
     """Backstepping GFTSM: tau = tau_eq (eq. 25) + tau_sw* (eq. 29), eq. 30."""
@@ -197,13 +209,7 @@ class NdoLsmc(Controller):
             s[i] = si
             a[i] = qdd_des[i] - lam[i] * ed
             sw[i] = hybrid(si, sgn(si), mu1, mu2, k1[i], k2[i], z)
-        m = mass_times(t, (a[0], a[1], a[2]))
-        self.last_s = (s[0], s[1], s[2])
-        return (
-            m[0] + cqd[0] - dhat[0] + sw[0],
-            m[1] + cqd[1] + t.G2 - dhat[1] + sw[1],
-            m[2] + cqd[2] + t.G3 - dhat[2] + sw[2],
-        )
+        return self._computed_torque(t, cqd, a, s, sw, dhat)
 
 
 class NdoNftsmc(Controller):
@@ -229,13 +235,7 @@ class NdoNftsmc(Controller):
             s[i] = si
             a[i] = qdd_des[i] - corr
             sw[i] = hybrid(si, sgn(si), mu1, mu2, k1[i], k2[i], z)
-        m = mass_times(t, (a[0], a[1], a[2]))
-        self.last_s = (s[0], s[1], s[2])
-        return (
-            m[0] + cqd[0] - dhat[0] + sw[0],
-            m[1] + cqd[1] + t.G2 - dhat[1] + sw[1],
-            m[2] + cqd[2] + t.G3 - dhat[2] + sw[2],
-        )
+        return self._computed_torque(t, cqd, a, s, sw, dhat)
 
 
 class Ctpd(Controller):
