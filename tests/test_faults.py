@@ -48,8 +48,9 @@ class ClockRig:
         chan = f"faults{next(_chan)}"
         cfg = load_config(PLATFORM)
         cfg = replace(cfg, timing=replace(cfg.timing, pacing="clock"))
-        if safety:
-            cfg = replace(cfg, safety=replace(cfg.safety, **safety))
+        # a hypervisor freeze here can stall the loop past the 0.1 s wall-clock reply age (tested on its
+        # own in test_safety.py): allow 1 s so that these tests judge what they inject, not the machine
+        cfg = replace(cfg, safety=replace(cfg.safety, max_reply_age_s=1.0, **(safety or {})))
         self.cfg = cfg
         self.codec = codec_for_config(PLATFORM, cfg.joints)
         self.arm_bus = can.Bus(interface="virtual", channel=chan)
@@ -164,12 +165,21 @@ def test_a_junk_frame_before_every_reply_never_makes_torque_from_old_feedback(cl
     d = r.daemon
     d.enable()
     d.start("paper")
-    r.before_reply = lambda i: _junk()
+    junk_sent = [0]
+
+    def junk(i: int) -> list[can.Message]:
+        junk_sent[0] += 1
+        return _junk()
+
+    rejected0 = d.codec.counters.rejected["unknown_id"]
+    r.before_reply = junk
     r.cycles(300)
+    r.before_reply = None
     assert d.state == State.RUNNING, d.fault_reason
     assert r.steps > 250
     assert r.stale_steps == [], f"{len(r.stale_steps)} torques from old replies, first {r.stale_steps[0]}"
-    assert d.codec.counters.rejected["unknown_id"] >= 3 * 250  # every junk frame is counted
+    r.cycles(5)  # the last junk frames drained
+    assert d.codec.counters.rejected["unknown_id"] - rejected0 == junk_sent[0] > 250  # each one counted
 
 
 def test_a_burst_of_10000_junk_frames_is_counted_and_the_motors_are_read_within_3_cycles(clock_rig):
