@@ -17,6 +17,7 @@ timing:
     cpu_affinity: null          # e.g. [3] on an isolated core
     gc_freeze: true
     timer_slack_ns: 1
+    required: true              # a missing grant (e.g. no LimitRTPRIO) is an error: no READY, exit 7
 
 safety:
   position_limits: [[-2.8, 2.8], [-1.5, 1.5], [-2.4, 2.4]]   # CHOSEN: inside the arm's hard stops

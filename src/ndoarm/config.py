@@ -42,9 +42,29 @@ def deep_merge(base: Any, over: Any) -> Any:
     return out
 
 
+# every section a config file may have, and who parses it (a misspelt one must not be ignored)
+SECTIONS = (
+    "arm",  # control/params.py
+    "model_error",  # control/params.py
+    "controller",  # control/gains.py
+    "continuous_overrides",  # offline/scenario.py
+    "scenario",  # offline/scenario.py
+    "joints",  # motor/joints.py
+    "bus",  # sim/config.py
+    "sim",  # sim/config.py
+    "timing",  # daemon/timing.py
+    "safety",  # daemon/safety.py
+    "telemetry",  # daemon/config.py
+    "trajectories",  # daemon/config.py
+    "ipc",  # daemon/main.py
+    "note",  # free text
+)
+
+
 def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
     """A YAML config as a dict. ``extends: NAME_OR_PATH`` (a shipped config name, or a path relative to
-    this file) loads that config first and merges this one on top of it."""
+    this file) loads that config first and merges this one on top of it. A top-level key that is not
+    one of SECTIONS is an error naming it."""
     p = Path(path)
     try:
         text = p.read_text()
@@ -57,6 +77,11 @@ def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(str(p), f"expected a mapping at the top level, got {type(data).__name__}")
     base = data.pop("extends", None)
+    unknown = sorted(str(k) for k in data if k not in SECTIONS)
+    if unknown:
+        raise ConfigError(
+            f"{p}: {unknown[0]}", f"unknown top-level key (allowed: extends, {', '.join(sorted(SECTIONS))})"
+        )
     if base is not None:
         if not isinstance(base, str):
             raise ConfigError(f"{p}: extends", f"expected a config name or path, got {base!r}")

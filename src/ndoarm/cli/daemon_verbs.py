@@ -34,6 +34,8 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
             + (f"   trajectory {res['trajectory']}" if res["trajectory"] else "")
             + (f"   recording streams {res['recording_streams']}" if res.get("recording_streams") else "")
         )  # fmt: skip
+        for m in res.get("rt", {}).get("missing", []):
+            _out(f"real time NOT granted: {m}")
         heads = f"{'q (rad)':>10} {'qd (rad/s)':>11} {'tau (N m)':>10} {'age':>5} {'fault':>6} {'temp':>6}"
         _out(f"{'joint':<10} {heads}")
         for j in res["joints"]:

@@ -92,6 +92,7 @@ class RequestApi:
             "t": self.t,
             "trajectory": self.motion.plan_name if self.state in (State.RUNNING, State.STOPPING) else "",
             "hold_q": list(self.motion.hold_q),
+            "rt": {"granted": self.granted.get("granted", {}), "missing": self.granted.get("missing", [])},
             "joints": [
                 {
                     "name": j.name,

@@ -86,7 +86,7 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog
         self.exit_code = 0
-        self.granted: dict[str, str] = {}
+        self.granted: dict[str, Any] = {}  # the RT set-up: asked, granted, missing (daemon/realtime.py)
         self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.paper_duration, self.T))
 
     # joint feedback, as the hooks and tests read it

@@ -9,7 +9,8 @@ end with zero torque, then exit motor mode, for every joint that may be enabled.
 
 Exit codes: 0 clean stop, 1 the loop crashed (after zero torque and exit frames), 2 bad config or
 arguments, 3 bus error, 4 control socket in use, refused or in an unsafe directory, 5 another controller
-is already commanding these motors on this bus, 6 the service process died (after a FAULT).
+is already commanding these motors on this bus, 6 the service process died (after a FAULT), 7 a real-time
+grant that ``timing.rt.required`` asks for is missing (no READY; the log names the limit to raise).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from ndoarm.bus import Bus
 from ndoarm.config import ConfigError, check_keys, load_yaml, section
 from ndoarm.daemon import Daemon, DaemonConfig, load_config
 from ndoarm.daemon.link import LoopLink, ServiceLink
+from ndoarm.daemon.realtime import RealtimeNotGrantedError
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.sdnotify import Notifier
 from ndoarm.daemon.server import Server
@@ -223,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     atexit.register(d.final_frames)  # idempotent: a no-op once the loop has sent them
     try:
         d.run()
+    except RealtimeNotGrantedError as exc:
+        log.error("rt_required", error=f"not starting: {exc}")
+        return 7
     except Exception:
         log.exception("loop_crashed")
         return 1

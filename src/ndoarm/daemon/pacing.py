@@ -15,8 +15,9 @@ from __future__ import annotations
 import math
 import time
 
+from ndoarm.daemon.realtime import apply as apply_realtime
+from ndoarm.daemon.realtime import freeze_gc, unfreeze_gc
 from ndoarm.daemon.safety import ACTIVE, State
-from ndoarm.daemon.timing import freeze_gc, setup_realtime, unfreeze_gc
 
 
 class Pacing:
@@ -26,7 +27,7 @@ class Pacing:
         """The loop, in the calling thread, until ``shutdown`` (or the given bounds). However it ends (a
         request, a signal, an exception), motors that may be enabled get zero torque then exit."""
         rt = self.cfg.timing.rt
-        self.granted = setup_realtime(rt, self.log)
+        self.granted = apply_realtime(rt, self.log)  # RealtimeNotGrantedError: rt.required, before any cycle
         self.running = True
         freeze_gc(rt.gc_freeze)
         self.log.info("loop_started", pacing=self.pacing, period_s=self.T, controller=self.controller.name)

@@ -7,9 +7,7 @@ from __future__ import annotations
 import bisect
 import ctypes
 import ctypes.util
-import gc
 import math
-import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -33,6 +31,7 @@ class RtConfig:
     cpu_affinity: tuple[int, ...] | None = None
     gc_freeze: bool = True  # gc.collect(); gc.freeze(); gc.disable() once started
     timer_slack_ns: int | None = 1
+    required: bool = False  # a grant missing after the setup is an error: no READY, exit 7
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,7 +48,9 @@ def parse_timing(d: Any, path: str = "timing") -> TimingConfig:
     check_keys(d, path, {"pacing", "spin_s", "replies_timeout_s", "throttle", "rt"})
     rp = f"{path}.rt"
     r = section(d.get("rt"), rp, required=False)
-    check_keys(r, rp, {"sched_fifo_priority", "mlockall", "cpu_affinity", "gc_freeze", "timer_slack_ns"})
+    check_keys(
+        r, rp, {"sched_fifo_priority", "mlockall", "cpu_affinity", "gc_freeze", "timer_slack_ns", "required"}
+    )
     prio = r.get("sched_fifo_priority")
     if prio is not None and (isinstance(prio, bool) or not isinstance(prio, int) or not 1 <= prio <= 99):
         raise ConfigError(f"{rp}.sched_fifo_priority", f"expected 1..99 or null, got {prio!r}")
@@ -61,7 +62,7 @@ def parse_timing(d: Any, path: str = "timing") -> TimingConfig:
     slack = r.get("timer_slack_ns", 1)
     if slack is not None and (isinstance(slack, bool) or not isinstance(slack, int) or slack < 1):
         raise ConfigError(f"{rp}.timer_slack_ns", f"expected an integer >= 1 or null, got {slack!r}")
-    for key in ("mlockall", "gc_freeze"):
+    for key in ("mlockall", "gc_freeze", "required"):
         if key in r and not isinstance(r[key], bool):
             raise ConfigError(f"{rp}.{key}", f"expected true or false, got {r[key]!r}")
     thr = d.get("throttle", False)
@@ -78,6 +79,7 @@ def parse_timing(d: Any, path: str = "timing") -> TimingConfig:
             cpu_affinity=tuple(aff) if aff else None,
             gc_freeze=bool(r.get("gc_freeze", True)),
             timer_slack_ns=slack,
+            required=bool(r.get("required", False)),
         ),
     )
 
@@ -205,64 +207,3 @@ class LoopStats:
             "histogram_lateness": self.hist_lateness.tolist(),
             "histogram_compute": self.hist_compute.tolist(),
         }
-
-
-# --- real-time setup ---------------------------------------------------------------------------------
-
-
-def setup_realtime(cfg: RtConfig, log: Any) -> dict[str, str]:
-    """Apply each configured RT setting to the calling thread / process; one that is not permitted is
-    logged and skipped. Returns what happened to each ("ok", "off", or the error)."""
-    out: dict[str, str] = {}
-
-    def attempt(name: str, enabled: bool, fn: Any) -> None:
-        if not enabled:
-            out[name] = "off"
-            return
-        try:
-            fn()
-            out[name] = "ok"
-        except (OSError, ValueError, AttributeError) as exc:
-            out[name] = f"not permitted: {exc}"
-            log.warning("rt_setup_skipped", setting=name, error=str(exc))
-
-    def slack() -> None:
-        if _lib().prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(cfg.timer_slack_ns), 0, 0, 0) != 0:
-            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
-
-    def lock() -> None:
-        if _lib().mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
-            raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
-
-    attempt("timer_slack", cfg.timer_slack_ns is not None, slack)
-    attempt(
-        "cpu_affinity",
-        cfg.cpu_affinity is not None,
-        lambda: os.sched_setaffinity(0, set(cfg.cpu_affinity or ())),
-    )
-    attempt("mlockall", cfg.mlockall, lock)
-    attempt(
-        "sched_fifo",
-        cfg.sched_fifo_priority is not None,
-        lambda: os.sched_setscheduler(
-            0,
-            os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0),
-            os.sched_param(cfg.sched_fifo_priority or 1),
-        ),
-    )
-    log.info("rt_setup", **out)
-    return out
-
-
-def freeze_gc(enabled: bool) -> None:
-    """gc.collect(), gc.freeze(), gc.disable(): no collector pauses in the loop (axol measured 516 ms)."""
-    if enabled:
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-
-
-def unfreeze_gc(enabled: bool) -> None:
-    if enabled:
-        gc.enable()
-        gc.unfreeze()
