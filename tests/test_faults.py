@@ -173,13 +173,14 @@ def test_a_junk_frame_before_every_reply_never_makes_torque_from_old_feedback(cl
 
     rejected0 = d.codec.counters.rejected["unknown_id"]
     r.before_reply = junk
-    r.cycles(300)
+    steps0 = r.steps
+    r.wait(lambda d: r.steps >= steps0 + 300 or d.state != State.RUNNING, "300 torques")
     r.before_reply = None
     assert d.state == State.RUNNING, d.fault_reason
-    assert r.steps > 250
+    assert r.steps >= steps0 + 300
     assert r.stale_steps == [], f"{len(r.stale_steps)} torques from old replies, first {r.stale_steps[0]}"
     r.cycles(5)  # the last junk frames drained
-    assert d.codec.counters.rejected["unknown_id"] - rejected0 == junk_sent[0] > 250  # each one counted
+    assert d.codec.counters.rejected["unknown_id"] - rejected0 == junk_sent[0] >= 900  # each counted
 
 
 def test_a_burst_of_10000_junk_frames_is_counted_and_the_motors_are_read_within_3_cycles(clock_rig):

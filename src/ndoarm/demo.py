@@ -75,15 +75,16 @@ def main(argv: list[str] | None = None) -> int:
         ctl("enable")
         rec = (out / "telemetry.csv").resolve()
         ctl("record", "start", str(rec))
-        ctl("start", "paper")
-        say("(waiting for the approach and the 10 s trajectory)")
+        started = json.loads(ctl("start", "paper", "--json").stdout)["result"]
+        say(f"state RUNNING   trajectory paper   approach {started['approach_s']:.3f} s")
+        say("(waiting for the approach, the 10 s trajectory and its stop)")
         while state() == "RUNNING":
             time.sleep(0.5)
         ctl("record", "stop")
         ctl("stats")
         ctl("disable")
         ctl("plot", str(rec), "--out", str(out))
-        metrics = tracking_metrics(rec)
+        metrics = tracking_metrics(rec, started["approach_s"])
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         say("\ntracking of the paper trajectory (q_d = sin t, 10 s) on the platform arm, after the approach:")
         say(f"{'joint':<8} {'max |e| (rad)':>14} {'rms e (rad)':>12} {'steady max |e|':>15}")
@@ -104,19 +105,19 @@ def main(argv: list[str] | None = None) -> int:
         log.close()
 
 
-def tracking_metrics(path: Path) -> dict:
+def tracking_metrics(path: Path, approach_s: float) -> dict:
     from ndoarm.daemon.safety import State
     from ndoarm.telemetry import load_recording
 
     d = load_recording(path)
     run = d["state"] == int(State.RUNNING)
     t = d["t"][run]
-    t_track = t[0] + (t[-1] - t[0] - 10.0)  # the last 10 s are the trajectory, before them the approach
+    t_track = t[0] + approach_s  # the approach, then the 10 s trajectory, then its smooth stop
     joints = []
     for j in (1, 2, 3):
         e = (d[f"q{j}"] - d[f"q_ref{j}"])[run]
-        tracking = t >= t_track
-        steady = t >= t_track + 1.0
+        tracking = (t >= t_track) & (t <= t_track + 10.0)
+        steady = tracking & (t >= t_track + 1.0)
         joints.append(
             {
                 "max_abs_e": float(np.abs(e[tracking]).max()),

@@ -66,7 +66,10 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         _out(f"rejected frames: {rej or 'none'}   motor fault replies: {res['motor_fault_replies']}")
         _out(f"faults: {res['faults']}   bus: {res['bus']}")
     elif verb == "load":
-        _out(f"loaded {res['name']}: {res['duration_s']:.3f} s, {res['samples']} samples at the loop rate")
+        stop = res.get("stop_appended_s") or 0.0
+        note = f" (it ended moving: {stop:.3f} s of stop to rest appended)" if stop else ""
+        n = res["samples"]
+        _out(f"loaded {res['name']}: {res['duration_s']:.3f} s, {n} samples at the loop rate{note}")
     elif verb == "record_start":
         _out(f"recording to {res['path']}")
     elif verb in ("record_stop", "record_run"):

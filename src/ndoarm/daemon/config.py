@@ -5,8 +5,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
-from ndoarm.config import ConfigError, check_keys, load_yaml, number, resolve_config, section
+from ndoarm.config import ConfigError, check_keys, choice, load_yaml, number, resolve_config, section
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
@@ -27,9 +28,27 @@ class DaemonConfig:
     timing: TimingConfig
     safety: SafetyConfig
     ring_size: int
-    paper_duration: float
+    trajectories: TrajectoriesConfig
     sim: SimConfig | None  # the embedded simulated arm (configs/sim.yaml), None on a real bus
     observer_eigenvalues: tuple[float, float, float]
+
+
+END_POLICIES = ("stop", "refuse")
+
+
+@dataclass(frozen=True, slots=True)
+class TrajectoriesConfig:
+    paper_duration_s: float = 10.0  # the built-in paper trajectory's length
+    end: str = "stop"  # a trajectory that ends moving: append a smooth stop, or refuse it
+
+
+def parse_trajectories(d: Any, path: str = "trajectories") -> TrajectoriesConfig:
+    d = section(d, path, required=False)
+    check_keys(d, path, {"paper_duration_s", "end"})
+    return TrajectoriesConfig(
+        paper_duration_s=number(d, "paper_duration_s", path, 10.0, lo=0.1, hi=3600.0),
+        end=choice(d, "end", path, END_POLICIES, "stop"),
+    )
 
 
 def load_config(name_or_path: str | Path) -> DaemonConfig:
@@ -54,8 +73,6 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
     ring = tel.get("ring_size", 1 << 16)
     if isinstance(ring, bool) or not isinstance(ring, int) or not 1000 <= ring <= 1 << 22:
         raise ConfigError("telemetry.ring_size", f"expected an integer 1000..4194304, got {ring!r}")
-    tr = section(d.get("trajectories"), "trajectories", required=False)
-    check_keys(tr, "trajectories", {"paper_duration_s"})
     sim_d = d.get("sim")
     embedded = isinstance(sim_d, dict) and bool(sim_d.get("embedded"))
     sim = parse_sim(sim_d) if embedded else None
@@ -71,7 +88,7 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         timing=parse_timing(d.get("timing")),
         safety=safety,
         ring_size=ring,
-        paper_duration=number(tr, "paper_duration_s", "trajectories", 10.0, lo=0.1, hi=3600.0),
+        trajectories=parse_trajectories(d.get("trajectories")),
         sim=sim,
         observer_eigenvalues=ev,
     )

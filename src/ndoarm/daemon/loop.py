@@ -65,7 +65,9 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
         self.motion = Motion(self.T)
-        self.store = TrajectoryStore(cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T)
+        self.store = TrajectoryStore(
+            cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
+        )
         self.state = State.IDLE
         self.fault_reason = ""
         self.k = 0
@@ -87,7 +89,7 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog
         self.exit_code = 0
         self.granted: dict[str, Any] = {}  # the RT set-up: asked, granted, missing (daemon/realtime.py)
-        self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.paper_duration, self.T))
+        self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.trajectories.paper_duration_s, self.T))
 
     # joint feedback, as the hooks and tests read it
     q = property(lambda self: self.feedback.q)

@@ -15,10 +15,12 @@ from ndoarm.trajectory import (
     Sampled,
     TrajectoryError,
     Waypoints,
+    at_rest,
     check_waypoints,
     sample_waypoints,
     validate,
     with_approach,
+    with_stop,
 )
 
 MAX_WAYPOINTS = 300_000  # rows of one waypoint set (CHOSEN: a 1 kHz file of 300 s)
@@ -73,23 +75,44 @@ def waypoints_to_request(wp: Waypoints) -> dict[str, Any]:
 
 
 class TrajectoryStore:
-    def __init__(self, safety: SafetyConfig, nominal: ArmParams, period: float) -> None:
+    """``end``: what to do with a trajectory that ends moving: "stop" appends a smooth stop within the
+    limits (trajectory.with_stop), "refuse" refuses it (config ``trajectories.end``)."""
+
+    def __init__(self, safety: SafetyConfig, nominal: ArmParams, period: float, end: str = "stop") -> None:
         self.safety = safety
         self.nominal = nominal
         self.T = period
+        self.end = end
         self.items: dict[str, Sampled] = {}
 
     def add(self, tr: Sampled) -> dict[str, Any]:
+        if not at_rest(tr) and self.end == "refuse":
+            v = [round(float(x), 4) for x in tr.qd[-1]]
+            raise TrajectoryError(
+                f"{tr.name}: ends moving (qd = {v} rad/s at t = {tr.duration:.3f} s); end it at rest, or let"
+                " ndod append a stop (trajectories.end: stop)"
+            )
         others = sum(t.n for name, t in self.items.items() if name != tr.name)
         if tr.name not in self.items and len(self.items) >= MAX_PLANS:
             raise RequestError("limit", f"{len(self.items)} trajectories stored: at most {MAX_PLANS}")
+        validate(tr, self.safety, self.nominal)  # the trajectory as given, first
+        duration, n0 = tr.duration, tr.n
+        tr, stop_s = with_stop(tr, self.safety)
         if others + tr.n > MAX_TOTAL_SAMPLES:
             raise RequestError(
                 "limit", f"{others + tr.n} samples stored with {tr.name!r}: at most {MAX_TOTAL_SAMPLES}"
             )
-        validate(tr, self.safety, self.nominal)
+        if stop_s:  # then the stop appended to it
+            tail = Sampled(tr.name, tr.period, tr.q[n0 - 1 :], tr.qd[n0 - 1 :], tr.qdd[n0 - 1 :])
+            try:
+                validate(tail, self.safety, self.nominal)
+            except TrajectoryError as exc:
+                raise TrajectoryError(
+                    f"{exc} (time from the end, in the {stop_s:.3f} s stop appended because it ends"
+                    " moving: end it at rest, nearer the limits' middle)"
+                ) from None
         self.items = {**self.items, tr.name: tr}  # a new dict: readers of the old one are untouched
-        return {"name": tr.name, "duration_s": tr.duration, "samples": tr.n}
+        return {"name": tr.name, "duration_s": duration, "samples": tr.n, "stop_appended_s": stop_s}
 
     def load(self, name: str, wp: Waypoints) -> dict[str, Any]:
         """Check, bound, interpolate, pre-sample and validate waypoints; store them under ``name``.

@@ -2,7 +2,7 @@
 waypoint files, spline interpolation, validation against the limits, quintic moves."""
 
 from ndoarm.trajectory.files import check_waypoints, load_waypoints
-from ndoarm.trajectory.quintic import eval_quintic, quintic, with_approach
+from ndoarm.trajectory.quintic import at_rest, eval_quintic, quintic, with_approach, with_stop
 from ndoarm.trajectory.sources import Sampled, Sinusoid, TrajectoryError, Waypoints, sample_sinusoid
 from ndoarm.trajectory.spline import sample_waypoints, spline
 from ndoarm.trajectory.validate import validate
@@ -12,6 +12,7 @@ __all__ = [
     "Sinusoid",
     "TrajectoryError",
     "Waypoints",
+    "at_rest",
     "check_waypoints",
     "eval_quintic",
     "load_waypoints",
@@ -21,4 +22,5 @@ __all__ = [
     "spline",
     "validate",
     "with_approach",
+    "with_stop",
 ]

@@ -65,3 +65,42 @@ def with_approach(tr: Sampled, q_start: Vec3, safety: Any, min_time: float = 0.5
         np.concatenate([qdd, tr.qdd]),
     )
     return plan, n
+
+
+def at_rest(tr: Sampled, tol: float = 1e-9) -> bool:
+    return bool(np.all(np.abs(tr.qd[-1]) <= tol) and np.all(np.abs(tr.qdd[-1]) <= tol))
+
+
+def with_stop(tr: Sampled, safety: Any, min_time: float | None = None) -> tuple[Sampled, float]:
+    """Append a quintic from the last (q, qd, qdd) to rest where a constant deceleration would have
+    stopped (q + qd T / 2), so that no trajectory ends moving. Its duration is the shortest (in 0.1 s
+    steps from ``stop_time_s``) within the velocity and acceleration limits. Returns (trajectory, its
+    length in seconds; 0 when the trajectory already ends at rest)."""
+    if at_rest(tr):
+        return tr, 0.0
+    P = tr.period
+    q0, v0, a0 = tr.q[-1], tr.qd[-1], tr.qdd[-1]
+    T = safety.stop_time_s if min_time is None else min_time
+    for _ in range(600):
+        n = max(1, round(T / P))
+        ts = np.arange(1, n + 1) * P
+        parts = [
+            eval_quintic(quintic(q0[j], v0[j], a0[j], q0[j] + 0.5 * v0[j] * n * P, 0.0, 0.0, n * P), ts)
+            for j in range(3)
+        ]
+        qdd = np.stack([p[2] for p in parts], axis=1)
+        qd = np.stack([p[1] for p in parts], axis=1)
+        if all(
+            np.abs(qdd[:, j]).max() <= safety.acceleration_limit[j]
+            and np.abs(qd[:, j]).max() <= safety.velocity_limit[j]
+            for j in range(3)
+        ):
+            break
+        T += 0.1
+    q = np.stack([p[0] for p in parts], axis=1)
+    qd[-1] = 0.0  # exactly at rest (the quintic's end, up to rounding)
+    qdd[-1] = 0.0
+    out = Sampled(
+        tr.name, P, np.concatenate([tr.q, q]), np.concatenate([tr.qd, qd]), np.concatenate([tr.qdd, qdd])
+    )
+    return out, n * P
