@@ -364,3 +364,24 @@ def test_timing_config_errors():
         parse_timing({"pacing": "fast"})
     with pytest.raises(ConfigError, match=r"timing\.rt\.sched_fifo_priority: expected 1..99"):
         parse_timing({"rt": {"sched_fifo_priority": 200}})
+
+
+def test_a_motor_fault_faults_with_its_name(rig):
+    r = rig(SimConfig(pace="lockstep", faults=FaultConfig(errors=(JointEvent(0, 1.0, code=2),))))
+    d = r.daemon
+    _tracking(r)
+    r.wait(lambda d: d.state == State.FAULT, "fault", timeout=60)
+    assert d.fault_reason == "motor_fault: joint 0 reports code 0x2 (over-current)"
+    assert d.status()["joints"][0]["fault_name"] == "over-current"
+
+
+def test_a_hot_motor_warns_and_a_too_hot_one_is_not_enabled(rig):
+    r = rig(SimConfig(pace="lockstep", temperature=70.0))
+    r.wait_sim_time(0.05)
+    assert all(j["temperature_warning"] for j in r.daemon.status()["joints"])
+    r.daemon.enable()  # a warning, not a refusal
+    r.daemon.disable()
+    r2 = rig(SimConfig(pace="lockstep", temperature=85.0))
+    r2.wait_sim_time(0.05)
+    with pytest.raises(RequestError, match="joint 0 at 85 degC"):
+        r2.daemon.enable()

@@ -107,3 +107,38 @@ def test_a_reply_stamped_before_the_last_command_is_not_fresh():
     fb.on_reply(_reply(0, 0.0, 0.0), 2.1, 2.1)
     fb.end_read(2, True)  # the drain hit its budget: nothing it read is trusted
     assert fb.ages == [2, 2, 2] and fb.counters.truncated_drains == 1
+
+
+def test_motor_fault_codes_are_named_from_the_motor_table():
+    from ndoarm.motor.faults import FAULT_NAMES, FAULT_SOURCES, fault_name
+
+    s = Safety(replace(CFG, fault_variants=("cubemars8", "damiao8", "katz6")), 1e-3)
+    why = s.check_feedback(Z, Z, [0, 0, 0], None, [2, 0, 0], [True] * 3, True)
+    assert why == "motor_fault: joint 0 reports code 0x2 (over-current)"
+    why = s.check_feedback(Z, Z, [0, 0, 0], None, [0, 0xB, 0], [True] * 3, True)
+    assert why == "motor_fault: joint 1 reports code 0xb (MOS over-temperature)"
+    assert s.check_enable(Z, [0, 0, 0], [0, 0xD, 0], [True] * 3).endswith("(communication loss)")
+    assert fault_name("katz6", 3) == "unknown fault 0x3" and fault_name("damiao8", 0) == "none"
+    assert set(FAULT_NAMES) == set(FAULT_SOURCES)
+
+
+def test_temperature_warns_then_faults_before_the_firmware_trips():
+    cfg = replace(CFG, temperature_warning_c=(65.0, 65.0, 65.0), temperature_fault_c=(80.0, 80.0, 80.0))
+    s = Safety(cfg, 1e-3)
+    hot = [30.0, 70.0, 30.0]
+    assert s.temperature_warnings(hot) == (1,)
+    assert s.check_feedback(Z, Z, [0, 0, 0], None, [0, 0, 0], [True] * 3, True, hot) is None
+    why = s.check_feedback(Z, Z, [0, 0, 0], None, [0, 0, 0], [True] * 3, True, [30.0, 30.0, 80.0])
+    assert why.startswith("over_temperature: joint 2 at 80 degC (limit 80 degC")
+    assert s.check_enable(Z, [0, 0, 0], [0, 0, 0], [True] * 3, [81.0, 30.0, 30.0]).startswith(
+        "joint 0 at 81 degC"
+    )
+
+
+def test_the_platform_config_takes_the_motor_tables_temperature_limits():
+    from ndoarm.daemon import load_config
+
+    from .conftest import CONFIGS
+
+    c = load_config(CONFIGS / "platform.yaml").safety
+    assert c.temperature_fault_c == (80.0, 80.0, 80.0) and c.fault_variants[0] == "cubemars8"

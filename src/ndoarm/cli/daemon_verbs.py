@@ -42,6 +42,8 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
             _out(
                 f"{j['name']:<10} {_f(j['q'], '10.4f')} {_f(j['qd'], '11.4f')} {_f(j['tau'], '10.3f')} "
                 f"{_f(j['reply_age_cycles'], '5d')} {j['fault']:>#6x} {_f(j['temperature'], '6.0f')}"
+                + (f"  {j['fault_name']}" if j.get("fault") else "")
+                + ("  (warm)" if j.get("temperature_warning") else "")
             )
     elif verb == "list":
         _out(f"{'trajectory':<20} {'duration (s)':>12} {'samples':>9}")

@@ -101,6 +101,8 @@ class RequestApi:
                     "tau": self.tau[i],
                     "reply_age_cycles": fb.ages[i] if fb.have[i] else None,
                     "fault": fb.faults[i],
+                    "fault_name": self.safety.fault_name(i, fb.faults[i]),
+                    "temperature_warning": i in self.warm,
                     "temperature": fb.temperature[i],
                 }
                 for i, j in enumerate(self.cfg.joints)

@@ -3,6 +3,7 @@ by the module that owns it."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -63,7 +64,18 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
     peak = (joints[0].motor.peak_torque, joints[1].motor.peak_torque, joints[2].motor.peak_torque)
     # the motor's peak torque is on its output; the joint sees it through the gear ratio
     peak = tuple(p * j.gear_ratio for p, j in zip(peak, joints, strict=True))
-    safety = parse_safety(d.get("safety"), peak)  # type: ignore[arg-type]
+    temps = tuple(
+        tuple(
+            math.inf if x is None else x for x in (j.motor.temperature_warning_c, j.motor.temperature_fault_c)
+        )
+        for j in joints
+    )
+    safety = parse_safety(
+        d.get("safety"),
+        peak,  # type: ignore[arg-type]
+        default_temperatures=(tuple(t[0] for t in temps), tuple(t[1] for t in temps)),  # type: ignore[arg-type]
+        fault_variants=(joints[0].motor.reply, joints[1].motor.reply, joints[2].motor.reply),
+    )
     ctrl = replace(
         ctrl,
         torque_limit=tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True)),

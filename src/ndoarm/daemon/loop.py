@@ -88,6 +88,7 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog
         self.exit_code = 0
+        self.warm: tuple[int, ...] = ()  # joints at or above their warning temperature
         self.granted: dict[str, Any] = {}  # the RT set-up: asked, granted, missing (daemon/realtime.py)
         self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.trajectories.paper_duration_s, self.T))
 
@@ -122,6 +123,11 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self._take(wall)
         self.feedback.end_read(self.k, self._truncated)
         self._truncated = False
+        warm = self.safety.temperature_warnings(self.feedback.temperature)
+        if warm != self.warm:  # logged when it changes, not every cycle
+            self.warm = warm
+            temps = [self.feedback.temperature[i] for i in warm]
+            self.log.warning("temperature_warning", joints=list(warm), temperature_c=temps, k=self.k)
 
     # ------------------------------------------------------------------------------------------------
     # reference, control and limits
@@ -138,7 +144,10 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         q, qd = fb.position(), fb.velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
-        why = sf.check_feedback(q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True) or fb.inconsistency
+        why = (
+            sf.check_feedback(q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature)
+            or fb.inconsistency
+        )
         if why is None and not fb.all_fresh:
             sf.counters.stale_cycles += 1  # a reply missing or old: no torque from it, zero this cycle
             return self._torque_frames(ZERO3)

@@ -84,7 +84,10 @@ class RequestHandling:
             if s != State.IDLE:
                 raise RequestError("bad_state", f"enable needs IDLE, the daemon is {s.name}")
             fb = self.feedback
-            why = self.safety.check_enable(fb.position(), fb.ages, fb.faults, fb.have) or fb.inconsistency
+            why = (
+                self.safety.check_enable(fb.position(), fb.ages, fb.faults, fb.have, fb.temperature)
+                or fb.inconsistency
+            )
             if why:
                 raise RequestError("refused", f"not enabling: {why}")
             q = fb.position()

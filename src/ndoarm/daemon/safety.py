@@ -14,6 +14,7 @@ from typing import Any
 
 from ndoarm.config import ConfigError, as_number, check_keys, number, section, vec3
 from ndoarm.control.model import Vec3
+from ndoarm.motor.faults import fault_name
 
 
 class State(IntEnum):
@@ -46,9 +47,21 @@ class SafetyConfig:
     feedback_position_tolerance: float = 0.01  # rad, CHOSEN: >> one 16-bit position LSB through the gear
     hold_error_limit: float = 0.2  # rad, |q - q_hold| while HOLDing (CHOSEN)
     max_saturated_s: float = 0.25  # a joint may sit at its torque limit this long, then FAULT (CHOSEN)
+    # the motors' reported temperature: a warning, and a FAULT before the firmware trips (defaults: the
+    # motor table's; inf = no sensor)
+    temperature_warning_c: Vec3 = (math.inf, math.inf, math.inf)
+    temperature_fault_c: Vec3 = (math.inf, math.inf, math.inf)
+    fault_variants: tuple[str, str, str] = ("", "", "")  # each joint's reply variant (motor/faults.py)
 
 
-def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyConfig:
+def parse_safety(
+    d: Any,
+    default_torque: Vec3,
+    path: str = "safety",
+    *,
+    default_temperatures: tuple[Vec3, Vec3] = ((math.inf,) * 3, (math.inf,) * 3),  # type: ignore[assignment]
+    fault_variants: tuple[str, str, str] = ("", "", ""),
+) -> SafetyConfig:
     d = section(d, path, required=False)
     check_keys(
         d,
@@ -69,6 +82,8 @@ def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyCo
             "feedback_position_tolerance",
             "hold_error_limit",
             "max_saturated_s",
+            "temperature_warning_c",
+            "temperature_fault_c",
         },
     )
     tl = vec3(d, "torque_limit", path, default_torque, lo=0.0, lo_open=True)
@@ -110,6 +125,13 @@ def parse_safety(d: Any, default_torque: Vec3, path: str = "safety") -> SafetyCo
         feedback_position_tolerance=number(d, "feedback_position_tolerance", path, 0.01, lo=0.0),
         hold_error_limit=number(d, "hold_error_limit", path, 0.2, lo=0.0, lo_open=True),
         max_saturated_s=number(d, "max_saturated_s", path, 0.25, lo=0.0, lo_open=True),
+        temperature_warning_c=vec3(
+            d, "temperature_warning_c", path, default_temperatures[0], lo=0.0, allow_inf=True
+        ),
+        temperature_fault_c=vec3(
+            d, "temperature_fault_c", path, default_temperatures[1], lo=0.0, allow_inf=True
+        ),
+        fault_variants=fault_variants,
     )
 
 
@@ -143,6 +165,7 @@ class Safety:
         faults: list[int],
         enabled: list[bool | None],
         active: bool,
+        temperature: list[float] | None = None,
     ) -> str | None:
         c = self.cfg
         for i in range(3):
@@ -155,7 +178,12 @@ class Safety:
                     f" (limit {c.max_reply_age_s * 1e3:g} ms)"
                 )
             if faults[i]:
-                return f"motor_fault: joint {i} reports code {faults[i]:#x}"
+                return f"motor_fault: joint {i} reports code {faults[i]:#x} ({self.fault_name(i, faults[i])})"
+            if temperature is not None and temperature[i] >= c.temperature_fault_c[i]:
+                return (
+                    f"over_temperature: joint {i} at {temperature[i]:.0f} degC (limit"
+                    f" {c.temperature_fault_c[i]:g} degC: stopping before the motor's firmware trips)"
+                )
             if active and enabled[i] is False:
                 return f"motor_disabled: joint {i} reports it left motor mode"
         if not (_finite3(q) and _finite3(qd)):
@@ -208,16 +236,34 @@ class Safety:
                 )
         return None
 
+    def fault_name(self, joint: int, code: int) -> str:
+        return fault_name(self.cfg.fault_variants[joint], code)
+
+    def temperature_warnings(self, temperature: list[float]) -> tuple[int, ...]:
+        """The joints at or above their warning temperature."""
+        w = self.cfg.temperature_warning_c
+        return tuple(i for i in range(3) if temperature[i] >= w[i])
+
     def reset_saturation(self) -> None:
         self.saturated = [0, 0, 0]
 
-    def check_enable(self, q: Vec3, ages: list[int], faults: list[int], have_reply: list[bool]) -> str | None:
-        """Refuse to enable when a joint is silent, outside its limits or reports an error."""
+    def check_enable(
+        self,
+        q: Vec3,
+        ages: list[int],
+        faults: list[int],
+        have_reply: list[bool],
+        temperature: list[float] | None = None,
+    ) -> str | None:
+        """Refuse to enable when a joint is silent, outside its limits, too hot or reports an error."""
         for i in range(3):
+            if temperature is not None and temperature[i] >= self.cfg.temperature_fault_c[i]:
+                lim = self.cfg.temperature_fault_c[i]
+                return f"joint {i} at {temperature[i]:.0f} degC (limit {lim:g} degC): let it cool"
             if not have_reply[i] or ages[i] > self.cfg.max_missed_replies:
                 return f"joint {i} is silent (no recent reply)"
             if faults[i]:
-                return f"joint {i} reports fault code {faults[i]:#x}"
+                return f"joint {i} reports fault code {faults[i]:#x} ({self.fault_name(i, faults[i])})"
             lo, hi = self.cfg.position_limits[i]
             if not (math.isfinite(q[i]) and lo <= q[i] <= hi):
                 return f"joint {i} at {q[i]:.4f} rad is outside [{lo:g}, {hi:g}]"

@@ -52,6 +52,9 @@ class MotorModel:
     peak_torque: float  # N m, what the motor can deliver (<= torque range)
     gear_ratio: float  # internal reduction (informational; MIT position is output-side)
     rotor_inertia: float  # kg m^2 reflected to the output (CHOSEN figures, informational)
+    # the temperature in the reply: warn at, and FAULT at (before the firmware trips); None = no sensor
+    temperature_warning_c: float | None = None
+    temperature_fault_c: float | None = None
 
 
 def _mit(p: float, v: float, kp: float, kd: float, t: float) -> dict[str, Range]:
@@ -75,6 +78,8 @@ MOTORS: dict[str, MotorModel] = {
             peak_torque=18.0,
             gear_ratio=9.0,
             rotor_inertia=4.9e-3,
+            temperature_warning_c=65.0,  # CHOSEN: winding temperature reported in byte 6
+            temperature_fault_c=80.0,  # CHOSEN: below the firmware's own over-temperature trip
         ),
         MotorModel(
             name="ak80-9-katz",
@@ -93,6 +98,8 @@ MOTORS: dict[str, MotorModel] = {
             peak_torque=7.0,
             gear_ratio=10.0,
             rotor_inertia=2.5e-3,
+            temperature_warning_c=65.0,  # CHOSEN: rotor (coil) temperature, byte 7
+            temperature_fault_c=80.0,  # CHOSEN: before the firmware's coil over-temperature (0xC)
         ),
     )
 }
