@@ -245,6 +245,8 @@ def test_stored_trajectories_are_bounded(ndod, capsys, tmp_path):
         assert run(capsys, ndod.ctl("load", str(wave), "--name", f"w{i}"))[0] == 0
     rc, _, err = run(capsys, ndod.ctl("load", str(wave), "--name", "one_too_many"))
     assert rc == 2 and f"at most {MAX_PLANS}" in err
+    for i in range(MAX_PLANS - have):
+        assert run(capsys, ndod.ctl("unload", f"w{i}"))[0] == 0
 
 
 def test_a_240_s_trajectory_loads_while_the_arm_runs(tmp_path, capsys):
@@ -288,3 +290,22 @@ def test_clock_pacing_with_the_embedded_arm_runs_the_paper_trajectory_without_a_
         assert stats["pacing"] == "clock" and stats["faults"] == 0
     finally:
         d.stop()
+
+
+def test_load_does_not_replace_a_name_without_replace_and_unload_removes_one(ndod, capsys, tmp_path):
+    wave = tmp_path / "paper.csv"  # the built-in name
+    wave.write_text("t,q1,q2,q3\n0,0,-1.2,0\n1,0.1,-1.1,0\n2,0,-1.2,0\n")
+    rc, _, err = run(capsys, ndod.ctl("load", str(wave)))
+    assert rc == 2 and "'paper' is already loaded" in err and "--replace" in err
+    rc, out, _ = run(capsys, ndod.ctl("load", str(wave), "--name", "mine"))
+    assert rc == 0
+    rc, _, err = run(capsys, ndod.ctl("load", str(wave), "--name", "mine"))
+    assert rc == 2 and "already loaded" in err
+    rc, out, _ = run(capsys, ndod.ctl("load", str(wave), "--name", "mine", "--replace"))
+    assert rc == 0 and out.startswith("loaded mine")
+    rc, out, _ = run(capsys, ndod.ctl("unload", "mine"))
+    assert rc == 0 and "unloaded mine" in out
+    rc, _, err = run(capsys, ndod.ctl("unload", "mine"))
+    assert rc == 2 and "no trajectory named 'mine'" in err
+    rc, out, _ = run(capsys, ndod.ctl("list", "--json"))
+    assert "mine" not in {t["name"] for t in json.loads(out)["result"]}

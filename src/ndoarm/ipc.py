@@ -45,7 +45,9 @@ SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
         "q": (list, True),
         "qd": (list, False),
         "qdd": (list, False),
+        "replace": (bool, False),
     },
+    "unload": {"name": (str, True)},
     "list": {},
     "stats": {},
     "record": {},
@@ -86,7 +88,7 @@ def validate(req: Any) -> tuple[str, dict[str, Any], Any]:
             allowed = ", ".join(schema) or "none"
             raise IpcError("bad_argument", f"{cmd}: unknown argument {str(k)[:40]!r} (allowed: {allowed})")
         typ, _ = schema[k]
-        if not isinstance(v, typ) or isinstance(v, bool):
+        if not isinstance(v, typ) or (isinstance(v, bool) and typ is not bool):
             raise IpcError("bad_argument", f"{cmd}: {k} must be a {typ.__name__}, got {type(v).__name__}")
         if typ is str and (not v or len(v) > 4096 or "\0" in v):
             raise IpcError(

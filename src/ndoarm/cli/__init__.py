@@ -56,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("file")
     s.add_argument("--name", help="store under this name (default: the file's stem)")
+    s.add_argument("--replace", action="store_true", help="replace a trajectory of that name")
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser("unload", help="forget a loaded trajectory", parents=[common, daemon])
+    s.add_argument("name")
     s.set_defaults(func=_cmd_daemon)
     s = sub.add_parser(
         "record",

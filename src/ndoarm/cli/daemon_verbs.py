@@ -72,6 +72,8 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         note = f" (it ended moving: {stop:.3f} s of stop to rest appended)" if stop else ""
         n = res["samples"]
         _out(f"loaded {res['name']}: {res['duration_s']:.3f} s, {n} samples at the loop rate{note}")
+    elif verb == "unload":
+        _out(f"unloaded {res['unloaded']}")
     elif verb == "record_start":
         _out(f"recording to {res['path']}")
     elif verb in ("record_stop", "record_run"):
@@ -123,12 +125,18 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
             call_args["trajectory"] = args.trajectory
         elif verb == "load":
             call_args = _read_trajectory(Path(args.file), args.name)
+            if args.replace:
+                call_args["replace"] = True
+        elif verb == "unload":
+            call_args = {"name": args.name}
         path = _socket_path(args)
         if verb == "record":
             verb = f"record_{args.action}"
             res = _record(verb, args, path)
         else:
-            with Client(path, timeout=args.timeout) as c:
+            # a long trajectory takes the service process seconds to sample and validate: wait for it
+            timeout = max(args.timeout, 120.0) if verb == "load" else args.timeout
+            with Client(path, timeout=timeout) as c:
                 res = c.call(verb, **call_args)
     except TrajectoryError as exc:
         if args.json:

@@ -27,6 +27,7 @@ _EXIT_FOR_CODE = {
     "untrusted_server": EXIT_PERMISSION,
     "unsafe_dir": EXIT_PERMISSION,
     "limit": EXIT_USAGE,
+    "exists": EXIT_USAGE,
 }
 
 

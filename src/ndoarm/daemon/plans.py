@@ -51,6 +51,7 @@ def _rows(v: Any, what: str, n: int | None) -> np.ndarray:
 def waypoints_from_request(args: dict[str, Any]) -> Waypoints:
     """Waypoints sent over the socket ({t: [...], q: [[...]...], qd?, qdd?}), checked for shape and size
     before anything is computed from them."""
+    args = {k: v for k, v in args.items() if k not in ("name", "replace")}
     t = args.get("t")
     if not isinstance(t, list) or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in t):
         raise TrajectoryError("t: expected a list of times in seconds")
@@ -114,10 +115,16 @@ class TrajectoryStore:
         self.items = {**self.items, tr.name: tr}  # a new dict: readers of the old one are untouched
         return {"name": tr.name, "duration_s": duration, "samples": tr.n, "stop_appended_s": stop_s}
 
-    def load(self, name: str, wp: Waypoints) -> dict[str, Any]:
-        """Check, bound, interpolate, pre-sample and validate waypoints; store them under ``name``.
-        Raises TrajectoryError naming the row / time and joint, RequestError for a bound."""
+    def load(self, name: str, wp: Waypoints, replace: bool = True) -> dict[str, Any]:
+        """Check, bound, interpolate, pre-sample and validate waypoints; store them under ``name``
+        (an existing name only with ``replace``). Raises TrajectoryError naming the row / time and joint,
+        RequestError for a bound or a name in use."""
         check_name(name)
+        if name in self.items and not replace:
+            raise RequestError(
+                "exists",
+                f"a trajectory {name!r} is already loaded: load it with --replace, or --name another",
+            )
         check_waypoints(wp, name)
         span = float(wp.t[-1] - wp.t[0])
         if span > MAX_DURATION_S:
@@ -140,6 +147,12 @@ class TrajectoryStore:
         except TrajectoryError as exc:
             raise RequestError("invalid_trajectory", f"approach from {list(from_q)}: {exc}") from None
         return plan, n
+
+    def unload(self, name: str) -> dict[str, Any]:
+        """Forget a stored trajectory (a plan the loop is running has its own copy and runs on)."""
+        self.get(name)
+        self.items = {k: v for k, v in self.items.items() if k != name}
+        return {"unloaded": name}
 
     def listing(self) -> list[dict[str, Any]]:
         return [{"name": t.name, "duration_s": t.duration, "samples": t.n} for t in self.items.values()]

@@ -60,7 +60,9 @@ class Handler:
         if cmd == "list":
             return self.store.listing()
         if cmd == "load":
-            return self.store.load(args["name"], waypoints_from_request(args))
+            return self.store.load(args["name"], waypoints_from_request(args), args.get("replace", False))
+        if cmd == "unload":
+            return self.store.unload(args["name"])
         if cmd == "start":
             return self._start(args.get("trajectory", "paper"))
         if cmd in DAEMON_VERBS:
