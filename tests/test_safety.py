@@ -142,3 +142,12 @@ def test_the_platform_config_takes_the_motor_tables_temperature_limits():
 
     c = load_config(CONFIGS / "platform.yaml").safety
     assert c.temperature_fault_c == (80.0, 80.0, 80.0) and c.fault_variants[0] == "cubemars8"
+
+
+def test_every_motor_silent_at_once_is_named_as_such():
+    s = Safety(CFG, 1e-3)
+    why = s.check_feedback(Z, Z, [3, 4, 3], None, [0, 0, 0], [True] * 3, True)
+    assert why.startswith("reply_timeout: no motor answers (every one silent for 3 cycles: power cut?")
+    assert s.check_feedback(Z, Z, [3, 0, 3], None, [0, 0, 0], [True] * 3, True).startswith(
+        "reply_timeout: joint 0"
+    )

@@ -168,6 +168,11 @@ class Safety:
         temperature: list[float] | None = None,
     ) -> str | None:
         c = self.cfg
+        if min(ages) >= c.max_missed_replies:  # all at once: the motors' power, not one motor or cable
+            return (
+                f"reply_timeout: no motor answers (every one silent for {min(ages)} cycles: power cut? the"
+                " usual e-stop); once they answer again: reset, then enable"
+            )
         for i in range(3):
             if ages[i] >= c.max_missed_replies:
                 lim = c.max_missed_replies
