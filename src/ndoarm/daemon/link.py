@@ -13,6 +13,7 @@ mode) and ends; the service process exits.
 
 from __future__ import annotations
 
+import select
 import struct
 import threading
 import time
@@ -55,17 +56,26 @@ class LoopLink:
         self.plans: dict[int, _Assembly] = {}
         self.waiting: list[tuple[float, int, dict[str, Any]]] = []  # start requests for unfinished plans
         self.lost = False
+        # one poll object, kept: ~0.4 us a cycle against ~6 us for two Connection.poll(0) (a selector each)
+        self._poll = select.poll()
+        for c in (ctrl, bulk):
+            self._poll.register(c.fileno(), select.POLLIN | select.POLLHUP)
+
+    def _ready(self, conn: Connection) -> bool:
+        return any(fd == conn.fileno() for fd, _ in self._poll.poll(0))
 
     def pump(self, d: Daemon) -> None:
         if self.lost:
             return
         try:
+            if not self._poll.poll(0) and not self.waiting:
+                return  # the usual cycle: nothing from the service process
             for _ in range(BULK_PER_CYCLE):
-                if not self.bulk.poll(0):
+                if not self._ready(self.bulk):
                     break
                 self._chunk(self.bulk.recv_bytes(), d.T)
             for _ in range(CTRL_PER_CYCLE):
-                if not self.ctrl.poll(0):
+                if not self._ready(self.ctrl):
                     break
                 self._control(self.ctrl.recv(), d)
             self._release_waiting(d)
