@@ -134,6 +134,7 @@ class _CannedBus:
         self.counters = BusCounters()
         self.inbox: list[can.Message] = []
         self.truncated = False
+        self.state = "error-active"
 
     @staticmethod
     def stamp(msg: can.Message) -> float:

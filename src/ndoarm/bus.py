@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import can
@@ -25,6 +25,45 @@ class BusCounters:
     received: int = 0
     error_frames: int = 0
     truncated_drains: int = 0
+    error_kinds: dict[str, int] = field(default_factory=dict)
+
+
+# error frames as the kernel reports them (linux/can/error.h): class bits in the id, details in data
+_ERR_CLASSES = (
+    (0x001, "tx-timeout"),
+    (0x002, "lost-arbitration"),
+    (0x004, "controller"),
+    (0x008, "protocol"),
+    (0x010, "transceiver"),
+    (0x020, "no-ack"),
+    (0x040, "bus-off"),
+    (0x080, "bus-error"),
+    (0x100, "restarted"),
+)
+_CRTL_PASSIVE, _CRTL_WARNING, _CRTL_ACTIVE = 0x30, 0x0C, 0x40  # data[1]: rx|tx passive, warning, active
+BUS_FAULT_STATES = ("bus-off", "error-passive")  # while the motors are enabled: FAULT
+
+
+def classify_error_frame(can_id: int, data: bytes) -> tuple[str | None, tuple[str, ...]]:
+    """(the controller state it reports, or None; the error classes it carries). Pure."""
+    kinds = tuple(name for bit, name in _ERR_CLASSES if can_id & bit)
+    state = None
+    if can_id & 0x004 and len(data) > 1:
+        ctrl = data[1]
+        state = (
+            "error-passive"
+            if ctrl & _CRTL_PASSIVE
+            else "error-warning"
+            if ctrl & _CRTL_WARNING
+            else "error-active"
+            if ctrl & _CRTL_ACTIVE
+            else None
+        )
+    if can_id & 0x100:
+        state = "error-active"  # the controller restarted after bus-off (restart-ms)
+    if can_id & 0x040:
+        state = "bus-off"
+    return state, tuple(k for k in kinds if k != "restarted") + (("restarted",) if can_id & 0x100 else ())
 
 
 DRAIN_LIMIT = 4096  # frames read per drain (CHOSEN: ~0.5 s of a saturated 1 Mbit/s bus; only a flood hits it)
@@ -41,6 +80,7 @@ class Bus:
         self.last_error = ""
         self.inbox: list[can.Message] = []
         self.truncated = False  # the last drain stopped at DRAIN_LIMIT with frames still queued
+        self.state = "error-active"  # as the last error frame reported it
         self.host_stamps = interface in HOST_CLOCK_STAMPS
         if reply_ids:
             self.only(reply_ids)
@@ -51,6 +91,17 @@ class Bus:
             return
         with contextlib.suppress(can.CanError, NotImplementedError):
             self.bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)])
+
+    def on_error_frame(self, msg: can.Message) -> str | None:
+        """Count an error frame and follow the state it reports; returns the new state if it changed."""
+        self.counters.error_frames += 1
+        state, kinds = classify_error_frame(msg.arbitration_id, bytes(msg.data))
+        for k in kinds:
+            self.counters.error_kinds[k] = self.counters.error_kinds.get(k, 0) + 1
+        if state is not None and state != self.state:
+            self.state = state
+            return state
+        return None
 
     def stamp(self, msg: can.Message) -> float:
         """When a frame was received, on ``now``'s clock: the interface's timestamp where it is on that

@@ -28,10 +28,12 @@ def _socket_path(args: argparse.Namespace) -> Path:
 
 def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
     if verb == "status":
+        bus = res.get("bus", {}).get("state", "error-active")
         _out(
             f"state {res['state']}" + (f" ({res['fault']})" if res["fault"] else "")
             + f"   t {res['t']:.3f} s   pacing {res['pacing']}   controller {res['controller']}"
             + (f"   trajectory {res['trajectory']}" if res["trajectory"] else "")
+            + (f"   BUS {bus}" if bus != "error-active" else "")
             + (f"   recording streams {res['recording_streams']}" if res.get("recording_streams") else "")
         )  # fmt: skip
         for m in res.get("rt", {}).get("missing", []):

@@ -92,6 +92,7 @@ class RequestApi:
             "t": self.t,
             "trajectory": self.motion.plan_name if self.state in (State.RUNNING, State.STOPPING) else "",
             "hold_q": list(self.motion.hold_q),
+            "bus": {"state": self.bus.state, "channel": self.cfg.bus.channel},
             "rt": {"granted": self.granted.get("granted", {}), "missing": self.granted.get("missing", [])},
             "joints": [
                 {
@@ -135,5 +136,7 @@ class RequestApi:
                 "send_errors": self.bus.counters.send_errors,
                 "received": self.bus.counters.received,
                 "error_frames": self.bus.counters.error_frames,
+                "error_kinds": dict(self.bus.counters.error_kinds),
+                "state": self.bus.state,
             },
         }

@@ -21,6 +21,7 @@ from typing import Any
 
 import can
 
+from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.model import Vec3
 from ndoarm.daemon.api import RequestApi
@@ -105,7 +106,9 @@ class Daemon(RequestHandling, Pacing, RequestApi):
 
     def _on_frame(self, msg: can.Message, wall: float) -> None:
         if msg.is_error_frame:
-            self.bus.counters.error_frames += 1
+            changed = self.bus.on_error_frame(msg)
+            if changed is not None:
+                self.log.warning("bus_state", state=changed, channel=self.cfg.bus.channel, k=self.k)
             return
         r = self.codec.decode(
             msg.arbitration_id, bytes(msg.data), is_extended=msg.is_extended_id, is_remote=msg.is_remote_frame
@@ -148,6 +151,8 @@ class Daemon(RequestHandling, Pacing, RequestApi):
             sf.check_feedback(q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature)
             or fb.inconsistency
         )
+        if why is None and self.bus.state in BUS_FAULT_STATES:
+            why = f"bus_error: the bus went {self.bus.state} ({self.cfg.bus.channel})"
         if why is None and not fb.all_fresh:
             sf.counters.stale_cycles += 1  # a reply missing or old: no torque from it, zero this cycle
             return self._torque_frames(ZERO3)

@@ -15,6 +15,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.motion import ZERO3
@@ -87,6 +88,7 @@ class RequestHandling:
             why = (
                 self.safety.check_enable(fb.position(), fb.ages, fb.faults, fb.have, fb.temperature)
                 or fb.inconsistency
+                or (f"the bus is {self.bus.state}" if self.bus.state in BUS_FAULT_STATES else None)
             )
             if why:
                 raise RequestError("refused", f"not enabling: {why}")
