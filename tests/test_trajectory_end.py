@@ -93,3 +93,35 @@ def test_no_torque_jump_at_the_end_of_the_paper_trajectory():
     assert np.all(around_end <= 1.25 * running_peak), (around_end, running_peak)
     assert np.abs(np.diff(qd_ref[end - 600 : end + 400], axis=0)).max() < 0.01  # no velocity step
     assert np.all(np.abs(qd_ref[end + 1 :]) == 0.0)
+
+
+def _dense(decimals: int) -> Waypoints:
+    t = np.round(np.arange(0, 5.0001, 0.001), 6)
+    q = np.stack([0.3 * np.sin(2 * t), -1.2 + 0.2 * np.sin(t), 0.1 * np.sin(3 * t)], axis=1)
+    return Waypoints(t, np.round(q, decimals))
+
+
+@pytest.mark.parametrize("decimals", [6, 4])
+def test_a_dense_csv_gets_derivatives_from_its_data_not_from_its_rounding(decimals):
+    """A 1 kHz file made the clamped spline invent ~2000 rad/s^2 at its start (and the approach swing to
+    thousands of rad); rounded to 4 decimals, plain interpolation differentiates the rounding."""
+    from ndoarm.trajectory import sample_waypoints
+
+    s = sample_waypoints("dense", _dense(decimals), 1e-3)
+    ts = np.arange(s.n) * 1e-3
+    true_qd = np.stack([0.6 * np.cos(2 * ts), 0.2 * np.cos(ts), 0.3 * np.cos(3 * ts)], axis=1)
+    true_qdd = np.stack([-1.2 * np.sin(2 * ts), -0.2 * np.sin(ts), -0.9 * np.sin(3 * ts)], axis=1)
+    assert np.abs(s.qd - true_qd).max() < 0.01
+    assert np.abs(s.qdd - true_qdd).max() < 2.0  # the fit's end effects; was ~2000 (6 decimals) / ~400 (4)
+    assert np.abs(s.q - _dense(decimals).q[: s.n]).max() < 1e-3
+    res = _store().load("dense", _dense(decimals))  # loads, with a stop appended at its end
+    assert res["stop_appended_s"] > 0
+
+
+def test_a_validation_error_names_the_files_row():
+    t = np.array([0.0, 1.0, 1.2, 2.2])
+    q = np.array([[0.0, -1.2, 0.0], [0.0, -1.2, 0.0], [0.0, 1.3, 0.0], [0.0, 1.3, 0.0]])
+    with pytest.raises(
+        TrajectoryError, match=r"t=0\.9\d\d s joint 2: velocity .* \(between waypoint rows 1 and 2\)"
+    ):
+        _store().load("steep", Waypoints(t, q))

@@ -129,7 +129,17 @@ class TrajectoryStore:
         span = float(wp.t[-1] - wp.t[0])
         if span > MAX_DURATION_S:
             raise RequestError("limit", f"{name}: lasts {span:g} s, at most {MAX_DURATION_S:g} s")
-        return self.add(sample_waypoints(name, wp, self.T))
+        tr = sample_waypoints(name, wp, self.T)
+        try:
+            return self.add(tr)
+        except TrajectoryError as exc:
+            if exc.t is None or exc.t > tr.duration:  # not a sample of the file's own part
+                raise
+            row = max(1, int(np.searchsorted(wp.t - wp.t[0], exc.t, side="right")))  # at or before t
+            where = (
+                f"between waypoint rows {row} and {row + 1}" if row < len(wp.t) else f"at waypoint row {row}"
+            )
+            raise TrajectoryError(f"{exc} ({where})", t=exc.t) from None
 
     def get(self, name: str) -> Sampled:
         tr = self.items.get(name)

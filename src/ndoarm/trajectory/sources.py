@@ -37,7 +37,12 @@ class Sinusoid:
 
 
 class TrajectoryError(ValueError):
-    """A trajectory that must not be run; the message names the row / time and joint."""
+    """A trajectory that must not be run; the message names the row / time and joint. ``t``: the time
+    (s from the start) of a sample that failed validation, to find the waypoint row it came from."""
+
+    def __init__(self, message: str, t: float | None = None) -> None:
+        super().__init__(message)
+        self.t = t
 
 
 @dataclass(frozen=True, slots=True)

@@ -18,7 +18,9 @@ def validate(tr: Sampled, safety: Any, nominal: Any) -> None:
         bad = np.argwhere(~np.isfinite(arr))
         if bad.size:
             k, j = bad[0]
-            raise TrajectoryError(f"{tr.name}: t={k * tr.period:.3f} s joint {j + 1}: {name} is not finite")
+            raise TrajectoryError(
+                f"{tr.name}: t={k * tr.period:.3f} s joint {j + 1}: {name} is not finite", t=k * tr.period
+            )
     for j in range(3):
         lo, hi = safety.position_limits[j]
         out = np.nonzero((tr.q[:, j] < lo) | (tr.q[:, j] > hi))[0]
@@ -26,7 +28,8 @@ def validate(tr: Sampled, safety: Any, nominal: Any) -> None:
             k = out[0]
             raise TrajectoryError(
                 f"{tr.name}: t={k * tr.period:.3f} s joint {j + 1}: position {tr.q[k, j]:.4f} rad"
-                f" outside [{lo:g}, {hi:g}]"
+                f" outside [{lo:g}, {hi:g}]",
+                t=k * tr.period,
             )
         for name, arr, lim in (
             ("velocity", tr.qd, safety.velocity_limit[j]),
@@ -37,7 +40,8 @@ def validate(tr: Sampled, safety: Any, nominal: Any) -> None:
                 k = out[0]
                 raise TrajectoryError(
                     f"{tr.name}: t={k * tr.period:.3f} s joint {j + 1}: {name} {arr[k, j]:.4g}"
-                    f" over the limit {lim:g}"
+                    f" over the limit {lim:g}",
+                    t=k * tr.period,
                 )
     kc = consts(nominal)
     lim = [safety.torque_margin * x for x in safety.torque_limit]
@@ -53,5 +57,6 @@ def validate(tr: Sampled, safety: Any, nominal: Any) -> None:
                 raise TrajectoryError(
                     f"{tr.name}: t={k * tr.period:.3f} s joint {j + 1}: needs {tau[j]:.3f} N m, more than "
                     f"{safety.torque_margin:.0%} of the {safety.torque_limit[j]:g} N m limit"
-                    " (too fast or too far)"
+                    " (too fast or too far)",
+                    t=k * tr.period,
                 )
