@@ -385,3 +385,22 @@ def test_a_hot_motor_warns_and_a_too_hot_one_is_not_enabled(rig):
     r2.wait_sim_time(0.05)
     with pytest.raises(RequestError, match="joint 0 at 85 degC"):
         r2.daemon.enable()
+
+
+def test_a_power_cut_of_every_motor_faults_and_reset_then_enable_work_once_they_answer(rig):
+    sim = SimConfig(pace="lockstep", q0=(0.0, 0.0, 0.0), faults=FaultConfig(power_cuts=((1.0, 0.1),)))
+    r = rig(sim, replies_timeout=0.02)
+    d = r.daemon
+    _tracking(r)
+    r.wait(lambda d: d.state == State.FAULT, "fault", timeout=60)
+    assert d.fault_reason.startswith("reply_timeout: no motor answers"), d.fault_reason
+    frames = r.spied()
+    for cmd_id in (1, 2, 3):
+        mine = [m for m in frames if m.arbitration_id == cmd_id]
+        exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
+        assert exits and abs(d.codec.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+    r.wait(lambda d: d.t > 1.2 and d.ages == [0, 0, 0], "the motors answering again", timeout=60)
+    assert not any(m.enabled for m in r.sim.motors)  # back from a power cut: disabled, as at power-up
+    d.reset()
+    d.enable()
+    assert d.state == State.HOLD

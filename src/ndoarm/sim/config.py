@@ -49,6 +49,7 @@ class FaultConfig:
     silent: tuple[JointEvent, ...] = ()  # from time on the joint neither receives nor answers
     errors: tuple[JointEvent, ...] = ()  # from time on the joint reports code and produces no torque
     malformed: tuple[JointEvent, ...] = ()  # at time, one reply is replaced by a 3-byte frame
+    power_cuts: tuple[tuple[float, float], ...] = ()  # (time, duration): every motor off, then a cold start
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,7 +152,17 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
         )
     fp = f"{path}.faults"
     f = section(d.get("faults"), fp, required=False)
-    check_keys(f, fp, {"drop_probability", "drop_bursts", "reply_delay_s", "silent", "errors", "malformed"})
+    check_keys(
+        f,
+        fp,
+        {"drop_probability", "drop_bursts", "reply_delay_s", "silent", "errors", "malformed", "power_cuts"},
+    )
+    cuts = []
+    for i, c in enumerate(f.get("power_cuts") or []):
+        cp = f"{fp}.power_cuts[{i}]"
+        c = section(c, cp)
+        check_keys(c, cp, {"time", "duration"})
+        cuts.append((number(c, "time", cp, lo=0.0), number(c, "duration", cp, lo=0.0, lo_open=True)))
     faults = FaultConfig(
         drop_probability=vec3(f, "drop_probability", fp, (0.0, 0.0, 0.0), lo=0.0),
         drop_bursts=_events(f.get("drop_bursts"), f"{fp}.drop_bursts", with_count=True),
@@ -159,6 +170,7 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
         silent=_events(f.get("silent"), f"{fp}.silent"),
         errors=_events(f.get("errors"), f"{fp}.errors", with_code=True),
         malformed=_events(f.get("malformed"), f"{fp}.malformed"),
+        power_cuts=tuple(cuts),
     )
     if any(p > 1.0 for p in faults.drop_probability):
         raise ConfigError(

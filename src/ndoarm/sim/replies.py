@@ -20,7 +20,17 @@ class ReplyFaults:
                 self.motors[i].fault_code = e.code
 
     def silent(self, i: int, t: float) -> bool:
-        return any(e.joint == i and t >= e.time for e in self.cfg.faults.silent)
+        return self.powered_off(t) or any(e.joint == i and t >= e.time for e in self.cfg.faults.silent)
+
+    def powered_off(self, t: float) -> bool:
+        """In a power cut: no motor receives or answers, and each comes back disabled (a cold start)."""
+        off = any(t0 <= t < t0 + dt for t0, dt in self.cfg.faults.power_cuts)
+        if off:
+            for m in self.motors:
+                m.enabled = False
+                m.timed_out = False
+                m.p_des = m.v_des = m.kp = m.kd = m.t_ff = 0.0
+        return off
 
     def _reply(self, i: int, t: float) -> None:
         f = self.cfg.faults

@@ -167,17 +167,24 @@ class SimArm(ReplyFaults):
         t = self.now()
         if self.silent(i, t):
             self.counters["silenced"] += 1
+            if self.lockstep and self.powered_off(t):  # the unpowered arm still moves on in time
+                self._commanded(i, t)
             return
         q, qd = self.plant.q, self.plant.qd
         p, _ = self._motor_side(i, q, qd)
         self.motors[i].on_frame(cmd, t, p)
-        self.commanded[i] = True
         self._reply(i, t)
         if self.lockstep:
-            reachable = [k for k in range(3) if not self.silent(k, t)]
-            if all(self.commanded[k] for k in reachable):
-                self.commanded = [False, False, False]
-                self.advance(self.cfg.period_s)
+            self._commanded(i, t)
+
+    def _commanded(self, i: int, t: float) -> None:
+        """Lockstep: one period on once every reachable joint has had its frame."""
+        self.commanded[i] = True
+        off = self.powered_off(t)
+        reachable = [k for k in range(3) if off or not self.silent(k, t)]
+        if all(self.commanded[k] for k in reachable):
+            self.commanded = [False, False, False]
+            self.advance(self.cfg.period_s)
 
     # -- loops ----------------------------------------------------------------------------------------
 
