@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import isfinite
 
 from ndoarm.daemon.safety import SafetyConfig
 from ndoarm.motor import JointReply
@@ -47,6 +48,9 @@ class JointFeedback:
         self.counters = FeedbackCounters()
         self.inconsistency: str | None = None  # this cycle's first failed consistency check
         self._prev: list[tuple[int, float, float] | None] = [None, None, None]  # (k, q, qd)
+        self._acc = cfg.feedback_accel_limit
+        self._tol_v = cfg.feedback_velocity_tolerance
+        self._tol_q = cfg.feedback_position_tolerance
 
     # -- per frame ------------------------------------------------------------------------------------
 
@@ -67,21 +71,33 @@ class JointFeedback:
     # -- per cycle ------------------------------------------------------------------------------------
 
     def end_read(self, k: int, truncated: bool) -> None:
-        """Close cycle k's read: ages, and the consistency of each fresh reply with the previous one."""
+        """Close cycle k's read: ages, and the consistency of each fresh reply with the previous one
+        (the bounds inline, the message built only for a failure: this runs every cycle)."""
         if truncated:
             self.counters.truncated_drains += 1
             self.fresh = [False, False, False]
         self.inconsistency = None
-        for i in range(3):
-            if not self.fresh[i]:
-                self.ages[i] = self.ages[i] + 1 if self.ages[i] < NEVER else NEVER
+        fresh, ages, q, qd, prev = self.fresh, self.ages, self.q, self.qd, self._prev
+        T, acc, tol_v, tol_q = self.T, self._acc, self._tol_v, self._tol_q
+        for i in (0, 1, 2):
+            if not fresh[i]:
+                if ages[i] < NEVER:
+                    ages[i] += 1
                 continue
-            self.ages[i] = 0
-            why = self._consistent(i, k)
-            if why is not None and self.inconsistency is None:
-                self.counters.inconsistent += 1
-                self.inconsistency = why
-            self._prev[i] = (k, self.q[i], self.qd[i])
+            ages[i] = 0
+            p = prev[i]
+            qi, vi = q[i], qd[i]
+            if p is not None and 0 < k - p[0] <= CONSISTENCY_WINDOW and isfinite(qi) and isfinite(vi):
+                dt = (k - p[0]) * T
+                a = acc[i]
+                if abs(vi - p[2]) > a * dt + tol_v or abs(qi - p[1]) > (
+                    max(abs(vi), abs(p[2])) * dt + 0.5 * a * dt * dt + tol_q
+                ):
+                    why = self._consistent(i, k)
+                    if why is not None and self.inconsistency is None:
+                        self.counters.inconsistent += 1
+                        self.inconsistency = why
+            prev[i] = (k, qi, vi)
 
     def _consistent(self, i: int, k: int) -> str | None:
         prev = self._prev[i]

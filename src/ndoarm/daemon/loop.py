@@ -126,7 +126,10 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self._take(wall)
         self.feedback.end_read(self.k, self._truncated)
         self._truncated = False
-        warm = self.safety.temperature_warnings(self.feedback.temperature)
+        temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
+        if not (self.warm or temps[0] >= w[0] or temps[1] >= w[1] or temps[2] >= w[2]):
+            return  # the usual cycle: nothing warm
+        warm = self.safety.temperature_warnings(temps)
         if warm != self.warm:  # logged when it changes, not every cycle
             self.warm = warm
             temps = [self.feedback.temperature[i] for i in warm]
