@@ -165,18 +165,19 @@ def check_dir(path: Path, owners: set[int]) -> None:
         )
 
 
-def make_dir(path: Path) -> None:
-    """Create the socket's directory (0755: group members must reach the 0660 socket) if it is missing,
-    then check it as ``check_dir`` does for this process's uid."""
+def make_dir(path: Path, mode: int = 0o755, owners: set[int] | None = None) -> None:
+    """Create a directory (parents too) if it is missing, then check it as ``check_dir`` does (owners:
+    root and this process's uid by default). The socket's is 0755: group members must reach the 0660
+    socket."""
     try:
-        os.mkdir(path, 0o755)
+        os.mkdir(path, mode)
     except FileExistsError:
         pass
     except FileNotFoundError:
         path.parent.mkdir(parents=True, exist_ok=True)
         with contextlib.suppress(FileExistsError):
-            os.mkdir(path, 0o755)
-    check_dir(path, {0, os.getuid()})
+            os.mkdir(path, mode)
+    check_dir(path, {0, os.getuid()} if owners is None else owners)
 
 
 def trusted_server_uids(daemon_user: str | None = DAEMON_USER) -> set[int]:

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ndoarm.ipc import Client, IpcError, check_dir
+from ndoarm.ipc import Client, IpcError, make_dir
 from ndoarm.telemetry import COLUMNS, NCOL, CsvWriter
 
 
@@ -66,9 +66,7 @@ def _state_file(sock: Path) -> Path:
     state file someone else could swap would tell ``record stop`` which process to signal)."""
     xdg = os.environ.get("XDG_RUNTIME_DIR")
     base = Path(xdg) / "ndoctl" if xdg else Path(f"/tmp/ndoctl-{os.getuid()}")
-    with contextlib.suppress(FileExistsError):
-        os.mkdir(base, 0o700)
-    check_dir(base, {os.getuid()})
+    make_dir(base, 0o700, {os.getuid()})
     return base / f"record-{hashlib.sha1(str(sock.resolve()).encode()).hexdigest()[:12]}.json"
 
 

@@ -90,42 +90,24 @@ class JointFeedback:
             if p is not None and 0 < k - p[0] <= CONSISTENCY_WINDOW and isfinite(qi) and isfinite(vi):
                 dt = (k - p[0]) * T
                 a = acc[i]
-                if abs(vi - p[2]) > a * dt + tol_v or abs(qi - p[1]) > (
-                    max(abs(vi), abs(p[2])) * dt + 0.5 * a * dt * dt + tol_q
-                ):
-                    why = self._consistent(i, k)
-                    if why is not None and self.inconsistency is None:
-                        self.counters.inconsistent += 1
-                        self.inconsistency = why
+                v_lim = a * dt + tol_v
+                q_lim = max(abs(vi), abs(p[2])) * dt + 0.5 * a * dt * dt + tol_q
+                if abs(vi - p[2]) > v_lim:
+                    self._inconsistent(
+                        f"implausible_feedback: joint {i} velocity {p[2]:+.3f} -> {vi:+.3f} rad/s in"
+                        f" {dt * 1e3:g} ms (at most {v_lim:.3f} rad/s at {a:g} rad/s^2)"
+                    )
+                elif abs(qi - p[1]) > q_lim:
+                    self._inconsistent(
+                        f"implausible_feedback: joint {i} position {p[1]:+.4f} -> {qi:+.4f} rad in"
+                        f" {dt * 1e3:g} ms (at most {q_lim:.4f} rad at the replied velocities)"
+                    )
             prev[i] = (k, qi, vi)
 
-    def _consistent(self, i: int, k: int) -> str | None:
-        prev = self._prev[i]
-        q, qd = self.q[i], self.qd[i]
-        if prev is None or not (math.isfinite(q) and math.isfinite(qd)):
-            return None  # nothing to compare with; non-finite values are the limit checks' business
-        kp, qp, qdp = prev
-        n = k - kp
-        if n <= 0 or n > CONSISTENCY_WINDOW:
-            return None
-        dt = n * self.T
-        c = self.cfg
-        a = c.feedback_accel_limit[i]
-        dv = abs(qd - qdp)
-        v_lim = a * dt + c.feedback_velocity_tolerance
-        if dv > v_lim:
-            return (
-                f"implausible_feedback: joint {i} velocity {qdp:+.3f} -> {qd:+.3f} rad/s in {dt * 1e3:g} ms"
-                f" (at most {v_lim:.3f} rad/s at {a:g} rad/s^2)"
-            )
-        dq = abs(q - qp)
-        q_lim = max(abs(qd), abs(qdp)) * dt + 0.5 * a * dt * dt + c.feedback_position_tolerance
-        if dq > q_lim:
-            return (
-                f"implausible_feedback: joint {i} position {qp:+.4f} -> {q:+.4f} rad in {dt * 1e3:g} ms"
-                f" (at most {q_lim:.4f} rad at the replied velocities)"
-            )
-        return None
+    def _inconsistent(self, why: str) -> None:
+        if self.inconsistency is None:  # the cycle's first
+            self.counters.inconsistent += 1
+            self.inconsistency = why
 
     def commanded(self, stamp: float) -> None:
         """The cycle's commands are about to be sent: replies stamped before this answer older ones."""

@@ -146,7 +146,7 @@ def _fork_service(d: Daemon, server: Server, log: Any) -> int:
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
             handler = Handler(d.store, link, d.ring, main_pid)
             server.handler = handler
-            serve(server, handler, lambda: None, log)
+            serve(server, handler, log)
         finally:
             os._exit(0)
     ctrl_svc.close()

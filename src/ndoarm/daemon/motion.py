@@ -8,7 +8,7 @@ import math
 
 from ndoarm.control.controllers import RefSample
 from ndoarm.control.model import Vec3
-from ndoarm.trajectory import Sampled, eval_quintic, quintic
+from ndoarm.trajectory import Sampled, eval_quintic, stop_quintic
 
 NAN3: Vec3 = (math.nan, math.nan, math.nan)
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
@@ -44,10 +44,7 @@ class Motion:
         """A quintic from the current reference (q, qd, qdd) to rest over ``duration``, ending where a
         constant deceleration would have stopped. Returns its length in seconds."""
         r = self.ref
-        self.stop = tuple(
-            quintic(r.q[j], r.qd[j], r.qdd[j], r.q[j] + 0.5 * r.qd[j] * duration, 0.0, 0.0, duration)
-            for j in range(3)
-        )
+        self.stop = tuple(stop_quintic(r.q[j], r.qd[j], r.qdd[j], duration) for j in range(3))
         self.stop_k0 = k
         self.stop_n = round(duration / self.T)
         self.plan = None

@@ -102,12 +102,11 @@ class Handler:
             self.streams -= 1
 
 
-def serve(server: Server, handler: Handler, link_ready: Any, log: Any) -> None:
+def serve(server: Server, handler: Handler, log: Any) -> None:
     """The service process's main: never returns (exits when the loop is gone)."""
     for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     handler.server = server
-    link_ready()
     server.serve()
     log.info("service_started", pid=os.getpid())
     while not server.stopped.wait(1.0):

@@ -32,6 +32,17 @@ def eval_quintic(c: tuple[float, ...], t: np.ndarray) -> tuple[np.ndarray, np.nd
     return q, qd, qdd
 
 
+def stop_quintic(p: float, v: float, a: float, T: float) -> tuple[float, ...]:
+    """From (p, v, a) to rest over T, ending where a constant deceleration would have stopped."""
+    return quintic(p, v, a, p + 0.5 * v * T, 0.0, 0.0, T)
+
+
+def _sample(coeffs: list[tuple[float, ...]], ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One quintic per joint, sampled at ts: (q, qd, qdd), each of shape (len(ts), 3)."""
+    parts = [eval_quintic(c, ts) for c in coeffs]
+    return tuple(np.stack([p[d] for p in parts], axis=1) for d in range(3))  # type: ignore[return-value]
+
+
 def with_approach(tr: Sampled, q_start: Vec3, safety: Any, min_time: float = 0.5) -> tuple[Sampled, int]:
     """Prepend a quintic move from rest at q_start to the trajectory's first (q, qd, qdd). Its duration
     is the shortest (in 0.1 s steps from ``min_time``) whose peak speed stays within ``approach_speed``
@@ -43,13 +54,10 @@ def with_approach(tr: Sampled, q_start: Vec3, safety: Any, min_time: float = 0.5
     for _ in range(200):
         n = round(T / P)
         ts = np.arange(n) * P
-        parts = [
-            eval_quintic(quintic(q_start[j], 0.0, 0.0, first.q[j], first.qd[j], first.qdd[j], n * P), ts)
-            for j in range(3)
-        ]
-        q = np.stack([p[0] for p in parts], axis=1)
-        qd = np.stack([p[1] for p in parts], axis=1)
-        qdd = np.stack([p[2] for p in parts], axis=1)
+        q, qd, qdd = _sample(
+            [quintic(q_start[j], 0.0, 0.0, first.q[j], first.qd[j], first.qdd[j], n * P) for j in range(3)],
+            ts,
+        )
         speed_ok = all(
             np.abs(qd[:, j]).max() <= max(safety.approach_speed, abs(first.qd[j])) for j in range(3)
         )
@@ -84,12 +92,7 @@ def with_stop(tr: Sampled, safety: Any, min_time: float | None = None) -> tuple[
     for _ in range(600):
         n = max(1, round(T / P))
         ts = np.arange(1, n + 1) * P
-        parts = [
-            eval_quintic(quintic(q0[j], v0[j], a0[j], q0[j] + 0.5 * v0[j] * n * P, 0.0, 0.0, n * P), ts)
-            for j in range(3)
-        ]
-        qdd = np.stack([p[2] for p in parts], axis=1)
-        qd = np.stack([p[1] for p in parts], axis=1)
+        q, qd, qdd = _sample([stop_quintic(q0[j], v0[j], a0[j], n * P) for j in range(3)], ts)
         if all(
             np.abs(qdd[:, j]).max() <= safety.acceleration_limit[j]
             and np.abs(qd[:, j]).max() <= safety.velocity_limit[j]
@@ -97,7 +100,6 @@ def with_stop(tr: Sampled, safety: Any, min_time: float | None = None) -> tuple[
         ):
             break
         T += 0.1
-    q = np.stack([p[0] for p in parts], axis=1)
     qd[-1] = 0.0  # exactly at rest (the quintic's end, up to rounding)
     qdd[-1] = 0.0
     out = Sampled(
