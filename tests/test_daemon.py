@@ -17,6 +17,7 @@ import pytest
 
 from ndoarm.bus import Bus
 from ndoarm.daemon import Daemon, RequestError, load_config
+from ndoarm.daemon.homing_config import parse_homing
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.timing import PeriodicTimer, parse_timing
 from ndoarm.logs import setup as setup_logs
@@ -43,10 +44,12 @@ class Spy(can.Listener):
 
 
 class Rig:
-    def __init__(self, sim: SimConfig, replies_timeout: float = 0.5) -> None:
+    def __init__(self, sim: SimConfig, replies_timeout: float = 0.5, homing: dict | None = None) -> None:
         chan = f"daemontest{next(_chan)}"
         cfg = load_config(PLATFORM)
         cfg = replace(cfg, timing=replace(cfg.timing, pacing="replies", replies_timeout_s=replies_timeout))
+        if homing is not None:
+            cfg = replace(cfg, homing=parse_homing(homing, cfg.joints, cfg.safety.torque_limit))
         self.cfg = cfg
         self.sim_bus = can.Bus(interface="virtual", channel=chan)
         self.spy_bus = can.Bus(interface="virtual", channel=chan)

@@ -11,6 +11,7 @@ keeps sending the last torque if the process hangs)."""
 from __future__ import annotations
 
 import contextlib
+import errno
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,6 +23,7 @@ import can
 class BusCounters:
     sent: int = 0
     send_errors: int = 0
+    tx_overflows: int = 0  # of which ENOBUFS: the interface's TX queue was full
     received: int = 0
     error_frames: int = 0
     truncated_drains: int = 0
@@ -171,6 +173,8 @@ class Bus:
             return True
         except can.CanError as exc:  # ENOBUFS (TX queue full), bus-off, ...: drop, count, go on
             self.counters.send_errors += 1
+            if getattr(exc, "error_code", None) == errno.ENOBUFS or "No buffer space" in str(exc):
+                self.counters.tx_overflows += 1
             self.last_error = str(exc)
             return False
 

@@ -57,6 +57,7 @@ SECTIONS = (
     "telemetry",  # daemon/config.py
     "trajectories",  # daemon/config.py
     "ipc",  # daemon/main.py
+    "homing",  # daemon/homing_config.py
     "note",  # free text
 )
 

@@ -4,18 +4,31 @@ Pure (no clock, no IO): the offline simulator and ndo-simarm both drive it."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from ndoarm.control.model import ArmParams, Vec3, consts, forward_dynamics
 
 State6 = tuple[float, float, float, float, float, float]
 
 
-def rk4_hold(p: ArmParams, x: State6, tau: Vec3, dt: float, n: int) -> State6:
-    """Advance (q, qd) by n RK4 steps of dt with tau held constant."""
+def rk4_hold(
+    p: ArmParams, x: State6, tau: Vec3, dt: float, n: int, extra: Callable[[Vec3, Vec3], Vec3] | None = None
+) -> State6:
+    """Advance (q, qd) by n RK4 steps of dt with tau held constant (plus ``extra(q, qd)``, a state-dependent
+    joint torque evaluated at every stage: the simulated arm's mechanical stops)."""
     k = consts(p)
     q1, q2, q3, v1, v2, v3 = x
     h = 0.5 * dt
     s = dt / 6.0
     fd = forward_dynamics
+    if extra is not None:
+        extra_f = extra
+
+        def fd(p: ArmParams, k: Any, q: Vec3, v: Vec3, tau: Vec3) -> Vec3:
+            e = extra_f(q, v)
+            return forward_dynamics(p, k, q, v, (tau[0] + e[0], tau[1] + e[1], tau[2] + e[2]))
+
     for _ in range(n):
         a1, a2, a3 = fd(p, k, (q1, q2, q3), (v1, v2, v3), tau)
         w1, w2, w3 = v1 + h * a1, v2 + h * a2, v3 + h * a3

@@ -5,6 +5,7 @@ service process reaches the same requests through ``link`` instead."""
 from __future__ import annotations
 
 import math
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,11 @@ from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.requests import Request
 from ndoarm.daemon.safety import State
 from ndoarm.trajectory import load_waypoints
+
+
+def now_iso() -> str:
+    """The calibration's date (the caller's clock: never read in the loop's cycle)."""
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 class RequestApi:
@@ -41,6 +47,15 @@ class RequestApi:
 
     def reset(self) -> Any:
         return self._call("reset")
+
+    def home(self, joints: list[int] | None = None) -> Any:
+        return self._call("home", joints=joints, at=now_iso())
+
+    def zero(self, joint: int, pose: float | None = None, frame: bool = False) -> Any:
+        return self._call("zero", joint=joint, pose=pose, frame=frame, at=now_iso())
+
+    def clear_faults(self) -> Any:
+        return self._call("clear_faults")
 
     def stop_motion(self) -> Any:
         return self._call("stop")
@@ -92,7 +107,20 @@ class RequestApi:
             "t": self.t,
             "trajectory": self.motion.plan_name if self.state in (State.RUNNING, State.STOPPING) else "",
             "hold_q": list(self.motion.hold_q),
-            "bus": {"state": self.bus.state, "channel": self.cfg.bus.channel},
+            "bus": {
+                "state": self.bus.state,
+                "channel": self.cfg.bus.channel,
+                "error_frames": self.bus.counters.error_frames,
+                "send_errors": self.bus.counters.send_errors,
+                "tx_overflows": self.bus.counters.tx_overflows,
+            },
+            "homing": {
+                "all_homed": self.cal.all_homed(),
+                "seeking": None if self.seek is None else {"joint": self.seek.i, "phase": self.seek.phase},
+                "queue": list(self.seek_queue),
+                "events": list(self.cal.events),
+                "version": self.cal.version,
+            },
             "rt": {"granted": self.granted.get("granted", {}), "missing": self.granted.get("missing", [])},
             "joints": [
                 {
@@ -105,6 +133,7 @@ class RequestApi:
                     "fault_name": self.safety.fault_name(i, fb.faults[i]),
                     "temperature_warning": i in self.warm,
                     "temperature": fb.temperature[i],
+                    **{f"homing_{k}": v for k, v in self.cal.summary()[i].items()},
                 }
                 for i, j in enumerate(self.cfg.joints)
             ],
@@ -134,6 +163,7 @@ class RequestApi:
             "bus": {
                 "sent": self.bus.counters.sent,
                 "send_errors": self.bus.counters.send_errors,
+                "tx_overflows": self.bus.counters.tx_overflows,
                 "received": self.bus.counters.received,
                 "error_frames": self.bus.counters.error_frames,
                 "error_kinds": dict(self.bus.counters.error_kinds),

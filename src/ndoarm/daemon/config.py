@@ -4,7 +4,7 @@ by the module that owns it."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +13,7 @@ from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
 from ndoarm.control.params import parse_arm, parse_hbar
+from ndoarm.daemon.homing_config import HomingConfig, parse_homing
 from ndoarm.daemon.safety import SafetyConfig, parse_safety
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
@@ -32,6 +33,7 @@ class DaemonConfig:
     trajectories: TrajectoriesConfig
     sim: SimConfig | None  # the embedded simulated arm (configs/sim.yaml), None on a real bus
     observer_eigenvalues: tuple[float, float, float]
+    homing: HomingConfig = field(default_factory=HomingConfig)
 
 
 END_POLICIES = ("stop", "refuse")
@@ -103,4 +105,5 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         trajectories=parse_trajectories(d.get("trajectories")),
         sim=sim,
         observer_eigenvalues=ev,
+        homing=parse_homing(d.get("homing"), joints, safety.torque_limit),
     )

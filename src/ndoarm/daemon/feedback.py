@@ -47,6 +47,9 @@ class JointFeedback:
         self.sent_at = -math.inf  # bus-clock time just before the last cycle's commands were sent
         self.counters = FeedbackCounters()
         self.inconsistency: str | None = None  # this cycle's first failed consistency check
+        self.jumped = [False, False, False]  # this cycle: a position step the consistency check refused
+        self._jump = False
+        self.offset = [0.0, 0.0, 0.0]  # rad added to each replied angle (the homing calibration)
         self._prev: list[tuple[int, float, float] | None] = [None, None, None]  # (k, q, qd)
         self._acc = cfg.feedback_accel_limit
         self._tol_v = cfg.feedback_velocity_tolerance
@@ -56,7 +59,7 @@ class JointFeedback:
 
     def on_reply(self, r: JointReply, stamp: float, wall: float) -> None:
         i = r.joint
-        self.q[i] = r.position
+        self.q[i] = r.position + self.offset[i]
         self.qd[i] = r.velocity
         self.faults[i] = r.fault
         self.enabled[i] = r.enabled
@@ -77,6 +80,9 @@ class JointFeedback:
             self.counters.truncated_drains += 1
             self.fresh = [False, False, False]
         self.inconsistency = None
+        if self._jump:
+            self.jumped = [False, False, False]
+            self._jump = False
         fresh, ages, q, qd, prev = self.fresh, self.ages, self.q, self.qd, self._prev
         T, acc, tol_v, tol_q = self.T, self._acc, self._tol_v, self._tol_q
         for i in (0, 1, 2):
@@ -98,6 +104,7 @@ class JointFeedback:
                         f" {dt * 1e3:g} ms (at most {v_lim:.3f} rad/s at {a:g} rad/s^2)"
                     )
                 elif abs(qi - p[1]) > q_lim:
+                    self.jumped[i] = self._jump = True
                     self._inconsistent(
                         f"implausible_feedback: joint {i} position {p[1]:+.4f} -> {qi:+.4f} rad in"
                         f" {dt * 1e3:g} ms (at most {q_lim:.4f} rad at the replied velocities)"
@@ -108,6 +115,19 @@ class JointFeedback:
         if self.inconsistency is None:  # the cycle's first
             self.counters.inconsistent += 1
             self.inconsistency = why
+
+    def set_offset(self, i: int, offset: float) -> None:
+        """A new calibration for joint i: its angles (and the consistency history) move with it."""
+        d = offset - self.offset[i]
+        self.offset[i] = offset
+        self.q[i] += d
+        p = self._prev[i]
+        if p is not None:
+            self._prev[i] = (p[0], p[1] + d, p[2])
+
+    def forget(self, i: int) -> None:
+        """The motor's own zero moved (a set-zero frame): do not compare its next reply with the last."""
+        self._prev[i] = None
 
     def commanded(self, stamp: float) -> None:
         """The cycle's commands are about to be sent: replies stamped before this answer older ones."""

@@ -25,8 +25,10 @@ from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.model import Vec3
 from ndoarm.daemon.api import RequestApi
+from ndoarm.daemon.calibrate import HomingRequests
 from ndoarm.daemon.config import DaemonConfig
 from ndoarm.daemon.feedback import JointFeedback
+from ndoarm.daemon.homing import HomingError
 from ndoarm.daemon.motion import ZERO3, Motion
 from ndoarm.daemon.pacing import Pacing
 from ndoarm.daemon.plans import TrajectoryStore
@@ -40,9 +42,10 @@ from ndoarm.trajectory import Sinusoid, sample_sinusoid
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
-class Daemon(RequestHandling, Pacing, RequestApi):
-    """The loop: its collaborators (feedback, motion, controller, safety, codec and bus, ring), the cycle,
-    and (from the mixins) request handling, pacing and the in-process API, each in its own module."""
+class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
+    """The loop: its collaborators (feedback, calibration, motion, controller, safety, codec and bus,
+    ring), the cycle, and (from the mixins) request handling, homing, pacing and the in-process API, each
+    in its own module."""
 
     def __init__(
         self,
@@ -54,6 +57,7 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         pacing: str | None = None,
         clock: Callable[[], float] = time.monotonic,
         ring: Ring | None = None,
+        stored_calibration: list[dict[str, Any]] | None = None,
     ) -> None:
         self.cfg = cfg
         self.bus = bus
@@ -65,12 +69,14 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self.controller = make_controller(cfg.controller, cfg.arm)
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
+        self._init_homing(stored_calibration)
         self.motion = Motion(self.T)
         self.store = TrajectoryStore(
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
         )
         self.state = State.IDLE
         self.fault_reason = ""
+        self.fault_k = -1  # the cycle of the last FAULT
         self.k = 0
         self.t = 0.0
         self.tau: Vec3 = ZERO3
@@ -126,6 +132,7 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         self._take(wall)
         self.feedback.end_read(self.k, self._truncated)
         self._truncated = False
+        self.power_fault = self._check_power_cycles()
         temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
         if not (self.warm or temps[0] >= w[0] or temps[1] >= w[1] or temps[2] >= w[2]):
             return  # the usual cycle: nothing warm
@@ -139,6 +146,8 @@ class Daemon(RequestHandling, Pacing, RequestApi):
     # reference, control and limits
 
     def _reference(self) -> RefSample:
+        if self.state == State.HOMING:
+            return self._homing_reference()
         ref, event = self.motion.reference(self.k)
         if event and self.state in (State.RUNNING, State.STOPPING):
             self._set_state(State.HOLD, event)
@@ -150,8 +159,12 @@ class Daemon(RequestHandling, Pacing, RequestApi):
         q, qd = fb.position(), fb.velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
+        homed = [c.homed for c in self.cal.joints]
         why = (
-            sf.check_feedback(q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature)
+            self.power_fault
+            or sf.check_feedback(
+                q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature, homed
+            )
             or fb.inconsistency
         )
         if why is None and self.bus.state in BUS_FAULT_STATES:
@@ -165,6 +178,12 @@ class Daemon(RequestHandling, Pacing, RequestApi):
             if why is None:
                 tau = sf.clamp(tau)
                 why = sf.check_saturation()
+            if why is None and self.state == State.HOMING:
+                try:
+                    tau = self._homing_cap(q, qd, tau)
+                except HomingError as exc:
+                    why = f"homing_failed: {exc}"
+
         if why is not None:
             return self._fault(why)
         return self._torque_frames(tau)

@@ -86,12 +86,26 @@ class RequestHandling:
                 raise RequestError("bad_state", f"enable needs IDLE, the daemon is {s.name}")
             fb = self.feedback
             why = (
-                self.safety.check_enable(fb.position(), fb.ages, fb.faults, fb.have, fb.temperature)
+                self.safety.check_enable(
+                    fb.position(),
+                    fb.ages,
+                    fb.faults,
+                    fb.have,
+                    fb.temperature,
+                    [c.homed for c in self.cal.joints],
+                )
                 or fb.inconsistency
                 or (f"the bus is {self.bus.state}" if self.bus.state in BUS_FAULT_STATES else None)
             )
             if why:
                 raise RequestError("refused", f"not enabling: {why}")
+            unhomed = self.cal.unhomed()
+            if unhomed:
+                names = ", ".join(f"{i} ({self.cfg.joints[i].name}, {self.cal.method(i)})" for i in unhomed)
+                raise RequestError(
+                    "refused",
+                    f"not enabling: joints {names} are not homed in this motor power cycle: ndoctl home",
+                )
             q = fb.position()
             self.motion.hold(q)
             self.safety.reset_saturation()
@@ -104,6 +118,7 @@ class RequestHandling:
                     "bad_state", f"disable needs HOLD, RUNNING or STOPPING, the daemon is {s.name}"
                 )
             self.motion.clear()
+            self.seek = None
             self._set_state(State.IDLE, "disable")
             return self._zero_and_exit(), {"state": "IDLE"}
         if kind == "start":
@@ -126,6 +141,12 @@ class RequestHandling:
             self.fault_reason = ""
             self._set_state(State.IDLE, "reset")
             return None, {"state": "IDLE"}
+        if kind == "home":
+            return self._home(a)
+        if kind == "zero":
+            return self._zero(a)
+        if kind == "clear_faults":
+            return self._clear_faults()
         if kind == "service_lost":  # nobody can reach the daemon (nor e-stop it) through its socket
             frames = self._fault("service_lost: the control socket's process died") if s in ACTIVE else None
             self.exit_code = EXIT_SERVICE_LOST
@@ -143,8 +164,10 @@ class RequestHandling:
 
     def _fault(self, reason: str) -> list[tuple[int, bytes]]:
         self.fault_reason = reason
+        self.fault_k = self.k
         self.safety.counters.faults += 1
         self.motion.clear()
+        self.seek = None
         self._set_state(State.FAULT, reason)
         fb = self.feedback
         self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))

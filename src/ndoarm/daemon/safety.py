@@ -23,9 +23,10 @@ class State(IntEnum):
     RUNNING = 2
     STOPPING = 3
     FAULT = 4
+    HOMING = 5  # enabled, a guided move to a mechanical stop (daemon/homing.py)
 
 
-ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING)  # motors enabled, torque commanded
+ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING, State.HOMING)  # motors enabled, torque commanded
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,7 +167,10 @@ class Safety:
         enabled: list[bool | None],
         active: bool,
         temperature: list[float] | None = None,
+        homed: list[bool] | None = None,
     ) -> str | None:
+        """``homed``: position limits are checked on homed joints only (an unhomed angle means nothing;
+        the guided homing move bounds its own travel)."""
         c = self.cfg
         if min(ages) >= c.max_missed_replies:  # all at once: the motors' power, not one motor or cable
             return (
@@ -195,7 +199,7 @@ class Safety:
             return f"nonfinite_feedback: q={q}, qd={qd}"
         for i in range(3):
             lo, hi = c.position_limits[i]
-            if not lo <= q[i] <= hi:
+            if not lo <= q[i] <= hi and (homed is None or homed[i]):
                 return f"position_limit: joint {i} at {q[i]:.4f} rad outside [{lo:g}, {hi:g}]"
             if abs(qd[i]) > c.velocity_limit[i]:
                 return f"velocity_limit: joint {i} at {qd[i]:.3f} rad/s (limit {c.velocity_limit[i]:g})"
@@ -259,8 +263,10 @@ class Safety:
         faults: list[int],
         have_reply: list[bool],
         temperature: list[float] | None = None,
+        homed: list[bool] | None = None,
     ) -> str | None:
-        """Refuse to enable when a joint is silent, outside its limits, too hot or reports an error."""
+        """Refuse to enable when a joint is silent, outside its limits, too hot or reports an error
+        (``homed``: the limits of unhomed joints are not checked; homing's own move needs that)."""
         for i in range(3):
             if temperature is not None and temperature[i] >= self.cfg.temperature_fault_c[i]:
                 lim = self.cfg.temperature_fault_c[i]
@@ -270,6 +276,8 @@ class Safety:
             if faults[i]:
                 return f"joint {i} reports fault code {faults[i]:#x} ({self.fault_name(i, faults[i])})"
             lo, hi = self.cfg.position_limits[i]
-            if not (math.isfinite(q[i]) and lo <= q[i] <= hi):
+            if not math.isfinite(q[i]):
+                return f"joint {i} reports a non-finite angle {q[i]}"
+            if not lo <= q[i] <= hi and (homed is None or homed[i]):
                 return f"joint {i} at {q[i]:.4f} rad is outside [{lo:g}, {hi:g}]"
         return None

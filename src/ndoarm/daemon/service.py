@@ -16,6 +16,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
+from ndoarm.daemon.api import now_iso
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.link import ServiceLink
 from ndoarm.daemon.plans import TrajectoryStore, waypoints_from_request
@@ -67,6 +68,13 @@ class Handler:
             return self._start(args.get("trajectory", "paper"))
         if cmd in DAEMON_VERBS:
             return self.link.call(cmd)
+        if cmd == "home":
+            return self.link.call("home", {"joints": _joints(args.get("joints")), "at": now_iso()})
+        if cmd == "zero":
+            a = {"joint": args.get("joint"), "pose": args.get("pose"), "frame": bool(args.get("frame"))}
+            return self.link.call("zero", {**a, "at": now_iso()})
+        if cmd == "clear_faults":
+            return self.link.call("clear_faults")
         if cmd == "record":
             return self._record()
         raise IpcError("unknown_command", cmd)
@@ -100,6 +108,16 @@ class Handler:
                 }
         finally:
             self.streams -= 1
+
+
+def _joints(v: Any) -> list[int] | None:
+    if v is None:
+        return None
+    if not isinstance(v, list) or not all(
+        isinstance(i, int) and not isinstance(i, bool) and 0 <= i <= 2 for i in v
+    ):
+        raise IpcError("bad_request", f"joints: expected a list of joint indices 0..2, got {v!r:.60}")
+    return v
 
 
 def serve(server: Server, handler: Handler, log: Any) -> None:

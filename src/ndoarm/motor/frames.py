@@ -12,19 +12,20 @@ from typing import NamedTuple
 ENTER_MOTOR_MODE = bytes([0xFF] * 7 + [0xFC])
 EXIT_MOTOR_MODE = bytes([0xFF] * 7 + [0xFD])
 SET_ZERO = bytes([0xFF] * 7 + [0xFE])
-SPECIAL_FRAMES = {"enter": ENTER_MOTOR_MODE, "exit": EXIT_MOTOR_MODE, "zero": SET_ZERO}
+CLEAR_ERROR = bytes([0xFF] * 7 + [0xFB])  # Damiao firmware: clear the latched error (its manual)
+SPECIAL_FRAMES = {"enter": ENTER_MOTOR_MODE, "exit": EXIT_MOTOR_MODE, "zero": SET_ZERO, "clear": CLEAR_ERROR}
 
 
 def make_special(kind: str) -> bytes:
-    """The 8 bytes of a special frame: 'enter', 'exit' or 'zero'."""
+    """The 8 bytes of a special frame: 'enter', 'exit', 'zero' or 'clear'."""
     try:
         return SPECIAL_FRAMES[kind]
     except KeyError:
-        raise ValueError(f"unknown special frame {kind!r}; expected enter, exit or zero") from None
+        raise ValueError(f"unknown special frame {kind!r}; expected enter, exit, zero or clear") from None
 
 
 def is_special(data: bytes) -> bool:
-    return len(data) == 8 and data[:7] == b"\xff" * 7 and data[7] in (0xFC, 0xFD, 0xFE)
+    return len(data) == 8 and data[:7] == b"\xff" * 7 and data[7] in (0xFB, 0xFC, 0xFD, 0xFE)
 
 
 # --- decoded results -----------------------------------------------------------------------------------
@@ -64,7 +65,7 @@ class CodecCounters:
 
 class MotorCommand(NamedTuple):
     joint: int
-    kind: str  # "command", "enter", "exit", "zero"
+    kind: str  # "command", "enter", "exit", "zero", "clear"
     p_des: float
     v_des: float
     kp: float

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,6 +67,13 @@ class SimConfig:
     # lockstep: after this long without any frame (wall clock), advance on our own (CHOSEN: 1 s, far
     # above a live host's cycle even in an emulated guest); None = never
     lockstep_idle_advance_s: float | None = 1.0
+    # each motor's single-turn encoder after power-up: its reply is the true angle minus k * 2 pi / GR;
+    # None = k = 0 (the true angle), "random" = k drawn from the seed in -3..3 (again after a power cut)
+    power_up_turns: tuple[int, int, int] | str | None = None
+    # mechanical stops (true joint angles, rad): stiff springs beyond them; None = none
+    hard_stops: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = None
+    # frames on this extended id inject faults at once (sim/inject.py); None = ignored
+    inject_id: int | None = None
 
 
 def parse_bus(d: Any, path: str = "bus") -> BusConfig:
@@ -127,6 +135,9 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
             "faults",
             "seed",
             "lockstep_idle_advance_s",
+            "power_up_turns",
+            "hard_stops",
+            "inject_id",
             "embedded",  # read by ndod: run the simulated arm inside the daemon's process
         },
     )
@@ -180,6 +191,9 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ConfigError(f"{path}.seed", f"expected an integer, got {seed!r}")
     return SimConfig(
+        power_up_turns=_turns(d.get("power_up_turns"), f"{path}.power_up_turns"),
+        hard_stops=_stops(d.get("hard_stops"), f"{path}.hard_stops"),
+        inject_id=_inject_id(d.get("inject_id"), f"{path}.inject_id"),
         pace=choice(d, "pace", path, PACES, "lockstep"),
         period_s=number(d, "period_s", path, 1e-3, lo=1e-5, hi=0.1),
         plant_rate_hz=number(d, "plant_rate_hz", path, 10_000.0, lo=10_000.0, hi=1e6),
@@ -193,3 +207,44 @@ def parse_sim(d: Any, path: str = "sim") -> SimConfig:
         if d.get("lockstep_idle_advance_s", 1.0) is None
         else number(d, "lockstep_idle_advance_s", path, 1.0, lo=0.01),
     )
+
+
+def _turns(v: Any, p: str) -> tuple[int, int, int] | str | None:
+    if v is None or v == "random":
+        return v
+    ok = isinstance(v, list) and len(v) == 3
+    if not ok or not all(isinstance(k, int) and not isinstance(k, bool) and -8 <= k <= 8 for k in v):
+        raise ConfigError(
+            p, f"expected 3 integers -8..8 (turns of the rotor encoder) or random, got {v!r:.60}"
+        )
+    return (v[0], v[1], v[2])
+
+
+def _stops(v: Any, p: str) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None:
+    if v is None:
+        return None
+    if not isinstance(v, list) or len(v) != 3:
+        raise ConfigError(p, f"expected 3 [min, max] pairs (null for none), got {v!r:.60}")
+    out = []
+    for i, pair in enumerate(v):
+        if pair is None:
+            out.append((-math.inf, math.inf))
+            continue
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ConfigError(f"{p}[{i}]", f"expected [min, max] or null, got {pair!r}")
+        lo, hi = (
+            as_number(pair[0], f"{p}[{i}][0]", allow_inf=True),
+            as_number(pair[1], f"{p}[{i}][1]", allow_inf=True),
+        )
+        if not lo < hi:
+            raise ConfigError(f"{p}[{i}]", f"expected min < max, got [{lo:g}, {hi:g}]")
+        out.append((lo, hi))
+    return (out[0], out[1], out[2])
+
+
+def _inject_id(v: Any, p: str) -> int | None:
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int) or not 0x800 <= v <= 0x1FFFFFFF:
+        raise ConfigError(p, f"expected an extended CAN id 0x800..0x1fffffff, got {v!r}")
+    return v

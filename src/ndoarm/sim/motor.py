@@ -41,6 +41,8 @@ class MotorEmulator:
     def on_frame(self, cmd: MotorCommand, t: float, position_raw: float) -> None:
         """React to a decoded frame at time t (position_raw: output-shaft angle before zeroing)."""
         if cmd.kind == "enter":
+            if self.model.reply != "damiao8":
+                self.fault_code = 0  # CubeMars / Katz: a fresh entry into motor mode clears the error
             self.enabled = True
             self.last_command_t = t
             self.timed_out = False
@@ -49,6 +51,8 @@ class MotorEmulator:
             self._zero_command()
         elif cmd.kind == "zero":
             self.zero = position_raw
+        elif cmd.kind == "clear":
+            self.fault_code = 0  # Damiao: the clear-error frame
         elif self.enabled:
             self.p_des, self.v_des, self.kp, self.kd, self.t_ff = (
                 cmd.p_des,

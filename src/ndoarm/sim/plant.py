@@ -24,11 +24,36 @@ def disturbance_at(dist: tuple[Disturbance, ...], t: float) -> Vec3:
     return (d[0], d[1], d[2])
 
 
+# the mechanical stops: a stiff damped spring beyond each (CHOSEN: 1e5 N m/rad compresses < 3e-5 rad under
+# the homing torques, far below one position LSB; 30 N m s/rad damps it at ~0.5 of critical on the
+# platform's reflected inertia; both stable under RK4 at 10 kHz)
+STOP_STIFFNESS = 1.0e5
+STOP_DAMPING = 30.0
+
+
+def stop_torque(stops: tuple[tuple[float, float], ...], q: Vec3, qd: Vec3) -> Vec3:
+    out = [0.0, 0.0, 0.0]
+    for i in (0, 1, 2):
+        lo, hi = stops[i]
+        if q[i] > hi:
+            out[i] = -STOP_STIFFNESS * (q[i] - hi) - STOP_DAMPING * max(qd[i], 0.0)
+        elif q[i] < lo:
+            out[i] = STOP_STIFFNESS * (lo - q[i]) - STOP_DAMPING * min(qd[i], 0.0)
+    return (out[0], out[1], out[2])
+
+
 class SimPlant:
     def __init__(
-        self, arm: ArmParams, q0: Vec3, disturbances: tuple[Disturbance, ...], rate_hz: float
+        self,
+        arm: ArmParams,
+        q0: Vec3,
+        disturbances: tuple[Disturbance, ...],
+        rate_hz: float,
+        hard_stops: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = None,
     ) -> None:
         self.arm = arm
+        self.stops = hard_stops
+        self.extra = None if hard_stops is None else (lambda q, qd: stop_torque(hard_stops, q, qd))
         self.x = (*q0, 0.0, 0.0, 0.0)
         self.t = 0.0
         self.disturbances = disturbances
@@ -50,7 +75,8 @@ class SimPlant:
         h = duration / n
         for _ in range(n):
             d = disturbance_at(self.disturbances, self.t) if self.disturbances else (0.0, 0.0, 0.0)
-            self.x = rk4_hold(self.arm, self.x, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]), h, 1)
+            tau_d = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
+            self.x = rk4_hold(self.arm, self.x, tau_d, h, 1, self.extra)
             self.t += h
         self.last_disturbance = (
             disturbance_at(self.disturbances, self.t) if self.disturbances else (0.0, 0.0, 0.0)

@@ -15,8 +15,10 @@ class ReplyFaults:
     pending: list[tuple[float, int, bytes]]
 
     def _apply_faults(self, i: int, t: float) -> None:
-        for e in self.cfg.faults.errors:
-            if e.joint == i and t >= e.time and not self.motors[i].fault_code:
+        """Each configured error once, from its time on (until the motor's fault is cleared)."""
+        for n, e in enumerate(self.cfg.faults.errors):
+            if e.joint == i and t >= e.time and n not in self._errors_done:
+                self._errors_done.add(n)
                 self.motors[i].fault_code = e.code
 
     def silent(self, i: int, t: float) -> bool:
@@ -24,12 +26,17 @@ class ReplyFaults:
 
     def powered_off(self, t: float) -> bool:
         """In a power cut: no motor receives or answers, and each comes back disabled (a cold start)."""
-        off = any(t0 <= t < t0 + dt for t0, dt in self.cfg.faults.power_cuts)
+        off = any(t0 <= t < t0 + dt for t0, dt in self.cfg.faults.power_cuts) or any(
+            t0 <= t < t0 + dt for t0, dt in self.extra_cuts
+        )
         if off:
             for m in self.motors:
                 m.enabled = False
                 m.timed_out = False
                 m.p_des = m.v_des = m.kp = m.kd = m.t_ff = 0.0
+        elif self._off:
+            self.power_up()  # back from a power cut: a cold start, the encoders' zeros lost
+        self._off = off
         return off
 
     def _reply(self, i: int, t: float) -> None:
@@ -55,7 +62,7 @@ class ReplyFaults:
         m = self.motors[i]
         p, v = self._motor_side(i, self.plant.q, self.plant.qd)
         tau_m = self.applied[i] / (j.direction * j.gear_ratio)
-        arb, data = self.codec.encode_reply(i, p - m.zero, v, tau_m, self.cfg.temperature, m.code())
+        arb, data = self.codec.encode_reply(i, p - m.zero, v, tau_m, self.temperatures[i], m.code())
         if f.reply_delay_s > 0.0:
             self.counters["delayed"] += 1
             self.pending.append((t + f.reply_delay_s, arb, data))

@@ -30,6 +30,7 @@ import numpy as np
 from ndoarm.control.model import ArmParams, Vec3
 from ndoarm.motor import Codec, JointMap, Rejected
 from ndoarm.sim.config import SimConfig
+from ndoarm.sim.inject import Injections
 from ndoarm.sim.motor import MotorEmulator
 from ndoarm.sim.plant import SimPlant
 from ndoarm.sim.replies import ReplyFaults
@@ -48,7 +49,7 @@ TRUTH_COLUMNS = (
 )
 
 
-class SimArm(ReplyFaults):
+class SimArm(ReplyFaults, Injections):
     def __init__(
         self,
         arm: ArmParams,
@@ -67,7 +68,7 @@ class SimArm(ReplyFaults):
         self.bus = bus
         self.clock = clock
         self.log = log
-        self.plant = SimPlant(arm, sim.q0, sim.disturbances, sim.plant_rate_hz)
+        self.plant = SimPlant(arm, sim.q0, sim.disturbances, sim.plant_rate_hz, sim.hard_stops)
         self.motors = [MotorEmulator(j.motor, sim.command_timeout_s) for j in joints]
         self.rng = random.Random(sim.seed)
         self.pending: list[tuple[float, int, bytes]] = []
@@ -76,6 +77,10 @@ class SimArm(ReplyFaults):
         self._bursts_started: set[int] = set()
         self._malformed_done: set[int] = set()
         self.applied: Vec3 = (0.0, 0.0, 0.0)  # joint torques over the last integration step
+        self.temperatures = [sim.temperature] * 3
+        self.extra_cuts: list[tuple[float, float]] = []  # power cuts injected (sim/inject.py)
+        self._off = False
+        self._errors_done: set[int] = set()
         self.truth: deque[tuple[float, ...]] = deque(maxlen=truth_limit)  # ground truth, newest rows
         self.counters = {
             "frames": 0,
@@ -87,7 +92,9 @@ class SimArm(ReplyFaults):
             "silenced": 0,
             "advances": 0,
             "lag_resets": 0,
+            "injected": 0,
         }
+        self.power_up()
         self._t0 = clock()
         self._last_frame_wall = self._t0
         self._record()
@@ -154,6 +161,9 @@ class SimArm(ReplyFaults):
     # -- frames ---------------------------------------------------------------------------------------
 
     def handle(self, msg: can.Message) -> None:
+        if msg.is_extended_id and msg.arbitration_id == self.cfg.inject_id and not msg.is_error_frame:
+            self.inject(bytes(msg.data))
+            return
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
             return
         cmd = self.codec.decode_command(msg.arbitration_id, bytes(msg.data))
