@@ -29,24 +29,30 @@ from .conftest import CONFIGS, ROOT
 BIN = Path(sys.executable).parent
 
 
-def _config(tmp: Path, throttle: bool = False) -> Path:
+def _config(tmp: Path, throttle: bool = False, extra: str = "") -> Path:
     p = tmp / "test-sim.yaml"
     p.write_text(
         f"extends: {CONFIGS / 'sim.yaml'}\n"
         f"timing: {{throttle: {str(throttle).lower()}}}\n"
-        "safety: {approach_speed: 2.0}\n"
+        "safety: {approach_speed: 2.0}\n" + extra
     )
     return p
 
 
 class Ndod:
     def __init__(
-        self, tmp: Path, env: dict[str, str] | None = None, throttle: bool = False, pacing: str | None = None
+        self,
+        tmp: Path,
+        env: dict[str, str] | None = None,
+        throttle: bool = False,
+        pacing: str | None = None,
+        yaml: str = "",
+        args: tuple[str, ...] = (),
     ) -> None:
         self.sock = tmp / "ndod.sock"
-        self.cfg = _config(tmp, throttle)
+        self.cfg = _config(tmp, throttle, yaml)
         self.log = (tmp / "ndod.log").open("w")
-        extra = ["--pacing", pacing] if pacing else []
+        extra = [*(["--pacing", pacing] if pacing else []), *args]
         self.proc = subprocess.Popen(
             [str(BIN / "ndod"), "--config", str(self.cfg), "--socket", str(self.sock), *extra],
             stdout=self.log,

@@ -51,6 +51,9 @@ SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
     "list": {},
     "stats": {},
     "record": {},
+    "home": {"joints": (list, False)},
+    "zero": {"joint": (int, True), "pose": (float, False), "frame": (bool, False)},
+    "clear_faults": {},
     "ping": {},
 }
 

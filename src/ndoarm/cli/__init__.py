@@ -1,7 +1,8 @@
 """ndoctl: the operator's command line.
 
 Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
-load FILE [--name N], list, stats, record start FILE | stop | run FILE [--duration S]. Local verbs:
+home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, load FILE [--name N] [--replace],
+unload NAME, list, stats, record start FILE | stop | run FILE [--duration S]. Local verbs:
 plot FILE, simulate, dbc. ndoctl reads trajectory files and writes recordings itself, as its user.
 Human tables by default, ``--json`` for scripts.
 
@@ -57,6 +58,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("file")
     s.add_argument("--name", help="store under this name (default: the file's stem)")
     s.add_argument("--replace", action="store_true", help="replace a trajectory of that name")
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "home",
+        help="home the joints as configured (homing: absolute, band, stop, manual); stop joints move",
+        parents=[common, daemon],
+    )
+    s.add_argument("--joint", type=int, action="append", choices=[0, 1, 2], help="only this joint")
+    s.add_argument("--home-timeout", type=float, default=300.0, help="seconds to wait for the moves")
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "zero",
+        help="the arm is held at a known pose: make a joint's angle that pose",
+        parents=[common, daemon],
+    )
+    s.add_argument("--joint", type=int, required=True, choices=[0, 1, 2])
+    s.add_argument("--pose", type=float, help="the joint's angle now, rad (default: homing.joints[i].pose)")
+    s.add_argument(
+        "--frame", action="store_true", help="send the motor's set-zero frame instead of storing an offset"
+    )
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "clear-faults",
+        help="clear the motors' latched faults, then re-check their replies",
+        parents=[common, daemon],
+    )
     s.set_defaults(func=_cmd_daemon)
     s = sub.add_parser("unload", help="forget a loaded trajectory", parents=[common, daemon])
     s.add_argument("name")

@@ -38,12 +38,21 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         )  # fmt: skip
         for m in res.get("rt", {}).get("missing", []):
             _out(f"real time NOT granted: {m}")
-        heads = f"{'q (rad)':>10} {'qd (rad/s)':>11} {'tau (N m)':>10} {'age':>5} {'fault':>6} {'temp':>6}"
+        hm = res.get("homing", {})
+        if hm and not hm.get("all_homed"):
+            _out("NOT HOMED: enable is refused until every joint is homed (ndoctl home / ndoctl zero)")
+        for e in hm.get("events", [])[-3:]:
+            _out(f"homing: {e}")
+        heads = (
+            f"{'q (rad)':>10} {'qd (rad/s)':>11} {'tau (N m)':>10} {'age':>5} {'fault':>6} {'temp':>6}"
+            f" {'homed':>6}"
+        )
         _out(f"{'joint':<10} {heads}")
         for j in res["joints"]:
             _out(
                 f"{j['name']:<10} {_f(j['q'], '10.4f')} {_f(j['qd'], '11.4f')} {_f(j['tau'], '10.3f')} "
                 f"{_f(j['reply_age_cycles'], '5d')} {j['fault']:>#6x} {_f(j['temperature'], '6.0f')}"
+                f" {('yes' if j.get('homing_homed') else 'NO'):>6}"
                 + (f"  {j['fault_name']}" if j.get("fault") else "")
                 + ("  (warm)" if j.get("temperature_warning") else "")
             )
@@ -132,6 +141,10 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
         elif verb == "unload":
             call_args = {"name": args.name}
         path = _socket_path(args)
+        if verb in ("home", "zero", "clear-faults"):
+            from ndoarm.cli.homing import run
+
+            return run(verb, path, args)
         if verb == "record":
             verb = f"record_{args.action}"
             res = _record(verb, args, path)

@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -31,6 +32,8 @@ import can
 from ndoarm.bus import Bus
 from ndoarm.config import ConfigError, check_keys, load_yaml, section
 from ndoarm.daemon import Daemon, DaemonConfig, load_config
+from ndoarm.daemon.calstore import calibration_path, persist_forever, state_dir
+from ndoarm.daemon.calstore import load as load_calibration
 from ndoarm.daemon.link import LoopLink, ServiceLink
 from ndoarm.daemon.realtime import RealtimeNotGrantedError
 from ndoarm.daemon.safety import State
@@ -112,6 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--listen-s", type=float, default=0.2, help="listen this long for another controller first"
     )
+    p.add_argument(
+        "--state-dir",
+        help="where the calibration persists (default: $STATE_DIRECTORY, the unit's StateDirectory; else"
+        " not persisted)",
+    )
     p.add_argument("--log-level", default="info")
     return p
 
@@ -133,7 +141,7 @@ def _open_bus(cfg: DaemonConfig, log: Any) -> Bus:
     return EmbeddedBus(b.channel, make_arm)
 
 
-def _fork_service(d: Daemon, server: Server, log: Any) -> int:
+def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None) -> int:
     """Fork the service process (before any thread exists); the loop keeps its end of the pipes."""
     ctrl_loop, ctrl_svc = multiprocessing.Pipe(duplex=True)
     bulk_rx, bulk_tx = multiprocessing.Pipe(duplex=False)
@@ -146,6 +154,12 @@ def _fork_service(d: Daemon, server: Server, log: Any) -> int:
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
             handler = Handler(d.store, link, d.ring, main_pid)
             server.handler = handler
+            if cal_path is not None:
+                threading.Thread(
+                    target=persist_forever,
+                    args=(lambda: link.snapshot("status"), cal_path, log, server.stopped),
+                    daemon=True,
+                ).start()
             serve(server, handler, log)
         finally:
             os._exit(0)
@@ -205,8 +219,21 @@ def main(argv: list[str] | None = None) -> int:
     except (can.CanError, OSError, ValueError) as exc:
         log.error("bus_error", interface=bus_cfg.interface, channel=bus_cfg.channel, error=str(exc))
         return 3
+    sdir = state_dir(args.state_dir)
+    cal_path = None if sdir is None else calibration_path(sdir, bus_cfg.channel)
+    stored = None if cal_path is None else load_calibration(cal_path, [j.name for j in cfg.joints], log)
+    if cal_path is None:
+        log.warning("calibration_not_persisted", why="no --state-dir and no $STATE_DIRECTORY")
     try:
-        d = Daemon(cfg, bus, codec, log, pacing=args.pacing, ring=Ring(cfg.ring_size, shared=True))
+        d = Daemon(
+            cfg,
+            bus,
+            codec,
+            log,
+            pacing=args.pacing,
+            ring=Ring(cfg.ring_size, shared=True),
+            stored_calibration=stored,
+        )
     except TrajectoryError as exc:
         log.error("config_error", error=f"the built-in paper trajectory does not fit this config: {exc}")
         bus.shutdown()
@@ -218,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         log.error("ipc_error", path=str(sock_path), error=str(exc))
         bus.shutdown()
         return 4
-    child = _fork_service(d, server, log)
+    child = _fork_service(d, server, log, cal_path)
     notifier = Notifier()
     d.on_cycle = SystemdHooks(notifier)
     install_shutdown_signals(d, log)
