@@ -87,11 +87,19 @@ class Hil:
         self.spy = Spy()
         self.notifier = can.Notifier(self.bus, [self.spy], timeout=0.05)
 
-    def config(self, extra: str = "", idle_advance_s: float = IDLE_ADVANCE_S) -> Path:
+    def config(
+        self,
+        extra: str = "",
+        idle_advance_s: float = IDLE_ADVANCE_S,
+        replies_timeout_s: float | None = None,
+        top: str = "",
+    ) -> Path:
         """A vcan config for the test; ``extra`` YAML goes into its ``sim:`` section when it starts with
-        two spaces, else at the top level."""
+        two spaces, else at the top level; ``top`` always at the top level."""
         p = self.tmp / "hil.yaml"
+        rto = replies_timeout_s if replies_timeout_s is not None else (2.0 if SLOW else 0.5)
         sim = f"sim:\n  lockstep_idle_advance_s: {idle_advance_s}\n"
+        extra_top = top
         top = ""
         if extra.startswith("  "):
             sim += extra
@@ -100,8 +108,8 @@ class Hil:
         p.write_text(
             f"extends: {ROOT / 'configs' / 'vcan.yaml'}\n"
             f"bus: {{channel: {VCAN}}}\n"
-            f"timing: {{throttle: false, replies_timeout_s: {2.0 if SLOW else 0.5}}}\n"
-            "safety: {approach_speed: 2.0}\n" + sim + top
+            f"timing: {{throttle: false, replies_timeout_s: {rto}}}\n"
+            "safety: {approach_speed: 2.0}\n" + sim + top + extra_top
         )
         return p
 

@@ -101,6 +101,7 @@ class RequestApi:
         return {
             "state": self.state.name,
             "fault": self.fault_reason,
+            "fault_k": self.fault_k,
             "pacing": self.pacing,
             "controller": self.controller.name,
             "k": self.k,

@@ -1,0 +1,155 @@
+"""HIL, first power-up (issue 13): ndo-simarm's seeded power-up encoder offsets (k * 2 pi / GR) over vcan;
+band and stop homing recover the true angles within one encoder LSB; enable is refused before homing;
+injected motor faults, temperatures, error frames and bus-off (sent by ndo-simarm on the bus itself, as
+a CAN controller's driver would) and a power cut each end in their named FAULT within 3 cycles and
+recover through reset (+ home) without restarting ndod; the power cycle leaves the joints unhomed."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import can
+import numpy as np
+
+from ndoarm.sim.inject import OP_ERROR_FRAME, OP_FAULT, OP_POWER_CUT, OP_TEMPERATURE, make_inject
+
+from .conftest import ACCEL, SLOW
+
+INJECT_ID = 0x1F0ADA00
+LSB = 25.0 / 65535  # one 16-bit position step of the platform's motors
+PERIODS = (2 * math.pi / 9, 2 * math.pi / 9, 2 * math.pi / 10)  # AK80-9, AK80-9, DM-J4310
+HANG = (0.0, -1.5707963, 0.0)
+WAIT = 1800.0 if SLOW else 120.0
+BANDS = """homing:
+  joints:
+    - {method: band, band: [-0.3, 0.3]}
+    - {method: band, band: [-1.9, -1.25]}
+    - {method: band, band: [-0.3, 0.3]}
+"""
+STOPS = """homing:
+  joints:
+    - {method: stop, direction: -1, angle: -0.5, speed: 0.5}
+    - {method: stop, direction: -1, angle: -1.9, speed: 0.5}
+    - {method: stop, direction: 1, angle: 0.6, speed: 0.5, torque: 1.5}
+"""
+
+
+def _print(*a: object) -> None:
+    print(*a, flush=True)
+
+
+def _inject(hil, op: int, joint: int, value: float) -> None:
+    hil.bus.send(
+        can.Message(arbitration_id=INJECT_ID, is_extended_id=True, data=make_inject(op, joint, value))
+    )
+
+
+def _events(proc, name: str) -> list[dict]:
+    return [
+        e
+        for e in (json.loads(x) for x in proc.text().splitlines() if x.startswith("{"))
+        if e["event"] == name
+    ]
+
+
+def _offsets_match_turns(st: dict, turns: list[int], tol: float = 1e-9) -> None:
+    """Homed angle = replied + offset; replied = quantized(true - k P): offset == k P leaves <= LSB/2."""
+    for i, j in enumerate(st["joints"]):
+        assert j["homing_homed"], (i, j)
+        assert abs(j["homing_offset"] - turns[i] * PERIODS[i]) <= tol, (i, j["homing_offset"], turns[i])
+
+
+def _faulted_in_3_cycles(hil, sim, reason: str, silent: bool = False) -> dict:
+    st = hil.wait_state("FAULT", WAIT)
+    assert st["fault"].startswith(reason), st["fault"]
+    t_inj = _events(sim, "simarm_inject")[-1]["t"]
+    k_inj = round(t_inj / 1e-3) - 1  # the arm's clock runs one period ahead of the daemon's
+    n = st["fault_k"] - k_inj - (1 if silent else 0)
+    _print(f"HIL ({ACCEL}): {reason}: FAULT {st['fault_k'] - k_inj} cycles after the injection")
+    assert n <= 3, (st["fault_k"], k_inj)
+    assert all(abs(j["tau"]) < 1e-9 for j in st["joints"])
+    return st
+
+
+def test_band_homing_injected_faults_and_a_power_cycle_over_vcan(hil):
+    cfg = hil.config(
+        f"  power_up_turns: [1, -2, 2]\n  inject_id: {INJECT_ID}\n  q0: [{HANG[0]}, {HANG[1]}, {HANG[2]}]\n",
+        replies_timeout_s=0.3 if SLOW else 0.1,
+        top=BANDS,
+    )
+    sim = hil.simarm(cfg, truth=False)
+    hil.ndod(cfg)
+    r = hil.ctl("enable", check=False)
+    assert r.returncode == 1 and "not homed in this motor power cycle" in r.stderr, r.stderr
+    hil.ctl("home")
+    st = hil.status()
+    _offsets_match_turns(st, [1, -2, 2])
+    err = [abs(j["q"] - HANG[i]) for i, j in enumerate(st["joints"])]  # at rest, hanging, since power-up
+    _print(f"HIL ({ACCEL}): band homing |q - q_true| {err} rad (one LSB {LSB:.2e})")
+    assert max(err) <= LSB
+    hil.ctl("enable")
+
+    cases = (
+        ((OP_FAULT, 0, 2.0), "motor_fault: joint 0 reports code 0x2 (over-current)", None),
+        ((OP_TEMPERATURE, 1, 85.0), "over_temperature: joint 1 at 85 degC", (OP_TEMPERATURE, 1, 40.0)),
+        ((OP_ERROR_FRAME, 0, 0), "bus_error: the bus went error-passive", (OP_ERROR_FRAME, 0, 4)),
+        ((OP_ERROR_FRAME, 0, 1), "bus_error: the bus went bus-off", (OP_ERROR_FRAME, 0, 2)),
+    )
+    for inject, reason, undo in cases:
+        _inject(hil, *inject)
+        _faulted_in_3_cycles(hil, sim, reason)
+        if undo is None:
+            hil.ctl("clear-faults")
+        else:
+            _inject(hil, *undo)
+        hil.wait_for(lambda: hil.status()["bus"]["state"] == "error-active", "the bus back", WAIT)
+        hil.ctl("reset")
+        hil.ctl("enable")  # no restart, and still homed: the motors kept their power
+
+    hil.ctl("start", "paper")
+    hil.wait_for(lambda: hil.status()["state"] == "RUNNING" and hil.status()["t"] > 2.0, "tracking", WAIT)
+    _inject(hil, OP_POWER_CUT, 0, 0.1)
+    _faulted_in_3_cycles(hil, sim, "reply_timeout: no motor answers", silent=True)
+    hil.wait_for(
+        lambda: all(j["reply_age_cycles"] == 0 for j in hil.status()["joints"]), "the motors back", WAIT
+    )
+    st = hil.status()
+    assert not any(j["homing_homed"] for j in st["joints"]), st["homing"]
+    turns = _events(sim, "simarm_power_up")[-1]["turns"]
+    hil.ctl("reset")
+    r = hil.ctl("enable", check=False)
+    assert r.returncode == 1 and "not homed" in r.stderr
+    hil.wait_for(lambda: max(abs(j["qd"]) for j in hil.status()["joints"]) < 0.05, "the arm at rest", WAIT)
+    hil.ctl("home")
+    _offsets_match_turns(hil.status(), turns)
+    hil.ctl("enable")
+    assert hil.status()["state"] == "HOLD"
+
+
+def test_stop_homing_over_vcan_finds_every_stop_within_one_lsb(hil):
+    cfg = hil.config(
+        "  power_up_turns: [-1, 2, 1]\n  hard_stops: [[-0.5, 0.5], [-1.9, 1.5], [-0.6, 0.6]]\n"
+        f"  q0: [{HANG[0]}, {HANG[1]}, {HANG[2]}]\n",
+        top=STOPS,
+    )
+    sim = hil.simarm(cfg)
+    hil.ndod(cfg)
+    r = hil.ctl("enable", check=False)
+    assert r.returncode == 1 and "not homed" in r.stderr
+    t0 = time.monotonic()
+    out = hil.ctl("home").stdout
+    assert "state HOLD" in out and out.count("moving to its stop") == 3, out
+    time.sleep(2.0 if SLOW else 0.3)
+    st = hil.status()
+    assert st["state"] == "HOLD" and [j["homing_by"] for j in st["joints"]] == ["stop"] * 3
+    _offsets_match_turns(st, [-1, 2, 1], tol=LSB)  # the stop found within one LSB: the period too
+    q = [j["q"] for j in st["joints"]]
+    t_status = st["t"]
+    assert sim.stop() == 0
+    truth = np.genfromtxt(hil.tmp / "truth.csv", delimiter=",", names=True)
+    row = int(np.argmin(np.abs(truth["t"] - (t_status + 1e-3))))
+    err = [abs(q[i] - truth[f"q{i + 1}"][row]) for i in range(3)]
+    _print(f"HIL ({ACCEL}): stop homing in {time.monotonic() - t0:.0f} s; |q - q_true| {err} rad")
+    assert max(err) <= LSB
