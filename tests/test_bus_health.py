@@ -3,6 +3,8 @@ state shown, and error-passive or bus-off while the motors are enabled -> FAULT 
 
 from __future__ import annotations
 
+import threading
+
 import can
 import pytest
 
@@ -29,7 +31,7 @@ def test_error_frames_are_classified():
     assert classify_error_frame(CAN_ERR_CRTL, bytes([0, 0x08, 0, 0, 0, 0, 0, 0]))[0] == "error-warning"
     assert classify_error_frame(CAN_ERR_ACK, bytes(8)) == (None, ("no-ack",))
     assert classify_error_frame(CAN_ERR_RESTARTED, bytes(8))[0] == "error-active"
-    assert set(BUS_FAULT_STATES) == {"bus-off", "error-passive"}
+    assert set(BUS_FAULT_STATES) == {"bus-off", "error-passive", "link-down"}
 
 
 @pytest.mark.parametrize(
@@ -53,5 +55,33 @@ def test_bus_off_or_error_passive_while_enabled_faults_and_recovers_after_a_rest
         d.enable()
         assert d.state == State.HOLD
         assert d.stats_summary()["bus"]["error_kinds"][state if state == "bus-off" else "controller"] >= 1
+    finally:
+        r.close()
+
+
+def test_a_link_down_while_enabled_faults_and_reset_works_once_it_is_back(monkeypatch):
+    r = Rig(SimConfig(pace="lockstep", q0=(0.0, 0.0, 0.0))).start()
+    try:
+        d = r.daemon
+        d.enable()
+        r.wait_sim_time(d.t + 0.1)
+        real = r.bus.bus.recv
+        down = threading.Event()
+        down.set()
+
+        def recv(timeout=None):
+            if down.is_set():
+                raise can.CanOperationError("Error receiving: Network is down [Error Code 100]", 100)
+            return real(timeout=timeout)
+
+        monkeypatch.setattr(r.bus.bus, "recv", recv)
+        r.wait(lambda d: d.state == State.FAULT, "fault", timeout=30)
+        assert d.fault_reason.startswith("bus_error: the bus went link-down"), d.fault_reason
+        assert r.loop.is_alive() and d.stats_summary()["bus"]["recv_errors"] > 0
+        down.clear()
+        r.wait(lambda d: d.status()["bus"]["state"] == "error-active", "the link back")
+        d.reset()
+        d.enable()
+        assert d.state == State.HOLD
     finally:
         r.close()

@@ -24,6 +24,7 @@ class BusCounters:
     sent: int = 0
     send_errors: int = 0
     tx_overflows: int = 0  # of which ENOBUFS: the interface's TX queue was full
+    recv_errors: int = 0  # the socket reported an error (the link went down): nothing read that call
     received: int = 0
     error_frames: int = 0
     truncated_drains: int = 0
@@ -43,7 +44,9 @@ _ERR_CLASSES = (
     (0x100, "restarted"),
 )
 _CRTL_PASSIVE, _CRTL_WARNING, _CRTL_ACTIVE = 0x30, 0x0C, 0x40  # data[1]: rx|tx passive, warning, active
-BUS_FAULT_STATES = ("bus-off", "error-passive")  # while the motors are enabled: FAULT
+# while the motors are enabled: FAULT ("link-down": the interface went down, ENETDOWN on the socket)
+BUS_FAULT_STATES = ("bus-off", "error-passive", "link-down")
+LINK_ERRNOS = (errno.ENETDOWN, errno.ENODEV, errno.ENXIO)
 
 
 def classify_error_frame(can_id: int, data: bytes) -> tuple[str | None, tuple[str, ...]]:
@@ -131,24 +134,46 @@ class Bus:
                 return int(msg.arbitration_id)
         return None
 
+    def _recv(self, timeout: float) -> can.Message | None:
+        """One frame or None; a socket error (the link went down) is counted and becomes the bus state,
+        never an exception in the loop; a frame read after it means the link is back."""
+        try:
+            msg = self.bus.recv(timeout=timeout)
+        except can.CanError as exc:
+            self._socket_error(exc)
+            self.counters.recv_errors += 1
+            return None
+        if msg is not None and self.state == "link-down":
+            self.state = "error-active"
+        return msg
+
+    def _socket_error(self, exc: can.CanError) -> None:
+        self.last_error = str(exc)
+        code = getattr(exc, "error_code", None)
+        if code in LINK_ERRNOS or "Network is down" in str(exc):
+            self.state = "link-down"
+
     def wait(self, timeout: float) -> can.Message | None:
         """Block up to ``timeout`` for one frame and keep it for the next ``drain``."""
-        msg = self.bus.recv(timeout=timeout)
+        errors = self.counters.recv_errors
+        msg = self._recv(timeout)
         if msg is not None:
             self.inbox.append(msg)
+        elif self.counters.recv_errors != errors and timeout > 0.0:
+            time.sleep(min(timeout, 0.001))  # a socket error returns at once: do not spin on it
         return msg
 
     def drain(self, limit: int = DRAIN_LIMIT) -> list[can.Message]:
         """Every frame received so far, without blocking, up to ``limit`` (then ``truncated`` is set)."""
         out = self.inbox
         self.inbox = []
-        recv = self.bus.recv
+        recv = self._recv
         n = len(out)
-        msg = recv(timeout=0.0) if n < limit else None
+        msg = recv(0.0) if n < limit else None
         while msg is not None:
             out.append(msg)
             n += 1
-            msg = recv(timeout=0.0) if n < limit else None
+            msg = recv(0.0) if n < limit else None
         self.truncated = n >= limit
         if self.truncated:
             self.counters.truncated_drains += 1
@@ -175,6 +200,7 @@ class Bus:
             self.counters.send_errors += 1
             if getattr(exc, "error_code", None) == errno.ENOBUFS or "No buffer space" in str(exc):
                 self.counters.tx_overflows += 1
+            self._socket_error(exc)
             self.last_error = str(exc)
             return False
 

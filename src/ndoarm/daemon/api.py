@@ -165,6 +165,7 @@ class RequestApi:
                 "sent": self.bus.counters.sent,
                 "send_errors": self.bus.counters.send_errors,
                 "tx_overflows": self.bus.counters.tx_overflows,
+                "recv_errors": self.bus.counters.recv_errors,
                 "received": self.bus.counters.received,
                 "error_frames": self.bus.counters.error_frames,
                 "error_kinds": dict(self.bus.counters.error_kinds),

@@ -202,11 +202,11 @@ class SimArm(ReplyFaults, Injections):
         """Handle every frame already received (waiting up to ``timeout`` for the first), and in realtime
         pacing integrate up to the wall clock. Returns the number of frames handled."""
         n = 0
-        msg = self.bus.recv(timeout=timeout)
+        msg = self._recv(timeout)
         while msg is not None:
             self.handle(msg)
             n += 1
-            msg = self.bus.recv(timeout=0.0)
+            msg = self._recv(0.0)
         if self.lockstep:
             idle = self.cfg.lockstep_idle_advance_s
             if idle is not None and self.clock() - self._last_frame_wall > idle:
@@ -223,6 +223,15 @@ class SimArm(ReplyFaults, Injections):
                 self.counters["lag_resets"] += 1
             self._release(self.now())
         return n
+
+    def _recv(self, timeout: float) -> can.Message | None:
+        """A frame, or None; the link going down (ENETDOWN) is counted and waited out, as a motor would."""
+        try:
+            return self.bus.recv(timeout=timeout)
+        except can.CanError:
+            self.counters["recv_errors"] = self.counters.get("recv_errors", 0) + 1
+            time.sleep(min(timeout, 0.01))
+            return None
 
     def serve_forever(self, stop: threading.Event | None = None, duration: float | None = None) -> None:
         stop = stop or threading.Event()
