@@ -29,6 +29,17 @@ safety:
   approach_speed: 0.4
   stop_time_s: 0.5
 
+# How each joint's angle is established after a motor power-up (docs/safety.md, "Homing"). An AK80-9's
+# single-turn rotor encoder behind its 9:1 gear knows the output angle only modulo 40 deg. `manual`
+# until you know your arm: hold it at `pose` (a jig, a marked pose) and run `ndoctl zero --joint J`.
+# Once tried by hand: {method: band, band: [lo, hi]} for a joint whose travel is narrower than one period,
+# {method: stop, direction: -1, angle: <the stop's angle>, speed: 0.2, torque: 2.0} for one with a stop.
+homing:
+  joints:
+    - {method: manual, pose: 0.0}
+    - {method: manual, pose: 0.0}
+    - {method: manual, pose: 0.0}
+
 ipc:
   socket: null          # default: $RUNTIME_DIRECTORY/ndod.sock under systemd (/run/ndod/ndod.sock)
   group: null           # e.g. ndoarm: members may command the arm

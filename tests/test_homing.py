@@ -175,3 +175,8 @@ def test_manual_zero_by_offset_or_by_the_set_zero_frame(rig):  # noqa: F811
     assert max(_truth_error(r)) <= LSB, _truth_error(r)
     d.enable()
     assert d.state == State.HOLD
+
+
+def test_the_real_arm_config_starts_unhomed_until_zeroed_by_hand():
+    cfg = load_config(CONFIGS / "can0.yaml")
+    assert [j.method for j in cfg.homing.joints] == ["manual"] * 3
