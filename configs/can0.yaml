@@ -41,5 +41,5 @@ homing:
     - {method: manual, pose: 0.0}
 
 ipc:
-  socket: null          # default: $RUNTIME_DIRECTORY/ndod.sock under systemd (/run/ndod/ndod.sock)
+  socket: null          # default: $RUNTIME_DIRECTORY/<channel>.sock under systemd (/run/ndod/can0.sock)
   group: null           # e.g. ndoarm: members may command the arm

@@ -475,3 +475,36 @@ def test_ipc_config_errors(tmp_path):
     p.write_text("ipc: {sockets: /x}\n")
     with pytest.raises(ConfigError, match=r"ipc\.sockets: unknown key"):
         ipc_settings(p, "can0")
+
+
+@pytest.mark.skipif(os.getuid() != 0, reason="the unit's /run/ndod needs root")
+def test_ndoctl_finds_ndod_started_as_the_unit_starts_it(tmp_path, capsys, monkeypatch):
+    """systemd sets RUNTIME_DIRECTORY=/run/ndod for ndod; an operator's ndoctl has no such variable."""
+    monkeypatch.delenv("RUNTIME_DIRECTORY", raising=False)
+    monkeypatch.delenv("NDOD_SOCKET", raising=False)
+    chan = f"unit{os.getpid()}"
+    rd = Path("/run/ndod")
+    made = not rd.exists()
+    rd.mkdir(mode=0o750, exist_ok=True)
+    cfg = _config(tmp_path)
+    log = (tmp_path / "ndod.log").open("w")
+    env = {**os.environ, "RUNTIME_DIRECTORY": str(rd)}
+    p = subprocess.Popen(
+        [str(BIN / "ndod"), "--config", str(cfg), "--bus", chan],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=env,
+    )
+    try:
+        t_end = time.monotonic() + 30
+        while not (rd / f"{chan}.sock").exists() and p.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.05)
+        rc, out, err = run(capsys, ["status", "--config", str(cfg), "--bus", chan])
+        assert rc == 0 and out.startswith("state IDLE"), (
+            out + err + (tmp_path / "ndod.log").read_text()[-1500:]
+        )
+    finally:
+        p.terminate()
+        p.wait(10)
+        if made:
+            shutil.rmtree(rd, ignore_errors=True)

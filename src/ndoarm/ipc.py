@@ -130,15 +130,21 @@ def _peer_groups(pid: int) -> set[int]:
     return set()
 
 
-def socket_path_for(channel: str) -> Path:
-    """Where ndod listens and ndoctl looks, for one bus: $RUNTIME_DIRECTORY/ndod.sock under systemd;
-    else /run/ndod/CHANNEL.sock for root; else $XDG_RUNTIME_DIR/ndod/CHANNEL.sock, or
+SYSTEM_DIR = Path("/run/ndod")  # the unit's RuntimeDirectory=ndod
+
+
+def socket_path_for(channel: str, client: bool = False) -> Path:
+    """Where ndod listens and ndoctl looks, for one bus (the one place that decides, for both):
+    $RUNTIME_DIRECTORY/CHANNEL.sock under systemd (the unit's RuntimeDirectory=ndod: /run/ndod); else
+    /run/ndod/CHANNEL.sock for root, and for a client when that socket exists (an operator in
+    ``ipc.group`` reaching the system daemon); else $XDG_RUNTIME_DIR/ndod/CHANNEL.sock, or
     /tmp/ndod-UID/CHANNEL.sock (a directory that ``check_dir`` refuses unless this user made it)."""
     rd = os.environ.get("RUNTIME_DIRECTORY")
     if rd:
-        return Path(rd.split(":")[0]) / "ndod.sock"
-    if os.getuid() == 0:
-        return Path("/run/ndod") / f"{channel}.sock"
+        return Path(rd.split(":")[0]) / f"{channel}.sock"
+    system = SYSTEM_DIR / f"{channel}.sock"
+    if os.getuid() == 0 or (client and system.exists()):
+        return system
     xdg = os.environ.get("XDG_RUNTIME_DIR")
     return (Path(xdg) / "ndod" if xdg else Path(f"/tmp/ndod-{os.getuid()}")) / f"{channel}.sock"
 

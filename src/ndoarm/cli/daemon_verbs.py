@@ -23,7 +23,7 @@ def _socket_path(args: argparse.Namespace) -> Path:
 
     path = resolve_config(args.config)
     channel = args.bus or parse_bus(load_yaml(path).get("bus")).channel
-    return ipc_settings(path, channel)[0]
+    return ipc_settings(path, channel, client=True)[0]
 
 
 def _human(verb: str, res: Any, args: argparse.Namespace) -> None:

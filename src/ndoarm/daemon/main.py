@@ -50,7 +50,8 @@ SHUTDOWN_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT
 EMBEDDED_TRUTH_ROWS = 60_000  # ground-truth rows the embedded arm keeps (the last minute)
 
 
-def ipc_settings(config_path: Path, channel: str) -> tuple[Path, str | None]:
+def ipc_settings(config_path: Path, channel: str, client: bool = False) -> tuple[Path, str | None]:
+    """(socket path, group) from the config's ``ipc:`` section, else ``ipc.socket_path_for``."""
     d = section(load_yaml(config_path).get("ipc"), "ipc", required=False)
     check_keys(d, "ipc", {"socket", "group"})
     sock = d.get("socket")
@@ -59,7 +60,7 @@ def ipc_settings(config_path: Path, channel: str) -> tuple[Path, str | None]:
         raise ConfigError("ipc.socket", f"expected a path, got {sock!r}")
     if group is not None and not isinstance(group, str):
         raise ConfigError("ipc.group", f"expected a group name, got {group!r}")
-    return (Path(sock) if sock else socket_path_for(channel)), group
+    return (Path(sock) if sock else socket_path_for(channel, client)), group
 
 
 class SystemdHooks:
