@@ -466,7 +466,7 @@ def test_config_errors_name_the_key_path_value_and_expectation(tmp_path, yaml_te
 
 
 def test_ipc_config_errors(tmp_path):
-    from ndoarm.daemon.main import ipc_settings
+    from ndoarm.ipc import ipc_settings
 
     p = tmp_path / "c.yaml"
     p.write_text("ipc: {socket: 5}\n")

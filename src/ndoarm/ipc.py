@@ -149,6 +149,36 @@ def socket_path_for(channel: str, client: bool = False) -> Path:
     return (Path(xdg) / "ndod" if xdg else Path(f"/tmp/ndod-{os.getuid()}")) / f"{channel}.sock"
 
 
+def ipc_settings(config_path: Path, channel: str, client: bool = False) -> tuple[Path, str | None]:
+    """(socket path, group) from the config's ``ipc:`` section, else ``socket_path_for``."""
+    from ndoarm.config import ConfigError, check_keys, load_yaml, section  # yaml: only when asked
+
+    d = section(load_yaml(config_path).get("ipc"), "ipc", required=False)
+    check_keys(d, "ipc", {"socket", "group"})
+    sock = d.get("socket")
+    group = d.get("group")
+    if sock is not None and not isinstance(sock, str):
+        raise ConfigError("ipc.socket", f"expected a path, got {sock!r}")
+    if group is not None and not isinstance(group, str):
+        raise ConfigError("ipc.group", f"expected a group name, got {group!r}")
+    return (Path(sock) if sock else socket_path_for(channel, client)), group
+
+
+def config_socket(name_or_path: str, channel: str | None = None) -> Path:
+    """The socket a client finds from the daemon's config (its ``bus.channel``, or the one given):
+    the YAML alone is read (ndoctl's start-up stays light)."""
+    from ndoarm.config import ConfigError, load_yaml, resolve_config
+
+    path = resolve_config(name_or_path)
+    if channel is None:
+        bus = load_yaml(path).get("bus") or {}
+        chan = bus.get("channel", "ndoarm") if isinstance(bus, dict) else None
+        if not isinstance(chan, str | int) or chan == "":
+            raise ConfigError("bus.channel", f"expected a channel name, got {chan!r}")
+        channel = str(chan)
+    return ipc_settings(path, channel, client=True)[0]
+
+
 def check_dir(path: Path, owners: set[int]) -> None:
     """The socket's directory must be a real directory (no symlink) owned by one of ``owners`` that no
     one else can write: else another user could swap the socket for a fake. IpcError("unsafe_dir")."""

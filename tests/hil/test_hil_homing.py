@@ -13,6 +13,9 @@ import time
 import can
 import numpy as np
 
+from ndoarm.config import load_yaml
+from ndoarm.motor import EXIT_MOTOR_MODE, JointReply, parse_joints
+from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.inject import OP_ERROR_FRAME, OP_FAULT, OP_POWER_CUT, OP_TEMPERATURE, make_inject
 
 from .conftest import ACCEL, SLOW
@@ -21,6 +24,7 @@ INJECT_ID = 0x1F0ADA00
 LSB = 25.0 / 65535  # one 16-bit position step of the platform's motors
 PERIODS = (2 * math.pi / 9, 2 * math.pi / 9, 2 * math.pi / 10)  # AK80-9, AK80-9, DM-J4310
 HANG = (0.0, -1.5707963, 0.0)
+REPLY_IDS = (0x11, 0x12, 0x13)
 WAIT = 1800.0 if SLOW else 120.0
 BANDS = """homing:
   joints:
@@ -61,14 +65,33 @@ def _offsets_match_turns(st: dict, turns: list[int], tol: float = 1e-9) -> None:
         assert abs(j["homing_offset"] - turns[i] * PERIODS[i]) <= tol, (i, j["homing_offset"], turns[i])
 
 
-def _faulted_in_3_cycles(hil, sim, reason: str, silent: bool = False) -> dict:
+def _cycles_to_exit(frames: list, evidence) -> int:
+    """Daemon cycles (its frames on joint 0's command id) from the first frame on the bus that carried the
+    fault (``evidence(msg)``) to the first exit-motor-mode frame: 1 = the FAULT in the cycle that read it."""
+    start = next(i for i, m in enumerate(frames) if evidence(m))
+    n = 0
+    for m in frames[start + 1 :]:
+        if m.arbitration_id == 1 and not m.is_error_frame:
+            if bytes(m.data) == EXIT_MOTOR_MODE:
+                return n
+            n += 1
+    raise AssertionError("no exit-motor-mode frame after the fault")
+
+
+def _faulted_in_3_cycles(hil, n0: int, reason: str, evidence, silent: bool = False) -> dict:
+    """``silent``: the motors went quiet; the cycle in flight is answered by nobody, so the 3 cycles
+    count from the first whose read found no reply (evidence: the last reply)."""
     st = hil.wait_state("FAULT", WAIT)
     assert st["fault"].startswith(reason), st["fault"]
-    t_inj = _events(sim, "simarm_inject")[-1]["t"]
-    k_inj = round(t_inj / 1e-3) - 1  # the arm's clock runs one period ahead of the daemon's
-    n = st["fault_k"] - k_inj - (1 if silent else 0)
-    _print(f"HIL ({ACCEL}): {reason}: FAULT {st['fault_k'] - k_inj} cycles after the injection")
-    assert n <= 3, (st["fault_k"], k_inj)
+    time.sleep(1.0)  # the spy catches up
+    frames = list(hil.spy.frames[n0:])
+    if silent:
+        last = max(i for i, m in enumerate(frames) if m.arbitration_id in REPLY_IDS)
+        n = _cycles_to_exit(frames, lambda m, last=last, fr=frames: m is fr[last]) - 1
+    else:
+        n = _cycles_to_exit(frames, evidence)
+    _print(f"HIL ({ACCEL}): {reason}: FAULT {n} cycle(s) after the bus carried it, zero torque then exit")
+    assert 1 <= n <= 3, n
     assert all(abs(j["tau"]) < 1e-9 for j in st["joints"])
     return st
 
@@ -91,15 +114,40 @@ def test_band_homing_injected_faults_and_a_power_cycle_over_vcan(hil):
     assert max(err) <= LSB
     hil.ctl("enable")
 
+    codec = codec_for_config(cfg, parse_joints(load_yaml(cfg)["joints"]))
+
+    def reply(m) -> JointReply | None:
+        if m.is_error_frame or m.arbitration_id not in REPLY_IDS:
+            return None
+        r = codec.decode(m.arbitration_id, bytes(m.data))
+        return r if isinstance(r, JointReply) else None
+
+    def coded(m) -> bool:
+        r = reply(m)
+        return r is not None and r.joint == 0 and r.fault == 2
+
+    def hot(m) -> bool:
+        r = reply(m)
+        return r is not None and r.joint == 1 and r.temperature >= 85
+
+    def error_frame(m) -> bool:
+        return m.is_error_frame
+
     cases = (
-        ((OP_FAULT, 0, 2.0), "motor_fault: joint 0 reports code 0x2 (over-current)", None),
-        ((OP_TEMPERATURE, 1, 85.0), "over_temperature: joint 1 at 85 degC", (OP_TEMPERATURE, 1, 40.0)),
-        ((OP_ERROR_FRAME, 0, 0), "bus_error: the bus went error-passive", (OP_ERROR_FRAME, 0, 4)),
-        ((OP_ERROR_FRAME, 0, 1), "bus_error: the bus went bus-off", (OP_ERROR_FRAME, 0, 2)),
+        ((OP_FAULT, 0, 2.0), "motor_fault: joint 0 reports code 0x2 (over-current)", coded, None),
+        ((OP_TEMPERATURE, 1, 85.0), "over_temperature: joint 1 at 85 degC", hot, (OP_TEMPERATURE, 1, 40.0)),
+        (
+            (OP_ERROR_FRAME, 0, 0),
+            "bus_error: the bus went error-passive",
+            error_frame,
+            (OP_ERROR_FRAME, 0, 4),
+        ),
+        ((OP_ERROR_FRAME, 0, 1), "bus_error: the bus went bus-off", error_frame, (OP_ERROR_FRAME, 0, 2)),
     )
-    for inject, reason, undo in cases:
+    for inject, reason, evidence, undo in cases:
+        n0 = len(hil.spy.frames)
         _inject(hil, *inject)
-        _faulted_in_3_cycles(hil, sim, reason)
+        _faulted_in_3_cycles(hil, n0, reason, evidence)
         if undo is None:
             hil.ctl("clear-faults")
         else:
@@ -110,8 +158,9 @@ def test_band_homing_injected_faults_and_a_power_cycle_over_vcan(hil):
 
     hil.ctl("start", "paper")
     hil.wait_for(lambda: hil.status()["state"] == "RUNNING" and hil.status()["t"] > 2.0, "tracking", WAIT)
+    n0 = len(hil.spy.frames)
     _inject(hil, OP_POWER_CUT, 0, 0.1)
-    _faulted_in_3_cycles(hil, sim, "reply_timeout: no motor answers", silent=True)
+    _faulted_in_3_cycles(hil, n0, "reply_timeout: no motor answers", None, silent=True)
     hil.wait_for(
         lambda: all(j["reply_age_cycles"] == 0 for j in hil.status()["joints"]), "the motors back", WAIT
     )

@@ -17,13 +17,9 @@ def _socket_path(args: argparse.Namespace) -> Path:
         return Path(args.socket)
     if os.environ.get("NDOD_SOCKET"):
         return Path(os.environ["NDOD_SOCKET"])
-    from ndoarm.config import load_yaml, resolve_config
-    from ndoarm.daemon.main import ipc_settings
-    from ndoarm.sim.config import parse_bus
+    from ndoarm.ipc import config_socket
 
-    path = resolve_config(args.config)
-    channel = args.bus or parse_bus(load_yaml(path).get("bus")).channel
-    return ipc_settings(path, channel, client=True)[0]
+    return config_socket(args.config, args.bus)
 
 
 def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
@@ -100,7 +96,8 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
 def _read_trajectory(p: Path, name: str | None) -> dict[str, Any]:
     """Read a waypoint file as the user running ndoctl (ndod opens no path a client names)."""
     from ndoarm.daemon.plans import waypoints_to_request
-    from ndoarm.trajectory import TrajectoryError, load_waypoints
+    from ndoarm.errors import TrajectoryError
+    from ndoarm.trajectory import load_waypoints
 
     if p.exists() and not p.is_file():
         raise TrajectoryError(f"{p}: not a regular file")
@@ -126,8 +123,8 @@ def _record(verb: str, args: argparse.Namespace, path: Path) -> Any:
 
 def _cmd_daemon(args: argparse.Namespace) -> int:
     from ndoarm.config import ConfigError
+    from ndoarm.errors import TrajectoryError
     from ndoarm.ipc import Client, IpcError
-    from ndoarm.trajectory import TrajectoryError
 
     verb = args.verb
     call_args: dict[str, Any] = {}

@@ -30,7 +30,7 @@ from typing import Any
 import can
 
 from ndoarm.bus import Bus
-from ndoarm.config import ConfigError, check_keys, load_yaml, section
+from ndoarm.config import ConfigError
 from ndoarm.daemon import Daemon, DaemonConfig, load_config
 from ndoarm.daemon.calstore import calibration_path, persist_forever, state_dir
 from ndoarm.daemon.calstore import load as load_calibration
@@ -40,7 +40,7 @@ from ndoarm.daemon.safety import State
 from ndoarm.daemon.sdnotify import Notifier
 from ndoarm.daemon.server import Server
 from ndoarm.daemon.service import Handler, serve
-from ndoarm.ipc import IpcError, socket_path_for
+from ndoarm.ipc import IpcError, ipc_settings
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.telemetry import Ring
@@ -48,19 +48,6 @@ from ndoarm.trajectory import TrajectoryError
 
 SHUTDOWN_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
 EMBEDDED_TRUTH_ROWS = 60_000  # ground-truth rows the embedded arm keeps (the last minute)
-
-
-def ipc_settings(config_path: Path, channel: str, client: bool = False) -> tuple[Path, str | None]:
-    """(socket path, group) from the config's ``ipc:`` section, else ``ipc.socket_path_for``."""
-    d = section(load_yaml(config_path).get("ipc"), "ipc", required=False)
-    check_keys(d, "ipc", {"socket", "group"})
-    sock = d.get("socket")
-    group = d.get("group")
-    if sock is not None and not isinstance(sock, str):
-        raise ConfigError("ipc.socket", f"expected a path, got {sock!r}")
-    if group is not None and not isinstance(group, str):
-        raise ConfigError("ipc.group", f"expected a group name, got {group!r}")
-    return (Path(sock) if sock else socket_path_for(channel, client)), group
 
 
 class SystemdHooks:

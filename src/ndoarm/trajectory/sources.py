@@ -10,6 +10,7 @@ import numpy as np
 
 from ndoarm.control.controllers import RefSample
 from ndoarm.control.model import Vec3
+from ndoarm.errors import TrajectoryError  # noqa: F401  (re-exported by ndoarm.trajectory)
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,15 +35,6 @@ class Sinusoid:
             qd[i] = a * w * c
             qdd[i] = -a * w * w * s
         return RefSample((q[0], q[1], q[2]), (qd[0], qd[1], qd[2]), (qdd[0], qdd[1], qdd[2]))
-
-
-class TrajectoryError(ValueError):
-    """A trajectory that must not be run; the message names the row / time and joint. ``t``: the time
-    (s from the start) of a sample that failed validation, to find the waypoint row it came from."""
-
-    def __init__(self, message: str, t: float | None = None) -> None:
-        super().__init__(message)
-        self.t = t
 
 
 @dataclass(frozen=True, slots=True)
