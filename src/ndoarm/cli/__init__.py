@@ -14,26 +14,45 @@ denied, or the socket's server or directory is not trusted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 from collections.abc import Sequence
 
 from ndoarm.cli.daemon_verbs import _cmd_daemon
 from ndoarm.cli.local import _cmd_dbc, _cmd_plot, _cmd_simulate
+from ndoarm.cli.output import EXIT_OK
+
+
+def _global_options(common: argparse.ArgumentParser, daemon: argparse.ArgumentParser, top: bool) -> None:
+    """The options every verb takes, before or after the verb: on the top-level parser with their
+    defaults, on each verb's with none (a value given after the verb wins, one before it stays)."""
+
+    def dft(v: object) -> object:
+        return v if top else argparse.SUPPRESS
+
+    common.add_argument("--json", action="store_true", default=dft(False), help="machine-readable output")
+    daemon.add_argument(
+        "--socket", default=dft(None), help="control socket (default: $NDOD_SOCKET, else from --config)"
+    )
+    daemon.add_argument(
+        "--config", default=dft("sim"), help="the daemon's config, to find its socket (default: sim)"
+    )
+    daemon.add_argument(
+        "--bus", default=dft(None), help="the daemon's CAN channel, if it was started with --bus"
+    )
+    daemon.add_argument(
+        "--timeout", type=float, default=dft(10.0), help="seconds to wait for the daemon (default: 10)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--json", action="store_true", help="machine-readable output")
     daemon = argparse.ArgumentParser(add_help=False)
-    daemon.add_argument("--socket", help="control socket (default: $NDOD_SOCKET, else from --config)")
-    daemon.add_argument(
-        "--config", default="sim", help="the daemon's config, to find its socket (default: sim)"
-    )
-    daemon.add_argument("--bus", help="the daemon's CAN channel, if it was started with --bus")
-    daemon.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the daemon")
+    _global_options(common, daemon, top=False)
 
     p = argparse.ArgumentParser(
         prog="ndoctl", description="Operate ndod, simulate offline, generate DBC files."
     )
+    _global_options(p, p, top=True)
     sub = p.add_subparsers(dest="verb", required=True)
     for verb, help_ in (
         ("status", "state, joints, reply ages"),
@@ -118,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.set_defaults(func=_cmd_simulate)
 
-    d = sub.add_parser("dbc", help="generate or check the DBC files from the motor table")
+    d = sub.add_parser("dbc", help="generate or check the DBC files from the motor table", parents=[common])
     d.add_argument("action", choices=["generate", "check"])
     d.add_argument("--dir", default="dbc", help="directory of the DBC files")
     d.set_defaults(func=_cmd_dbc)
@@ -127,4 +146,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except BrokenPipeError:
+        # the reader went away (`ndoctl ... | head`): not an error of ours; no traceback at exit either
+        import os
+        import sys
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK

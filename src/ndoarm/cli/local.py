@@ -58,7 +58,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         else:
             sys.stdout.write(Path(out, "table.md").read_text())
             _out(f"\nwrote {out}/metrics.json, {out}/table.md and figures ({res['wall_s']:.1f} s)\n")
-        if not all(m["stable"] for m in res["controllers"].values()):
+        unstable = [name for name, m in res["controllers"].items() if not m["stable"]]
+        if unstable:
+            why = (
+                f"{mode} mode: {', '.join(unstable)} not stable (a non-finite state, |e| >= pi after 1 s,"
+                " or the error of the last fifth > 1.5x that of 1..3 s)"
+            )
+            _err(f"ndoctl simulate: exit {EXIT_FAILED}: {why}; see {out}/metrics.json")
             status = EXIT_FAILED
     return status
 
@@ -67,10 +73,15 @@ def _cmd_dbc(args: argparse.Namespace) -> int:
     from ndoarm.motor import dbcgen
 
     if args.action == "generate":
-        for path in dbcgen.write_all(args.dir):
+        wrote = [str(p) for p in dbcgen.write_all(args.dir)]
+        if args.json:
+            _out(json.dumps({"ok": True, "result": {"wrote": wrote}}))
+        for path in [] if args.json else wrote:
             _out(f"wrote {path}")
         return EXIT_OK
-    stale = dbcgen.check_all(args.dir)
-    for path in stale:
+    stale = [str(p) for p in dbcgen.check_all(args.dir)]
+    if args.json:
+        _out(json.dumps({"ok": not stale, "result": {"dir": str(args.dir), "stale": stale}}))
+    for path in [] if args.json else stale:
         _err(f"ndoctl dbc check: {path} differs from the motor table (run: ndoctl dbc generate)")
     return EXIT_FAILED if stale else EXIT_OK

@@ -31,7 +31,17 @@ class CsvWriter:
 
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:
-    data = np.genfromtxt(path, delimiter=",", names=True)
+    """A recording's columns; ValueError naming the file when it is empty or not a recording."""
+    p = Path(path)
+    with p.open("rb") as f:
+        head = f.read(4096)
+    if not head.strip():
+        raise ValueError(f"{p}: empty file (no header, no rows): not an ndod telemetry recording")
+    if head.split(b"\n", 1)[0].decode("utf-8", "replace").strip().split(",") != list(COLUMNS):
+        raise ValueError(f"{p}: not an ndod telemetry recording (its header is not ndod's columns)")
+    data = np.genfromtxt(p, delimiter=",", names=True)
+    if data.size == 0:
+        raise ValueError(f"{p}: a header and no rows: nothing to plot")
     if data.dtype.names is None or tuple(data.dtype.names) != COLUMNS:
         raise ValueError(f"{path}: not an ndod telemetry recording (columns differ)")
     return {name: np.atleast_1d(data[name]) for name in COLUMNS}

@@ -10,12 +10,36 @@ import numpy as np
 
 from ndoarm.trajectory.sources import TrajectoryError, Waypoints
 
+MAX_FILE_BYTES = 64 << 20  # a waypoint file larger than this is refused before it is read (CHOSEN)
+
+
+def _text(path: Path) -> str:
+    """The file as text (a UTF-8 byte-order mark, as spreadsheets write, is dropped); a binary file or
+    one that cannot be read is a TrajectoryError naming why."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise TrajectoryError(f"{path}: {size} bytes, more than {MAX_FILE_BYTES} (not a waypoint file?)")
+        with path.open("rb") as f:
+            raw = f.read()
+    except OSError as exc:
+        raise TrajectoryError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise TrajectoryError(
+            f"{path}: not a text file (byte {exc.start} is not UTF-8): expected CSV or YAML waypoints"
+        ) from None
+    if "\0" in text:
+        raise TrajectoryError(f"{path}: not a text file (it contains NUL bytes): expected CSV or YAML")
+    return text
+
 
 def _read_csv(path: Path) -> Waypoints:
     import csv
+    import io
 
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
+    rows = list(csv.reader(io.StringIO(_text(path), newline="")))
     if not rows:
         raise TrajectoryError(f"{path}: empty file")
     header = [h.strip() for h in rows[0]]
@@ -48,7 +72,7 @@ def _read_yaml(path: Path) -> Waypoints:
     import yaml
 
     try:
-        d = yaml.safe_load(path.read_text())
+        d = yaml.safe_load(_text(path))
     except yaml.YAMLError as exc:
         raise TrajectoryError(f"{path}: not valid YAML: {exc}") from None
     pts = d.get("points") if isinstance(d, dict) else None
