@@ -44,12 +44,16 @@ class Spy(can.Listener):
 
 
 class Rig:
-    def __init__(self, sim: SimConfig, replies_timeout: float = 0.5, homing: dict | None = None) -> None:
+    def __init__(
+        self, sim: SimConfig, replies_timeout: float = 0.5, homing: dict | None = None, edit=None
+    ) -> None:
         chan = f"daemontest{next(_chan)}"
         cfg = load_config(PLATFORM)
         cfg = replace(cfg, timing=replace(cfg.timing, pacing="replies", replies_timeout_s=replies_timeout))
         if homing is not None:
             cfg = replace(cfg, homing=parse_homing(homing, cfg.joints, cfg.safety.torque_limit))
+        if edit is not None:
+            cfg = edit(cfg)
         self.cfg = cfg
         self.sim_bus = can.Bus(interface="virtual", channel=chan)
         self.spy_bus = can.Bus(interface="virtual", channel=chan)

@@ -4,6 +4,7 @@ detection, and the simulated arm's power-up offsets (k * 2 pi / GR) they must se
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -144,6 +145,27 @@ def test_stop_homing_finds_each_stop_within_one_lsb_then_holds(rig):  # noqa: F8
     # backed off each stop: nothing presses on it any more
     for i, (lo, hi) in enumerate(HARD_STOPS):
         assert lo + 0.03 < r.sim.plant.q[i] < hi - 0.03 or i == 1
+
+
+def test_a_stop_beyond_the_position_limits_is_found_and_left_for_inside_them(rig):  # noqa: F811
+    """As on a real arm (and configs/vcan.yaml): the limits lie inside the hard stops."""
+    lims = ((-1.2, 1.2), (-1.7, 1.7), (-1.2, 1.2))
+    stops = ((-1.3, 1.3), (-1.9, 1.5), (-1.3, 1.3))
+    sim = SimConfig(pace="lockstep", q0=HANG, power_up_turns=(-1, 2, 1), hard_stops=stops)
+    homing = {"joints": [dict(j) for j in STOPS["joints"]]}
+    homing["joints"][0]["angle"], homing["joints"][2]["angle"] = -1.3, 1.3
+
+    def edit(cfg):
+        return replace(cfg, safety=replace(cfg.safety, position_limits=lims))
+
+    r = rig(sim, homing=homing, edit=edit)
+    d = r.daemon
+    d.home()
+    r.wait(lambda d: d.state != State.HOMING, "homing to end", timeout=180)
+    assert d.state == State.HOLD, d.fault_reason
+    for i, (lo, hi) in enumerate(lims):
+        assert lo < d.feedback.q[i] < hi and lo < d.motion.hold_q[i] < hi
+    assert max(_truth_error(r)) <= LSB, _truth_error(r)
 
 
 def test_stop_homing_without_a_stop_faults_after_max_travel(rig):  # noqa: F811

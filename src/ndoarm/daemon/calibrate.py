@@ -121,7 +121,7 @@ class HomingRequests:
             off = fb.offset[i] + delta
             self.cal.set(i, off, "stop", self.home_at)
             fb.set_offset(i, off)
-            s.found(delta, q[i])
+            s.found(delta, q[i], self.cfg.safety.position_limits[i])
             self.log.info("homed", joint=i, by="stop", offset=off, q=fb.q[i], k=self.k)
         elif s.phase == "done":
             if self.seek_queue:

@@ -19,6 +19,7 @@ from ndoarm.control.model import Vec3
 from ndoarm.daemon.homing_config import HomingConfig, JointHoming
 
 REUSABLE_FROM = ("stop", "manual")  # a calibration made this way carries a sub-period offset worth keeping
+LIMIT_MARGIN = 0.02  # rad: a stop joint backs off at least this far inside its position limits (CHOSEN)
 
 
 class HomingError(Exception):
@@ -199,9 +200,13 @@ class StopSeek:
             self.still = 0
         return "stalled" if self.still >= self.stall_cycles else None
 
-    def found(self, delta: float, q_now: float) -> None:
+    def found(self, delta: float, q_now: float, limits: tuple[float, float]) -> None:
         """The stop was found and joint i's angles shifted by delta (the new calibration): the reference
-        moves with them, then backs off."""
-        self.q_ref[self.i] = q_now + delta
-        self.backoff_to = q_now + delta - self.jc.direction * self.jc.backoff
-        self.phase = "backoff" if self.jc.backoff > 0.0 else "done"
+        moves with them, then backs off ``backoff``, and at least to LIMIT_MARGIN inside the joint's
+        position limits (a mechanical stop lies beyond them)."""
+        at = q_now + delta
+        self.q_ref[self.i] = at
+        lo, hi = limits
+        to = at - self.jc.direction * self.jc.backoff
+        self.backoff_to = min(max(to, lo + LIMIT_MARGIN), hi - LIMIT_MARGIN)
+        self.phase = "backoff" if self.backoff_to != at else "done"

@@ -160,6 +160,8 @@ class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
         homed = [c.homed for c in self.cal.joints]
+        if self.seek is not None:
+            homed[self.seek.i] = False  # at its stop, beyond its limits: the move's own bounds apply
         why = (
             self.power_fault
             or sf.check_feedback(
