@@ -104,6 +104,14 @@ def test_stored_offsets_are_reused_only_where_valid():
 # --- the daemon with the simulated arm ----------------------------------------------------------------
 
 
+def _offsets_within_one_lsb(d, turns) -> None:
+    """The replied angle is quantized(true - k P): an offset within one LSB of k P is the true angle
+    within one LSB (race-free, unlike comparing with the moving plant)."""
+    periods = [ambiguity_period(j) for j in d.cfg.joints]
+    err = [abs(d.cal.joints[i].offset - turns[i] * periods[i]) for i in range(3)]
+    assert max(err) <= LSB, err
+
+
 def _truth_error(r) -> list[float]:
     q = r.daemon.feedback.position()
     return [abs(q[i] - r.sim.plant.q[i]) for i in range(3)]
@@ -140,6 +148,7 @@ def test_stop_homing_finds_each_stop_within_one_lsb_then_holds(rig):  # noqa: F8
     r.wait(lambda d: d.state != State.HOMING, "homing to end", timeout=180)
     assert d.state == State.HOLD, d.fault_reason
     assert d.cal.all_homed() and [j.by for j in d.cal.joints] == ["stop"] * 3
+    _offsets_within_one_lsb(d, (-1, 2, 1))
     r.wait_sim_time(d.t + 0.3)
     assert max(_truth_error(r)) <= LSB, _truth_error(r)
     # backed off each stop: nothing presses on it any more
@@ -165,6 +174,8 @@ def test_a_stop_beyond_the_position_limits_is_found_and_left_for_inside_them(rig
     assert d.state == State.HOLD, d.fault_reason
     for i, (lo, hi) in enumerate(lims):
         assert lo < d.feedback.q[i] < hi and lo < d.motion.hold_q[i] < hi
+    _offsets_within_one_lsb(d, (-1, 2, 1))
+    r.wait_sim_time(d.t + 0.3)
     assert max(_truth_error(r)) <= LSB, _truth_error(r)
 
 

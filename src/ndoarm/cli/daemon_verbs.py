@@ -122,9 +122,10 @@ def _record(verb: str, args: argparse.Namespace, path: Path) -> Any:
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:
+    from ndoarm.client import Arm
     from ndoarm.config import ConfigError
     from ndoarm.errors import TrajectoryError
-    from ndoarm.ipc import Client, IpcError
+    from ndoarm.ipc import IpcError
 
     verb = args.verb
     call_args: dict[str, Any] = {}
@@ -148,8 +149,8 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
         else:
             # a long trajectory takes the service process seconds to sample and validate: wait for it
             timeout = max(args.timeout, 120.0) if verb == "load" else args.timeout
-            with Client(path, timeout=timeout) as c:
-                res = c.call(verb, **call_args)
+            with Arm(path, timeout=timeout) as arm:
+                res = arm.call(verb, **call_args)
     except TrajectoryError as exc:
         if args.json:
             _out(json.dumps({"ok": False, "error": {"code": "invalid_trajectory", "message": str(exc)}}))

@@ -94,7 +94,7 @@ VERBS = {"home": home, "zero": zero, "clear-faults": clear_faults}
 
 
 def run(verb: str, path: Path, args: argparse.Namespace) -> int:
-    from ndoarm.ipc import Client
+    from ndoarm.client import Arm
 
-    with Client(path, timeout=args.timeout) as c:
-        return VERBS[verb](c, args)
+    with Arm(path, timeout=args.timeout) as arm:
+        return VERBS[verb](arm, args)

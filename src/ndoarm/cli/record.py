@@ -5,7 +5,6 @@ it through a small state file in the user's runtime directory."""
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import hashlib
 import json
@@ -19,16 +18,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ndoarm.ipc import Client, IpcError, make_dir
-from ndoarm.telemetry import COLUMNS, NCOL, CsvWriter
-
-
-def decode_rows(item: dict[str, Any]) -> np.ndarray:
-    """The rows of one stream item (base64 little-endian float64, NCOL columns)."""
-    raw = base64.b64decode(item["rows_b64"])
-    return np.frombuffer(raw, dtype="<f8").reshape(int(item["n"]), NCOL)
+from ndoarm.telemetry import COLUMNS, CsvWriter
+from ndoarm.telemetry.wire import decode_rows
 
 
 def record(

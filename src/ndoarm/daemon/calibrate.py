@@ -40,6 +40,14 @@ class HomingRequests:
         self.home_at = ""
         self.power_fault: str | None = None  # this cycle's power-cycle sign while enabled
 
+    def _limits_apply(self) -> list[bool]:
+        """Which joints' position limits mean something this cycle: the homed ones, but not the one
+        seeking its stop (beyond its limits; the guided move's own bounds apply)."""
+        homed = [c.homed for c in self.cal.joints]
+        if self.seek is not None:
+            homed[self.seek.i] = False
+        return homed
+
     def _joint_label(self, i: int) -> str:
         return f"joint {i} ({self.cfg.joints[i].name})"
 

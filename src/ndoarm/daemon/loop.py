@@ -159,9 +159,7 @@ class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
         q, qd = fb.position(), fb.velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
-        homed = [c.homed for c in self.cal.joints]
-        if self.seek is not None:
-            homed[self.seek.i] = False  # at its stop, beyond its limits: the move's own bounds apply
+        homed = self._limits_apply()
         why = (
             self.power_fault
             or sf.check_feedback(

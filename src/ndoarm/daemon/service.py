@@ -9,7 +9,6 @@ the loop's end of the pipe closes.
 
 from __future__ import annotations
 
-import base64
 import os
 import signal
 import time
@@ -23,6 +22,7 @@ from ndoarm.daemon.plans import TrajectoryStore, waypoints_from_request
 from ndoarm.daemon.server import Server
 from ndoarm.ipc import IpcError
 from ndoarm.telemetry import COLUMNS, Ring
+from ndoarm.telemetry.wire import ENCODING, encode_rows
 from ndoarm.trajectory import TrajectoryError
 
 RECORD_BATCH_S = 0.05  # a recording stream sends what the ring gained this often (CHOSEN)
@@ -96,16 +96,11 @@ class Handler:
         nxt = ring.count
         self.streams += 1
         try:
-            yield {"columns": list(COLUMNS), "from_row": nxt, "encoding": "base64 <f8 rows"}
+            yield {"columns": list(COLUMNS), "from_row": nxt, "encoding": ENCODING}
             while True:
                 time.sleep(RECORD_BATCH_S)
                 rows, nxt, lost = ring.read(nxt)
-                # float64 rows, little-endian, base64: exact, and ~50x cheaper than JSON numbers
-                yield {
-                    "n": len(rows),
-                    "rows_b64": base64.b64encode(rows.astype("<f8").tobytes()).decode(),
-                    "lost": lost,
-                }
+                yield encode_rows(rows, lost)
         finally:
             self.streams -= 1
 
