@@ -1,14 +1,16 @@
 """ndoctl: the operator's command line.
 
 Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
-home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, load FILE [--name N] [--replace],
-unload NAME, list, stats, record start FILE | stop | run FILE [--duration S]. Local verbs:
-plot FILE, simulate, dbc. ndoctl reads trajectory files and writes recordings itself, as its user.
-Human tables by default, ``--json`` for scripts.
+home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, watch [--rate HZ],
+load FILE [--name N] [--replace], unload NAME, list, stats, record start FILE | stop | run FILE
+[--duration S]. Local verbs: plot FILE, simulate, dbc. ndoctl reads trajectory files and writes
+recordings itself, as its user. Human tables by default, ``--json`` for scripts (every verb); the
+global options (--json, --socket, --config, --bus, --timeout) go before or after the verb.
 
 Exit codes: 0 ok; 1 the daemon refused (wrong state, not permitted now) or a run failed its checks;
 2 bad input (arguments, config, trajectory file, a bound); 3 no daemon (not running, timeout); 4 permission
-denied, or the socket's server or directory is not trusted.
+denied, or the socket's server or directory is not trusted. Output cut short by its reader (`| head`)
+is not an error (0).
 """
 
 from __future__ import annotations
@@ -102,6 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="clear the motors' latched faults, then re-check their replies",
         parents=[common, daemon],
     )
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "watch", help="a live view of the daemon in the terminal (Ctrl-C ends it)", parents=[common, daemon]
+    )
+    s.add_argument("--rate", type=float, default=10.0, help="refreshes per second (1..20, default 10)")
+    s.add_argument("--duration", type=float, help="end after this many seconds")
     s.set_defaults(func=_cmd_daemon)
     s = sub.add_parser("unload", help="forget a loaded trajectory", parents=[common, daemon])
     s.add_argument("name")

@@ -139,7 +139,7 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
         elif verb == "unload":
             call_args = {"name": args.name}
         path = _socket_path(args)
-        if verb in ("home", "zero", "clear-faults"):
+        if verb in ("home", "zero", "clear-faults", "watch"):
             from ndoarm.cli.homing import run
 
             return run(verb, path, args)

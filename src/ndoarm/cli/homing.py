@@ -90,7 +90,13 @@ def clear_faults(c: Any, args: argparse.Namespace) -> int:
     return EXIT_FAILED if left else EXIT_OK
 
 
-VERBS = {"home": home, "zero": zero, "clear-faults": clear_faults}
+def _watch(arm: Any, args: argparse.Namespace) -> int:
+    from ndoarm.cli.watch import watch
+
+    return watch(arm, args)
+
+
+VERBS = {"home": home, "zero": zero, "clear-faults": clear_faults, "watch": _watch}
 
 
 def run(verb: str, path: Path, args: argparse.Namespace) -> int:
