@@ -10,7 +10,7 @@ import math
 import time
 from typing import Any
 
-from ndoarm.cli.output import EXIT_OK
+from ndoarm.cli.output import EXIT_OK, _out
 
 STATS_EVERY_S = 0.5  # stats (percentiles over the loop's window) change slowly (CHOSEN)
 
@@ -89,6 +89,16 @@ def watch(arm: Any, args: argparse.Namespace) -> int:
 
     rate = min(max(args.rate, 1.0), 20.0)
     t_end = None if args.duration is None else time.monotonic() + args.duration
+    if args.json:  # a JSON line of status per refresh, for scripts
+        import json
+
+        try:
+            while t_end is None or time.monotonic() < t_end:
+                _out(json.dumps({"ok": True, "result": arm.status()}))
+                time.sleep(1.0 / rate)
+        except KeyboardInterrupt:
+            pass
+        return EXIT_OK
     console = Console()
     st, stats, t_stats = arm.status(), None, -1e9
     try:
