@@ -124,6 +124,28 @@ class Arm:
     def clear_faults(self) -> Any:
         return self.call("clear_faults")
 
+    # -- streaming setpoints (docs/client.md) --------------------------------------------------------------
+
+    def stream_begin(self) -> dict[str, Any]:
+        """HOLD -> STREAMING: the reference follows ``setpoint`` from the held pose."""
+        return self.call("stream_begin")
+
+    def setpoint(
+        self, q: Sequence[float], qd: Sequence[float] | None = None, qdd: Sequence[float] | None = None
+    ) -> dict[str, Any]:
+        """One setpoint (rad, rad/s, rad/s^2); ArmError("refused") names the limit or the step bound it
+        broke (the motion goes on to the previous one)."""
+        return self.call(
+            "setpoint",
+            q=[float(x) for x in q],
+            qd=None if qd is None else [float(x) for x in qd],
+            qdd=None if qdd is None else [float(x) for x in qdd],
+        )
+
+    def stream_end(self) -> dict[str, Any]:
+        """STREAMING -> a smooth stop to rest -> HOLD."""
+        return self.call("stream_end")
+
     def trajectories(self) -> list[dict[str, Any]]:
         return self.call("list")
 

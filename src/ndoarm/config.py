@@ -58,6 +58,7 @@ SECTIONS = (
     "trajectories",  # daemon/config.py
     "ipc",  # daemon/main.py
     "homing",  # daemon/homing_config.py
+    "streaming",  # daemon/streaming.py
     "note",  # free text
 )
 

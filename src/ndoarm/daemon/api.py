@@ -57,6 +57,17 @@ class RequestApi:
     def clear_faults(self) -> Any:
         return self._call("clear_faults")
 
+    def stream_begin(self) -> Any:
+        return self._call("stream_begin")
+
+    def setpoint(self, q: Any, qd: Any = None, qdd: Any = None) -> Any:
+        return self._call(
+            "setpoint", q=list(q), qd=None if qd is None else list(qd), qdd=None if qdd is None else list(qdd)
+        )
+
+    def stream_end(self) -> Any:
+        return self._call("stream_end")
+
     def stop_motion(self) -> Any:
         return self._call("stop")
 
@@ -114,6 +125,14 @@ class RequestApi:
                 "error_frames": self.bus.counters.error_frames,
                 "send_errors": self.bus.counters.send_errors,
                 "tx_overflows": self.bus.counters.tx_overflows,
+            },
+            "streaming": None
+            if self.stream is None
+            else {
+                "received": self.stream.received,
+                "superseded": self.stream.superseded,
+                "interval_s": self.stream.interval,
+                "since_last_s": (self.k - self.stream.last_k) * self.T,
             },
             "homing": {
                 "all_homed": self.cal.all_homed(),

@@ -15,6 +15,7 @@ from ndoarm.control.observer import eigenvalue_range
 from ndoarm.control.params import parse_arm, parse_hbar
 from ndoarm.daemon.homing_config import HomingConfig, parse_homing
 from ndoarm.daemon.safety import SafetyConfig, parse_safety
+from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
 from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
@@ -34,6 +35,7 @@ class DaemonConfig:
     sim: SimConfig | None  # the embedded simulated arm (configs/sim.yaml), None on a real bus
     observer_eigenvalues: tuple[float, float, float]
     homing: HomingConfig = field(default_factory=HomingConfig)
+    streaming: StreamingConfig = field(default_factory=StreamingConfig)
 
 
 END_POLICIES = ("stop", "refuse")
@@ -106,4 +108,5 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         sim=sim,
         observer_eigenvalues=ev,
         homing=parse_homing(d.get("homing"), joints, safety.torque_limit),
+        streaming=parse_streaming(d.get("streaming")),
     )

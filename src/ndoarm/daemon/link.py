@@ -32,6 +32,7 @@ CTRL_PER_CYCLE = 8  # control messages the loop reads per cycle (CHOSEN)
 CHUNK_ROWS = 910  # rows of 9 float64 per chunk: just under 64 KiB
 STATUS_MAX_AGE_S = 0.02  # the service answers status from a snapshot at most this old (CHOSEN)
 STATS_MAX_AGE_S = 0.1
+SETPOINT_GAP_S = 0.0009  # setpoints reach the loop at most this often (just under its period, CHOSEN)
 _HEAD = struct.Struct("<QQ")
 _ID = struct.Struct("<Q")
 
@@ -104,6 +105,8 @@ class LoopLink:
             self._answer(rid, True, d.status())
         elif kind == "stats":
             self._answer(rid, True, d.stats_summary())
+        elif kind == "sp":  # a streaming setpoint: no answer (the service checked it)
+            d.take_setpoint(msg[2])
         elif kind == "req":
             what, args = msg[2], msg[3]
             if what == "start":
@@ -156,7 +159,11 @@ class ServiceLink:
         self._waiters: dict[int, list[Any]] = {}
         self._snap: dict[str, tuple[float, Any]] = {}
         self._snap_locks = {"status": threading.Lock(), "stats": threading.Lock()}
+        self._sp: dict[str, Any] | None = None  # the newest streaming setpoint not yet forwarded
+        self._sp_ready = threading.Event()
+        self.sp_coalesced = 0
         threading.Thread(target=self._reader, name="ndod-link", daemon=True).start()
+        threading.Thread(target=self._setpoints, name="ndod-setpoints", daemon=True).start()
 
     def _reader(self) -> None:
         try:
@@ -207,6 +214,28 @@ class ServiceLink:
             val = self._roundtrip((kind, next(self._ids)), 2.0)
             self._snap[kind] = (time.monotonic(), val)
             return val
+
+    def send_setpoint(self, sp: dict[str, Any]) -> None:
+        """Forward a checked setpoint to the loop without waiting: the newest one, at most one per
+        SETPOINT_GAP_S (a faster stream is coalesced: the loop's cost stays bounded)."""
+        if self._sp is not None:
+            self.sp_coalesced += 1
+        self._sp = sp
+        self._sp_ready.set()
+
+    def _setpoints(self) -> None:
+        while True:
+            self._sp_ready.wait()
+            self._sp_ready.clear()
+            sp, self._sp = self._sp, None
+            if sp is None:
+                continue
+            try:
+                with self._send_lock:
+                    self.ctrl.send(("sp", 0, sp))
+            except OSError:
+                return
+            time.sleep(SETPOINT_GAP_S)
 
     def send_plan(self, plan: Sampled) -> int:
         """Copy a plan to the loop in chunks; returns its id for the ``start`` request."""

@@ -33,7 +33,8 @@ from ndoarm.daemon.motion import ZERO3, Motion
 from ndoarm.daemon.pacing import Pacing
 from ndoarm.daemon.plans import TrajectoryStore
 from ndoarm.daemon.requests import Request, RequestHandling
-from ndoarm.daemon.safety import ACTIVE, Safety, State
+from ndoarm.daemon.safety import ACTIVE, TRACKING, Safety, State
+from ndoarm.daemon.stream_requests import StreamRequests
 from ndoarm.daemon.timing import LoopStats, PeriodicTimer
 from ndoarm.motor import Codec, JointReply
 from ndoarm.telemetry import Ring
@@ -42,7 +43,7 @@ from ndoarm.trajectory import Sinusoid, sample_sinusoid
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
-class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
+class Daemon(RequestHandling, HomingRequests, StreamRequests, Pacing, RequestApi):
     """The loop: its collaborators (feedback, calibration, motion, controller, safety, codec and bus,
     ring), the cycle, and (from the mixins) request handling, homing, pacing and the in-process API, each
     in its own module."""
@@ -70,6 +71,7 @@ class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
         self._init_homing(stored_calibration)
+        self.stream = None  # the STREAMING reference (daemon/streaming.py)
         self.motion = Motion(self.T)
         self.store = TrajectoryStore(
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
@@ -148,6 +150,8 @@ class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
     def _reference(self) -> RefSample:
         if self.state == State.HOMING:
             return self._homing_reference()
+        if self.state == State.STREAMING:
+            return self._stream_reference()
         ref, event = self.motion.reference(self.k)
         if event and self.state in (State.RUNNING, State.STOPPING):
             self._set_state(State.HOLD, event)
@@ -174,7 +178,7 @@ class Daemon(RequestHandling, HomingRequests, Pacing, RequestApi):
             return self._torque_frames(ZERO3)
         if why is None:
             tau = self.controller.step(ArmState(q, qd), ref)
-            why = sf.check_command(q, ref.q, tau, self.state in (State.RUNNING, State.STOPPING))
+            why = sf.check_command(q, ref.q, tau, self.state in TRACKING)
             if why is None:
                 tau = sf.clamp(tau)
                 why = sf.check_saturation()

@@ -140,7 +140,7 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None) ->
             ctrl_loop.close()
             bulk_rx.close()
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
-            handler = Handler(d.store, link, d.ring, main_pid)
+            handler = Handler(d.store, link, d.ring, main_pid, d.cfg.streaming.max_step)
             server.handler = handler
             if cal_path is not None:
                 threading.Thread(

@@ -118,7 +118,7 @@ class RequestHandling:
                     "bad_state", f"disable needs HOLD, RUNNING or STOPPING, the daemon is {s.name}"
                 )
             self.motion.clear()
-            self.seek = None
+            self.seek = self.stream = None
             self._set_state(State.IDLE, "disable")
             return self._zero_and_exit(), {"state": "IDLE"}
         if kind == "start":
@@ -141,6 +141,12 @@ class RequestHandling:
             self.fault_reason = ""
             self._set_state(State.IDLE, "reset")
             return None, {"state": "IDLE"}
+        if kind == "setpoint":
+            return self._setpoint(a)
+        if kind == "stream_begin":
+            return self._stream_begin()
+        if kind == "stream_end":
+            return self._stream_end()
         if kind == "home":
             return self._home(a)
         if kind == "zero":
@@ -167,7 +173,7 @@ class RequestHandling:
         self.fault_k = self.k
         self.safety.counters.faults += 1
         self.motion.clear()
-        self.seek = None
+        self.seek = self.stream = None
         self._set_state(State.FAULT, reason)
         fb = self.feedback
         self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))

@@ -24,9 +24,11 @@ class State(IntEnum):
     STOPPING = 3
     FAULT = 4
     HOMING = 5  # enabled, a guided move to a mechanical stop (daemon/homing.py)
+    STREAMING = 6  # enabled, following a client's setpoints (daemon/streaming.py)
 
 
-ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING, State.HOMING)  # motors enabled, torque commanded
+ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING, State.HOMING, State.STREAMING)  # motors enabled
+TRACKING = (State.RUNNING, State.STOPPING, State.STREAMING)  # tracking_error_limit applies (else hold's)
 
 
 @dataclass(frozen=True, slots=True)

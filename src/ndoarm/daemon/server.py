@@ -35,6 +35,7 @@ from ndoarm.ipc import (
 
 RATE_PER_S = 200.0  # requests per second per connection, sustained (CHOSEN)
 RATE_BURST = 50.0  # and in a burst (CHOSEN)
+SETPOINT_COST = 0.1  # a streaming setpoint costs this much of a request: up to 2000 /s (CHOSEN)
 
 
 class Server:
@@ -188,7 +189,7 @@ class Server:
                         self.counters["paced"] += 1
                         time.sleep((1.0 - tokens) / RATE_PER_S)
                         tokens = 1.0
-                    tokens -= 1.0
+                    tokens -= SETPOINT_COST if b'"setpoint"' in line[:64] else 1.0
                     if not self._respond(conn, line):
                         return
                 if len(buf) > MAX_LINE:

@@ -20,6 +20,7 @@ from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.link import ServiceLink
 from ndoarm.daemon.plans import TrajectoryStore, waypoints_from_request
 from ndoarm.daemon.server import Server
+from ndoarm.daemon.streaming import check_setpoint
 from ndoarm.ipc import IpcError
 from ndoarm.telemetry import COLUMNS, Ring
 from ndoarm.telemetry.wire import ENCODING, encode_rows
@@ -32,8 +33,13 @@ DAEMON_VERBS = ("enable", "disable", "stop", "estop", "reset")
 class Handler:
     """cmd, args -> result (or an iterator, for a stream); raises IpcError with the loop's own codes."""
 
-    def __init__(self, store: TrajectoryStore, link: ServiceLink, ring: Ring, main_pid: int) -> None:
+    def __init__(
+        self, store: TrajectoryStore, link: ServiceLink, ring: Ring, main_pid: int, max_step: float = 0.05
+    ) -> None:
         self.store = store
+        self.max_step = max_step  # streaming.max_step
+        self.sp_prev: tuple[float, float, float] | None = None  # the last accepted setpoint
+        self.sp_accepted = 0
         self.link = link
         self.ring = ring
         self.main_pid = main_pid
@@ -75,9 +81,38 @@ class Handler:
             return self.link.call("zero", {**a, "at": now_iso()})
         if cmd == "clear_faults":
             return self.link.call("clear_faults")
+        if cmd == "stream_begin":
+            res = self.link.call("stream_begin")
+            self.sp_prev = tuple(res["from_q"])
+            self.sp_accepted = 0
+            return res
+        if cmd == "setpoint":
+            return self._setpoint(args)
+        if cmd == "stream_end":
+            return self.link.call("stream_end")
         if cmd == "record":
             return self._record()
         raise IpcError("unknown_command", cmd)
+
+    def _setpoint(self, args: dict[str, Any]) -> Any:
+        """Checked here (limits, the per-step bound from the previous accepted one), answered at once,
+        then forwarded to the loop without waiting for it (daemon/streaming.py)."""
+        st = self.link.snapshot("status")
+        if st["state"] != "STREAMING" or self.sp_prev is None:
+            raise IpcError(
+                "bad_state", f"setpoints need STREAMING (stream_begin), the daemon is {st['state']}"
+            )
+        sf = self.store.safety
+        try:
+            q, qd, qdd = check_setpoint(
+                args, self.sp_prev, sf.position_limits, sf.velocity_limit, self.max_step
+            )
+        except ValueError as exc:
+            raise IpcError("refused", f"setpoint refused: {exc}") from None
+        self.sp_prev = q
+        self.sp_accepted += 1
+        self.link.send_setpoint({"q": q, "qd": qd, "qdd": qdd})
+        return {"accepted": self.sp_accepted}
 
     def _start(self, name: str) -> Any:
         self.store.get(name)  # an unknown name is the first thing to say

@@ -1,0 +1,157 @@
+"""Streaming setpoints (a planner or a teleoperation of the user's own): the ``streaming:`` section, the
+check every setpoint passes before it reaches the loop, and the reference the loop follows (pure: cycle
+numbers come in, samples go out).
+
+A setpoint (q, optional qd, qdd) may come at any rate up to the loop's. Each is checked against the
+position and velocity limits and against a per-step bound from the previous accepted one (the first:
+from the held pose); a refused setpoint changes nothing (the motion goes on to the previous one). The
+reference moves from where it is to each new setpoint over the
+measured setpoint interval, filtered (``Stream``: continuous velocity, bounded acceleration, no lunge),
+one interval behind. Past a setpoint the target goes on at its velocity; once no setpoint has come for
+``holdover_s`` the loop stops the reference smoothly to rest (the smooth stop of daemon/motion.py) and
+holds: never a stale target held with a velocity step; the drift past the last setpoint is about
+|qd| (holdover_s + stop_time_s / 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ndoarm.config import check_keys, number, section
+from ndoarm.control.controllers import RefSample
+from ndoarm.control.model import Vec3
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+INTERVAL_WEIGHT = 0.2  # exponential smoothing of the setpoint interval (CHOSEN)
+
+
+@dataclass(frozen=True, slots=True)
+class StreamingConfig:
+    holdover_s: float = 0.1  # no setpoint this long -> smooth stop to rest (CHOSEN: 10 periods at 100 Hz)
+    max_step: float = 0.05  # rad between consecutive setpoints, per joint (CHOSEN: 5 rad/s at 100 Hz)
+    max_interval_s: float = 0.1  # a setpoint interval longer than this is taken as this (CHOSEN)
+    bandwidth: float = 60.0  # rad/s of the reference filter (CHOSEN: settles in ~0.1 s, well below the loop)
+    max_accel: float = 50.0  # rad/s^2 of the reference (CHOSEN: the trajectories' default limit)
+    stop_time_s: float = 0.2  # the stop to rest after a holdover or stream_end (CHOSEN: drift ~ qd * 0.1 s)
+
+
+def parse_streaming(d: Any, path: str = "streaming") -> StreamingConfig:
+    d = section(d, path, required=False)
+    check_keys(d, path, {"holdover_s", "max_step", "max_interval_s", "bandwidth", "max_accel", "stop_time_s"})
+    return StreamingConfig(
+        holdover_s=number(d, "holdover_s", path, 0.1, lo=0.002, hi=2.0),
+        max_step=number(d, "max_step", path, 0.05, lo=0.0, lo_open=True, hi=0.5),
+        max_interval_s=number(d, "max_interval_s", path, 0.1, lo=0.001, hi=1.0),
+        bandwidth=number(d, "bandwidth", path, 60.0, lo=1.0, hi=300.0),
+        max_accel=number(d, "max_accel", path, 50.0, lo=0.1, hi=1000.0),
+        stop_time_s=number(d, "stop_time_s", path, 0.2, lo=0.01, hi=5.0),
+    )
+
+
+def check_setpoint(
+    sp: dict[str, Any],
+    prev_q: Vec3,
+    limits: tuple[tuple[float, float], ...],
+    velocity_limit: Vec3,
+    max_step: float,
+) -> tuple[Vec3, Vec3 | None, Vec3 | None]:
+    """(q, qd, qdd) of a valid setpoint; ValueError naming the joint and the bound otherwise."""
+
+    def vec(key: str) -> Vec3 | None:
+        v = sp.get(key)
+        if v is None:
+            return None
+        if not isinstance(v, list | tuple) or len(v) != 3:
+            raise ValueError(f"{key}: expected 3 numbers, got {v!r:.60}")
+        out = []
+        for i, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                raise ValueError(f"{key}[{i}]: expected a finite number, got {x!r}")
+            out.append(float(x))
+        return (out[0], out[1], out[2])
+
+    q, qd, qdd = vec("q"), vec("qd"), vec("qdd")
+    if q is None:
+        raise ValueError("q: missing (3 joint angles, rad)")
+    for i in range(3):
+        lo, hi = limits[i]
+        if not lo <= q[i] <= hi:
+            raise ValueError(f"joint {i} setpoint {q[i]:+.4f} rad outside its limits [{lo:g}, {hi:g}]")
+        if qd is not None and abs(qd[i]) > velocity_limit[i]:
+            raise ValueError(f"joint {i} setpoint velocity {qd[i]:+.3f} rad/s beyond {velocity_limit[i]:g}")
+        step = q[i] - prev_q[i]
+        if abs(step) > max_step:
+            raise ValueError(
+                f"joint {i} setpoint {q[i]:+.4f} rad is {step:+.4f} rad from the previous one"
+                f" (streaming.max_step {max_step:g} rad)"
+            )
+    return q, qd, qdd
+
+
+class Stream:
+    """The STREAMING reference, from ``start`` (the held pose, at rest).
+
+    Each setpoint starts a target segment from where the target is to the setpoint over the (smoothed)
+    setpoint interval, continued past it at the setpoint's velocity (given, or the segment's slope). The
+    reference follows the target through a critically damped second-order filter with velocity
+    feed-forward (bandwidth ``bandwidth``, acceleration within ``max_accel``): continuous velocity and
+    bounded acceleration whatever the setpoints' timing (no lunge), one interval behind them on a ramp.
+    """
+
+    def __init__(self, cfg: StreamingConfig, period: float, start: Vec3, k: int) -> None:
+        self.cfg = cfg
+        self.T = period
+        self.ref = RefSample(start, ZERO3, ZERO3)
+        self.q, self.v = list(start), [0.0, 0.0, 0.0]  # the filter's state: the reference
+        self.seg: tuple[int, list[float], list[float], list[float], float] = (
+            k,
+            list(start),
+            [0.0] * 3,
+            [0.0] * 3,
+            1.0,
+        )
+        self.last_k = k  # the cycle of the last setpoint (stream_begin counts as one)
+        self.last_q = start
+        self.interval = cfg.max_interval_s
+        self.received = 0
+        self.superseded = 0  # setpoints replaced by a newer one before a cycle took them
+
+    def _target(self, k: int) -> tuple[list[float], list[float]]:
+        k0, a, b, vel, h = self.seg
+        s = (k - k0) * self.T
+        if s <= h:
+            return [a[i] + (b[i] - a[i]) * s / h for i in range(3)], [(b[i] - a[i]) / h for i in range(3)]
+        return [b[i] + vel[i] * (s - h) for i in range(3)], list(vel)
+
+    def on_setpoint(self, k: int, q: Vec3, qd: Vec3 | None, qdd: Vec3 | None) -> None:
+        """A checked setpoint taken in cycle k: the target heads for it from where it is."""
+        dt = max(k - self.last_k, 1) * self.T
+        x = min(dt, self.cfg.max_interval_s)
+        # the segment's length: the setpoints' interval, smoothed (a late or early one must not make the
+        # reference sprint to it)
+        self.interval = x if not self.received else self.interval + INTERVAL_WEIGHT * (x - self.interval)
+        h = max(self.interval, self.T)
+        now, _ = self._target(k)
+        vel = list(qd) if qd is not None else [(q[i] - now[i]) / h for i in range(3)]
+        self.seg = (k, now, list(q), vel, h)
+        self.last_k, self.last_q = k, q
+        self.received += 1
+
+    def expired(self, k: int) -> bool:
+        return (k - self.last_k) * self.T > self.cfg.holdover_s
+
+    def reference(self, k: int) -> RefSample:
+        x, xv = self._target(k)
+        w, amax, T = self.cfg.bandwidth, self.cfg.max_accel, self.T
+        q, v = self.q, self.v
+        acc = [0.0, 0.0, 0.0]
+        for i in range(3):
+            a = w * w * (x[i] - q[i]) + 2.0 * w * (xv[i] - v[i])
+            a = max(-amax, min(amax, a))
+            v[i] += a * T
+            q[i] += v[i] * T
+            acc[i] = a
+        self.ref = RefSample((q[0], q[1], q[2]), (v[0], v[1], v[2]), (acc[0], acc[1], acc[2]))
+        return self.ref
