@@ -54,6 +54,7 @@ SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
     "home": {"joints": (list, False)},
     "zero": {"joint": (int, True), "pose": (float, False), "frame": (bool, False)},
     "clear_faults": {},
+    "gains": {"set": (dict, False), "save": (bool, False)},
     "stream_begin": {},
     "stream_end": {},
     "setpoint": {"q": (list, True), "qd": (list, False), "qdd": (list, False)},

@@ -2,6 +2,7 @@
 
 Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
 home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, watch [--rate HZ],
+gains show | set KEY=VALUE... [--save],
 load FILE [--name N] [--replace], unload NAME, list, stats, record start FILE | stop | run FILE
 [--duration S]. Local verbs: plot FILE, simulate, dbc. ndoctl reads trajectory files and writes
 recordings itself, as its user. Human tables by default, ``--json`` for scripts (every verb); the
@@ -104,6 +105,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="clear the motors' latched faults, then re-check their replies",
         parents=[common, daemon],
     )
+    s.set_defaults(func=_cmd_daemon)
+    s = sub.add_parser(
+        "gains",
+        help="show the controller's gains, or set KEY=VALUE ... (validated, bumpless; --save keeps them)",
+        parents=[common, daemon],
+    )
+    s.add_argument("action", choices=["show", "set"])
+    s.add_argument("assignments", nargs="*", metavar="KEY=VALUE", help="e.g. reaching.k2=[0.6,0.6,0.3]")
+    s.add_argument("--save", action="store_true", help="also write them to ndod's state directory")
     s.set_defaults(func=_cmd_daemon)
     s = sub.add_parser(
         "watch", help="a live view of the daemon in the terminal (Ctrl-C ends it)", parents=[common, daemon]

@@ -22,6 +22,16 @@ def _socket_path(args: argparse.Namespace) -> Path:
     return config_socket(args.config, args.bus)
 
 
+def _flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{pre}{k}."))
+        else:
+            out[f"{pre}{k}"] = v
+    return out
+
+
 def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
     if verb == "status":
         bus = res.get("bus", {}).get("state", "error-active")
@@ -81,6 +91,24 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         _out(f"loaded {res['name']}: {res['duration_s']:.3f} s, {n} samples at the loop rate{note}")
     elif verb == "unload":
         _out(f"unloaded {res['unloaded']}")
+    elif verb == "gains" and "gains" in res:
+        _out(f"controller {res['controller']}")
+        for k, v in _flat(res["gains"]).items():
+            _out(f"  {k:<24} {v}")
+    elif verb == "gains":
+        for k, (old, new) in res["changed"].items():
+            _out(f"{k}: {old} -> {new}")
+        ev = res.get("observer_eigenvalues") or {}
+        if ev:
+            _out(
+                f"observer eigenvalues {ev['min_per_s']:.1f}..{ev['max_per_s']:.1f} 1/s"
+                f" (lambda T {ev['max_lambda_T']:.3f})"
+            )
+        _out(
+            "nothing changed"
+            if not res["changed"]
+            else "applied" + (f"; saved to {res['saved']}" if res["saved"] else " (not saved: --save)")
+        )
     elif verb == "record_start":
         _out(f"recording to {res['path']}")
     elif verb in ("record_stop", "record_run"):
@@ -91,6 +119,24 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
             f"state {res.get('state', '?')}"
             + ("   " + "   ".join(f"{k} {v}" for k, v in extra.items()) if extra else "")
         )
+
+
+def _gain_args(args: argparse.Namespace) -> dict[str, Any]:
+    from ndoarm.ipc import IpcError
+
+    if args.action == "show":
+        if args.assignments or args.save:
+            raise IpcError("bad_argument", "gains show takes no KEY=VALUE and no --save")
+        return {}
+    if not args.assignments:
+        raise IpcError("bad_argument", "gains set: needs KEY=VALUE ... (e.g. reaching.k2=[0.6,0.6,0.3])")
+    out: dict[str, str] = {}
+    for a in args.assignments:
+        key, eq, value = a.partition("=")
+        if not eq or not key or not value:
+            raise IpcError("bad_argument", f"gains set: {a!r} is not KEY=VALUE")
+        out[key.strip()] = value.strip()
+    return {"set": out, **({"save": True} if args.save else {})}
 
 
 def _read_trajectory(p: Path, name: str | None) -> dict[str, Any]:
@@ -138,6 +184,8 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
                 call_args["replace"] = True
         elif verb == "unload":
             call_args = {"name": args.name}
+        elif verb == "gains":
+            call_args = _gain_args(args)
         path = _socket_path(args)
         if verb in ("home", "zero", "clear-faults", "watch"):
             from ndoarm.cli.homing import run

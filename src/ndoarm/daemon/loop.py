@@ -36,6 +36,7 @@ from ndoarm.daemon.requests import Request, RequestHandling
 from ndoarm.daemon.safety import ACTIVE, TRACKING, Safety, State
 from ndoarm.daemon.stream_requests import StreamRequests
 from ndoarm.daemon.timing import LoopStats, PeriodicTimer
+from ndoarm.daemon.tuning import GainRequests
 from ndoarm.motor import Codec, JointReply
 from ndoarm.telemetry import Ring
 from ndoarm.trajectory import Sinusoid, sample_sinusoid
@@ -43,7 +44,7 @@ from ndoarm.trajectory import Sinusoid, sample_sinusoid
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
-class Daemon(RequestHandling, HomingRequests, StreamRequests, Pacing, RequestApi):
+class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Pacing, RequestApi):
     """The loop: its collaborators (feedback, calibration, motion, controller, safety, codec and bus,
     ring), the cycle, and (from the mixins) request handling, homing, pacing and the in-process API, each
     in its own module."""

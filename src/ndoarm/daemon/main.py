@@ -34,6 +34,7 @@ from ndoarm.config import ConfigError
 from ndoarm.daemon import Daemon, DaemonConfig, load_config
 from ndoarm.daemon.calstore import calibration_path, persist_forever, state_dir
 from ndoarm.daemon.calstore import load as load_calibration
+from ndoarm.daemon.gains import gains_path, load_saved
 from ndoarm.daemon.link import LoopLink, ServiceLink
 from ndoarm.daemon.realtime import RealtimeNotGrantedError
 from ndoarm.daemon.safety import State
@@ -129,7 +130,7 @@ def _open_bus(cfg: DaemonConfig, log: Any) -> Bus:
     return EmbeddedBus(b.channel, make_arm)
 
 
-def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None) -> int:
+def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sdir: Path | None) -> int:
     """Fork the service process (before any thread exists); the loop keeps its end of the pipes."""
     ctrl_loop, ctrl_svc = multiprocessing.Pipe(duplex=True)
     bulk_rx, bulk_tx = multiprocessing.Pipe(duplex=False)
@@ -141,6 +142,7 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None) ->
             bulk_rx.close()
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
             handler = Handler(d.store, link, d.ring, main_pid, d.cfg.streaming.max_step)
+            handler.state_dir, handler.channel, handler.hbar = sdir, d.cfg.bus.channel, d.cfg.controller.hbar
             server.handler = handler
             if cal_path is not None:
                 threading.Thread(
@@ -212,6 +214,17 @@ def main(argv: list[str] | None = None) -> int:
     stored = None if cal_path is None else load_calibration(cal_path, [j.name for j in cfg.joints], log)
     if cal_path is None:
         log.warning("calibration_not_persisted", why="no --state-dir and no $STATE_DIRECTORY")
+    else:
+        try:
+            saved = load_saved(gains_path(sdir, bus_cfg.channel), cfg.controller)  # type: ignore[arg-type]
+        except ConfigError as exc:
+            log.error("config_error", error=str(exc))
+            bus.shutdown()
+            return 2
+        if saved is not None:
+            tl = tuple(min(a, b) for a, b in zip(saved.torque_limit, cfg.safety.torque_limit, strict=True))
+            cfg = replace(cfg, controller=replace(saved, torque_limit=tl))
+            log.info("gains_loaded", path=str(gains_path(sdir, bus_cfg.channel)))  # type: ignore[arg-type]
     try:
         d = Daemon(
             cfg,
@@ -233,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         log.error("ipc_error", path=str(sock_path), error=str(exc))
         bus.shutdown()
         return 4
-    child = _fork_service(d, server, log, cal_path)
+    child = _fork_service(d, server, log, cal_path, sdir)
     notifier = Notifier()
     d.on_cycle = SystemdHooks(notifier)
     install_shutdown_signals(d, log)

@@ -141,6 +141,10 @@ class RequestHandling:
             self.fault_reason = ""
             self._set_state(State.IDLE, "reset")
             return None, {"state": "IDLE"}
+        if kind == "gains_show":
+            return self._gains_show()
+        if kind == "gains_set":
+            return self._gains_set(a)
         if kind == "setpoint":
             return self._setpoint(a)
         if kind == "stream_begin":

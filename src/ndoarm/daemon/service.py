@@ -40,6 +40,9 @@ class Handler:
         self.max_step = max_step  # streaming.max_step
         self.sp_prev: tuple[float, float, float] | None = None  # the last accepted setpoint
         self.sp_accepted = 0
+        self.state_dir: Any = None  # where `gains --save` writes (ndod's --state-dir), and its bus
+        self.channel = ""
+        self.hbar = 0.98
         self.link = link
         self.ring = ring
         self.main_pid = main_pid
@@ -81,6 +84,8 @@ class Handler:
             return self.link.call("zero", {**a, "at": now_iso()})
         if cmd == "clear_faults":
             return self.link.call("clear_faults")
+        if cmd == "gains":
+            return self._gains(args)
         if cmd == "stream_begin":
             res = self.link.call("stream_begin")
             self.sp_prev = tuple(res["from_q"])
@@ -93,6 +98,37 @@ class Handler:
         if cmd == "record":
             return self._record()
         raise IpcError("unknown_command", cmd)
+
+    def _gains(self, args: dict[str, Any]) -> Any:
+        """Show, or validate a change here (the loop only swaps the law), apply it, and with ``save``
+        write it to the state directory for the next start."""
+        shown = self.link.call("gains_show")
+        changes = args.get("set") or {}
+        if not changes:
+            return shown
+        import yaml
+
+        from ndoarm.config import ConfigError
+        from ndoarm.control.gains import parse_controller
+        from ndoarm.daemon.gains import change, gains_path, save
+
+        try:
+            parsed = {str(k): yaml.safe_load(v) if isinstance(v, str) else v for k, v in changes.items()}
+            current = parse_controller(shown["gains"], hbar=self.hbar)
+            new, diff, ev = change(current, parsed, self.store.safety.torque_limit, self.store.nominal)
+        except (ConfigError, yaml.YAMLError) as exc:
+            raise IpcError("bad_argument", f"gains: {exc}") from None
+        res = self.link.call("gains_set", {"config": new, "diff": diff})
+        out = {**res, "observer_eigenvalues": ev, "saved": None}
+        if args.get("save"):
+            if self.state_dir is None:
+                raise IpcError(
+                    "refused", "gains applied but not saved: ndod has no state directory (--state-dir)"
+                )
+            p = gains_path(self.state_dir, self.channel)
+            save(p, new)
+            out["saved"] = str(p)
+        return out
 
     def _setpoint(self, args: dict[str, Any]) -> Any:
         """Checked here (limits, the per-step bound from the previous accepted one), answered at once,

@@ -1,0 +1,128 @@
+"""Runtime gains (``ndoctl gains show | set KEY=VALUE ... [--save]``): a change to the ``controller``
+section validated as at load (the section's own checks, the torque limit within the safety's, the
+observer's eigenvalues reported against the rate), the diff for the log, and the overrides file in the
+state directory (``gains-<channel>.yaml``) that ``--save`` writes and ndod reads at start. Pure but for
+``save`` / ``load_saved``. The loop applies a change only where it is safe (daemon/requests.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from ndoarm.config import ConfigError
+from ndoarm.control.gains import ControllerConfig, parse_controller
+from ndoarm.control.model import ArmParams
+
+NOT_RUNTIME = ("name", "rate_hz")  # a law or a rate is a restart, not a gain
+
+
+def as_section(c: ControllerConfig) -> dict[str, Any]:
+    """The controller section as the config file writes it (lists, not tuples; no hbar)."""
+
+    def plain(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [plain(v) for v in x]
+        return x
+
+    d = plain(dataclasses.asdict(c))
+    d.pop("hbar", None)
+    return d
+
+
+def _flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{pre}{k}."))
+        else:
+            out[f"{pre}{k}"] = v
+    return out
+
+
+def change(
+    current: ControllerConfig,
+    changes: dict[str, Any],
+    safety_torque: tuple[float, float, float],
+    nominal: ArmParams,
+) -> tuple[ControllerConfig, dict[str, tuple[Any, Any]], dict[str, float]]:
+    """(the new config, {key: (old, new)}, the observer's eigenvalues against the rate); ConfigError
+    naming the key otherwise. ``changes``: {"reaching.k2": [0.6, 0.6, 0.3], "observer.gain": 1.2, ...}
+    (values already parsed, e.g. by YAML)."""
+    sec = as_section(current)
+    known = _flat(sec)
+    for key, value in changes.items():
+        if key in NOT_RUNTIME:
+            raise ConfigError(f"controller.{key}", "not a runtime gain: change the config and restart ndod")
+        if key not in known:
+            near = ", ".join(k for k in known if k.split(".")[0] == key.split(".")[0]) or ", ".join(known)
+            raise ConfigError(f"controller.{key}", f"no such gain (known: {near})")
+        node = sec
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node[p]
+        node[leaf] = value
+    new = parse_controller(sec, hbar=current.hbar)
+    for i, (t, lim) in enumerate(zip(new.torque_limit, safety_torque, strict=True)):
+        if t > lim:
+            raise ConfigError(
+                f"controller.torque_limit[{i}]", f"{t:g} N m exceeds the safety limit {lim:g} N m"
+            )
+    old_f, new_f = _flat(as_section(current)), _flat(as_section(new))
+    diff = {k: (old_f[k], new_f[k]) for k in new_f if new_f[k] != old_f[k]}
+    ev: dict[str, float] = {}
+    if "observer.gain" in diff or "observer.structure" in diff:
+        from ndoarm.control.observer import eigenvalue_range  # numpy: the service process only
+
+        lo, hi, _ = eigenvalue_range(nominal, new.observer.gain, new.observer.structure, n=100)
+        if not lo > 0.0:
+            raise ConfigError(
+                "controller.observer.gain", f"the observer's eigenvalues reach {lo:g} 1/s: unstable"
+            )
+        ev = {"min_per_s": lo, "max_per_s": hi, "max_lambda_T": hi * new.period}
+    return new, diff, ev
+
+
+def gains_path(state_dir: Path, channel: str) -> Path:
+    return state_dir / f"gains-{channel}.yaml"
+
+
+def save(path: Path, c: ControllerConfig) -> None:
+    import yaml
+
+    body = {k: v for k, v in as_section(c).items() if k not in NOT_RUNTIME}
+    if all(math.isinf(x) for x in body["torque_limit"]):
+        body.pop("torque_limit")
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(
+        "# written by `ndoctl gains set ... --save`; ndod applies it over its config's controller section\n"
+        + yaml.safe_dump({"controller": body}, sort_keys=True)
+    )
+    tmp.replace(path)
+
+
+def load_saved(path: Path, base: ControllerConfig) -> ControllerConfig | None:
+    """The saved gains over ``base`` (None when there is no file); ConfigError naming the file's key."""
+    if not path.exists():
+        return None
+    import yaml
+
+    try:
+        d = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(str(path), f"cannot read the saved gains: {exc}") from None
+    sec = as_section(base)
+    for k, v in (d.get("controller") or {}).items():
+        if k in NOT_RUNTIME:
+            continue
+        if isinstance(v, dict) and isinstance(sec.get(k), dict):
+            sec[k].update(v)
+        else:
+            sec[k] = v
+    try:
+        return parse_controller(sec, hbar=base.hbar)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc.path}", str(exc)) from None
