@@ -20,6 +20,7 @@ from typing import Any
 
 from ndoarm.ipc import Client, IpcError, make_dir
 from ndoarm.telemetry import COLUMNS, CsvWriter
+from ndoarm.telemetry.mcapfile import McapWriter
 from ndoarm.telemetry.wire import decode_rows
 
 
@@ -38,7 +39,7 @@ def record(
         head = next(stream)
         if head.get("columns") != list(COLUMNS):
             raise IpcError("bad_stream", "the daemon's telemetry columns differ from this ndoctl's")
-        writer = CsvWriter(path)
+        writer = McapWriter(path) if path.suffix == ".mcap" else CsvWriter(path)
         lost = 0
         try:
             if on_started is not None:

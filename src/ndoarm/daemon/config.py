@@ -19,6 +19,7 @@ from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
 from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
+from ndoarm.telemetry.live import PlotJugglerConfig, parse_live
 
 
 @dataclass(frozen=True, slots=True)
@@ -35,6 +36,7 @@ class DaemonConfig:
     sim: SimConfig | None  # the embedded simulated arm (configs/sim.yaml), None on a real bus
     observer_eigenvalues: tuple[float, float, float]
     homing: HomingConfig = field(default_factory=HomingConfig)
+    live: PlotJugglerConfig | None = None  # telemetry.live.plotjuggler: a UDP JSON stream, opt-in
     streaming: StreamingConfig = field(default_factory=StreamingConfig)
 
 
@@ -85,7 +87,7 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         torque_limit=tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True)),
     )
     tel = section(d.get("telemetry"), "telemetry", required=False)
-    check_keys(tel, "telemetry", {"ring_size"})
+    check_keys(tel, "telemetry", {"ring_size", "live"})
     ring = tel.get("ring_size", 1 << 16)
     if isinstance(ring, bool) or not isinstance(ring, int) or not 1000 <= ring <= 1 << 22:
         raise ConfigError("telemetry.ring_size", f"expected an integer 1000..4194304, got {ring!r}")
@@ -108,5 +110,6 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         sim=sim,
         observer_eigenvalues=ev,
         homing=parse_homing(d.get("homing"), joints, safety.torque_limit),
+        live=parse_live(tel.get("live")),
         streaming=parse_streaming(d.get("streaming")),
     )

@@ -45,6 +45,7 @@ from ndoarm.ipc import IpcError, ipc_settings
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.telemetry import Ring
+from ndoarm.telemetry.live import PlotJugglerStream
 from ndoarm.trajectory import TrajectoryError
 
 SHUTDOWN_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
@@ -143,6 +144,12 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sd
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
             handler = Handler(d.store, link, d.ring, main_pid, d.cfg.streaming.max_step)
             handler.state_dir, handler.channel, handler.hbar = sdir, d.cfg.bus.channel, d.cfg.controller.hbar
+            if d.cfg.live is not None:
+                handler.live = PlotJugglerStream(d.cfg.live, d.ring)
+                handler.live.start(server.stopped)
+                log.info(
+                    "telemetry_live", to=f"{d.cfg.live.host}:{d.cfg.live.port}", rate_hz=d.cfg.live.rate_hz
+                )
             server.handler = handler
             if cal_path is not None:
                 threading.Thread(

@@ -42,6 +42,7 @@ class Handler:
         self.sp_accepted = 0
         self.state_dir: Any = None  # where `gains --save` writes (ndod's --state-dir), and its bus
         self.channel = ""
+        self.live: Any = None  # the PlotJuggler stream (telemetry/live.py), if configured
         self.hbar = 0.98
         self.link = link
         self.ring = ring
@@ -66,6 +67,8 @@ class Handler:
             out = dict(self.link.snapshot("stats"))
             if self.server is not None:
                 out["ipc"] = dict(self.server.counters)
+            if self.live is not None:
+                out["telemetry_live"] = dict(self.live.counters)
             return out
         if cmd == "list":
             return self.store.listing()

@@ -31,8 +31,13 @@ class CsvWriter:
 
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:
-    """A recording's columns; ValueError naming the file when it is empty or not a recording."""
+    """A recording's columns (CSV, or MCAP by its suffix); ValueError naming the file when it is empty or
+    not a recording."""
     p = Path(path)
+    if p.suffix == ".mcap":
+        from ndoarm.telemetry.mcapfile import load_mcap
+
+        return load_mcap(p)
     with p.open("rb") as f:
         head = f.read(4096)
     if not head.strip():
