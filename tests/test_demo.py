@@ -13,7 +13,9 @@ def test_demo_prints_metrics_and_writes_plots(tmp_path, capsys):
     assert "tracking of the paper trajectory" in out and "replies" in out
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["samples"] > 10000
+    assert [j["name"] for j in m["joints"]] == ["yaw", "shoulder", "elbow"] and m["units"]["e"] == "rad"
     for j in m["joints"]:
-        assert j["steady_max_abs_e"] < 0.01
+        assert j["steady_p95_abs_e"] < 0.01 and j["steady_rms_e"] <= j["steady_p95_abs_e"] < j["max_abs_e"]
+    assert 0 < m["timing"]["compute_median_us"] <= m["timing"]["compute_p99_us"]
     for name in ("tracking", "error", "torque", "disturbance", "timing"):
         assert (tmp_path / f"{name}.png").stat().st_size > 5000

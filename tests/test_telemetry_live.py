@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import socket
 import time
+from pathlib import Path
 
 import pytest
 
@@ -68,3 +69,48 @@ def test_an_mcap_recording_reads_back_and_plots(tmp_path, capsys):
     assert len(rec["t"]) > 500 and set(rec) == set(COLUMNS)
     assert (rec["state"] == 1.0).all()
     assert ndoctl(["plot", str(out), "--out", str(tmp_path / "plots")]) == 0
+
+
+def test_plots_name_the_joints_shade_the_phases_and_mark_the_budget(tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ndoarm.telemetry import CsvWriter, plot_recording
+
+    rows = []
+    for k in range(3000):
+        state = 1.0 if k < 1000 else 2.0 if k < 2500 else 3.0
+        r = [0.0] * len(COLUMNS)
+        r[0], r[1], r[2], r[4] = k, k * 1e-3, state, 300.0 + (k % 50)
+        rows.append(r)
+    w = CsvWriter(tmp_path / "r.csv")
+    w.write(rows)
+    w.close()
+    seen: dict[str, list] = {}
+    real = plt.Figure.savefig
+
+    def spy(fig, path, *a, **k):
+        def legend(ax):
+            return [p.get_label() for p in ax.get_legend().get_patches()] if ax.get_legend() else []
+
+        seen[Path(path).name] = [
+            (
+                ax.get_ylabel(),
+                legend(ax),
+                [t.get_text() for t in ax.texts],
+                [ln.get_label() for ln in ax.get_lines()],
+            )
+            for ax in fig.axes
+        ]
+        return real(fig, path, *a, **k)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    plot_recording(tmp_path / "r.csv", tmp_path / "plots")
+    axes = seen["tracking.png"]
+    assert [a[0] for a in axes] == ["yaw (rad)", "shoulder (rad)", "elbow (rad)"]
+    assert {"HOLD", "RUNNING", "STOPPING"} <= set(axes[0][1])
+    late, comp = seen["timing.png"]
+    assert "replies pacing" in " ".join(late[2])  # no lateness recorded: said why
+    assert any("1 ms budget" in x for x in comp[3]) and any(x.startswith("p99") for x in comp[3])

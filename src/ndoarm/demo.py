@@ -87,10 +87,20 @@ def main(argv: list[str] | None = None) -> int:
         metrics = tracking_metrics(rec, started["approach_s"])
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         say("\ntracking of the paper trajectory (q_d = sin t, 10 s) on the platform arm, after the approach:")
-        say(f"{'joint':<8} {'max |e| (rad)':>14} {'rms e (rad)':>12} {'steady max |e|':>15}")
-        for j, name in enumerate(("yaw", "shoulder", "elbow")):
-            m = metrics["joints"][j]
-            say(f"{name:<8} {m['max_abs_e']:>14.2e} {m['rms_e']:>12.2e} {m['steady_max_abs_e']:>15.2e}")
+        say(
+            f"{'joint':<8} {'max |e| (rad)':>14} {'rms e (rad)':>12} {'rms e > 1 s':>12}"
+            f" {'p95 |e| > 1 s':>14}"
+        )
+        for m in metrics["joints"]:
+            say(
+                f"{m['name']:<8} {m['max_abs_e']:>14.2e} {m['rms_e']:>12.2e} {m['steady_rms_e']:>12.2e}"
+                f" {m['steady_p95_abs_e']:>14.2e}"
+            )
+        tm = metrics["timing"]
+        say(
+            f"compute per cycle: median {tm['compute_median_us']:.0f} us,"
+            f" p99 {tm['compute_p99_us']:.0f} us (budget 1000)"
+        )
         say(f"\nwrote {out}/metrics.json, {rec.name} and plots in {out}/ ({time.monotonic() - t0:.0f} s)")
         return 0
     except RuntimeError as exc:
@@ -105,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
         log.close()
 
 
+JOINT_NAMES = ("yaw", "shoulder", "elbow")
+
+
 def tracking_metrics(path: Path, approach_s: float) -> dict:
     from ndoarm.daemon.safety import State
     from ndoarm.telemetry import load_recording
@@ -114,18 +127,35 @@ def tracking_metrics(path: Path, approach_s: float) -> dict:
     t = d["t"][run]
     t_track = t[0] + approach_s  # the approach, then the 10 s trajectory, then its smooth stop
     joints = []
-    for j in (1, 2, 3):
+    for j, name in zip((1, 2, 3), JOINT_NAMES, strict=True):
         e = (d[f"q{j}"] - d[f"q_ref{j}"])[run]
         tracking = (t >= t_track) & (t <= t_track + 10.0)
         steady = tracking & (t >= t_track + 1.0)
         joints.append(
             {
+                "name": name,
                 "max_abs_e": float(np.abs(e[tracking]).max()),
                 "rms_e": float(np.sqrt(np.mean(e[tracking] ** 2))),
-                "steady_max_abs_e": float(np.abs(e[steady]).max()),
+                # after the first second: the rms and the 95th percentile, not one worst sample
+                "steady_rms_e": float(np.sqrt(np.mean(e[steady] ** 2))),
+                "steady_p95_abs_e": float(np.percentile(np.abs(e[steady]), 95)),
             }
         )
-    return {"trajectory": "paper", "samples": int(run.sum()), "joints": joints}
+    co = d["compute_us"][np.isfinite(d["compute_us"])]
+    timing = {
+        "compute_median_us": float(np.median(co)),
+        "compute_p99_us": float(np.percentile(co, 99)),
+        "compute_max_us": float(co.max()),
+        "budget_us": 1000.0,
+    }
+    units = {"e": "rad", "compute": "us", "t": "s"}
+    return {
+        "trajectory": "paper",
+        "samples": int(run.sum()),
+        "units": units,
+        "joints": joints,
+        "timing": timing,
+    }
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""The plots of a recording (matplotlib, Agg backend)."""
+"""The plots of a recording (matplotlib, Agg backend): tracking, error, torque and D-hat per joint (by
+name) with the daemon's phases shaded, and the timing histograms against the 1 ms budget."""
 
 from __future__ import annotations
 
@@ -9,27 +10,58 @@ import numpy as np
 
 from ndoarm.telemetry.files import load_recording
 
+JOINT_NAMES = ("yaw", "shoulder", "elbow")  # the arm's (configs/platform.yaml)
+PHASES = {  # state value -> (name, colour): daemon/safety.py State
+    1: ("HOLD", "#dddddd"),
+    2: ("RUNNING", "#d8ecd8"),
+    3: ("STOPPING", "#f3e3c3"),
+    4: ("FAULT", "#f3c3c3"),
+    5: ("HOMING", "#e3d8f0"),
+    6: ("STREAMING", "#d0e4f4"),
+}
+BUDGET_US = 1000.0  # one period at 1 kHz
 
-def plot_recording(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """PNGs of a recording: tracking, error, torque, disturbance estimate, timing histogram."""
+
+def _spans(t: np.ndarray, state: np.ndarray) -> list[tuple[float, float, int]]:
+    """(start, end, state) of each run of one state."""
+    if t.size == 0:
+        return []
+    cut = np.nonzero(np.diff(state))[0]
+    starts = np.concatenate([[0], cut + 1])
+    ends = np.concatenate([cut, [len(t) - 1]])
+    return [(float(t[a]), float(t[b]), int(state[a])) for a, b in zip(starts, ends, strict=True)]
+
+
+def plot_recording(
+    path: str | Path, out_dir: str | Path, joint_names: tuple[str, str, str] = JOINT_NAMES
+) -> list[Path]:
+    """PNGs of a recording: tracking, error, torque, disturbance estimate, timing histograms."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     d = load_recording(path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t = d["t"]
+    spans = _spans(t, d["state"])
+    seen = sorted({s for _, _, s in spans if s in PHASES})
     written = []
 
     def fig3(name: str, title: str, series: Any, ylabel: str) -> None:
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for j in range(3):
+            for a, b, s in spans:
+                if s in PHASES:
+                    axes[j].axvspan(a, b, color=PHASES[s][1], lw=0)
             for label, y, style in series(j):
                 axes[j].plot(t, y, style, lw=0.8, label=label)
-            axes[j].set_ylabel(f"joint {j + 1} {ylabel}")
-        axes[0].legend(loc="upper right", fontsize=7)
+            axes[j].set_ylabel(f"{joint_names[j]} {ylabel}")
+        handles, _ = axes[0].get_legend_handles_labels()
+        handles += [Patch(color=PHASES[s][1], label=PHASES[s][0]) for s in seen]
+        axes[0].legend(handles=handles, loc="upper right", fontsize=7, ncol=2)
         axes[0].set_title(title)
         axes[-1].set_xlabel("t (s)")
         fig.tight_layout()
@@ -57,15 +89,37 @@ def plot_recording(path: str | Path, out_dir: str | Path) -> list[Path]:
         lambda j: [("D_hat", d[f"dhat{j + 1}"], "-")],
         "(N m)",
     )
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, key in zip(axes, ("lateness_us", "compute_us"), strict=True):
-        x = d[key][np.isfinite(d[key])]
-        ax.hist(x, bins=100, log=True)
-        ax.set_xlabel(key.replace("_us", " (us)"))
-        ax.set_title(f"{key}: median {np.median(x) if x.size else float('nan'):.1f} us")
+    written.append(_timing(plt, d, out))
+    return written
+
+
+def _timing(plt: Any, d: dict[str, np.ndarray], out: Path) -> Path:
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    late = d["lateness_us"][np.isfinite(d["lateness_us"])]
+    ax = axes[0]
+    if late.size and np.any(late != 0.0):
+        ax.hist(late, bins=100, log=True)
+        p99 = float(np.percentile(late, 99))
+        ax.axvline(p99, color="C1", ls="--", label=f"p99 {p99:.0f} us")
+        ax.legend(fontsize=8)
+        ax.set_title(f"wake-up lateness: median {np.median(late):.1f} us")
+    else:
+        ax.text(0.5, 0.5, "no lateness recorded:\nreplies pacing (each cycle waits for\nthe motors' replies; "
+                "no deadlines)", ha="center", va="center", transform=ax.transAxes)  # fmt: skip
+        ax.set_title("wake-up lateness")
+    ax.set_xlabel("lateness (us)")
+    co = d["compute_us"][np.isfinite(d["compute_us"])]
+    ax = axes[1]
+    if co.size:
+        ax.hist(co, bins=100, log=True)
+        p99 = float(np.percentile(co, 99))
+        ax.axvline(p99, color="C1", ls="--", label=f"p99 {p99:.0f} us")
+        ax.axvline(BUDGET_US, color="C3", lw=1.5, label="1 ms budget")
+        ax.legend(fontsize=8)
+        ax.set_title(f"compute per cycle: median {np.median(co):.1f} us")
+    ax.set_xlabel("compute (us)")
     fig.tight_layout()
     p = out / "timing.png"
     fig.savefig(p, dpi=100)
     plt.close(fig)
-    written.append(p)
-    return written
+    return p
