@@ -39,6 +39,7 @@ class HomingRequests:
         self.seek_queue = []
         self.home_at = ""
         self.power_fault: str | None = None  # this cycle's power-cycle sign while enabled
+        self.stream = None  # the STREAMING reference (daemon/streaming.py)
 
     def _limits_apply(self) -> list[bool]:
         """Which joints' position limits mean something this cycle: the homed ones, but not the one

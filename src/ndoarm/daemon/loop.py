@@ -71,8 +71,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.controller = make_controller(cfg.controller, cfg.arm)
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
-        self._init_homing(stored_calibration)
-        self.stream = None  # the STREAMING reference (daemon/streaming.py)
+        self._init_homing(stored_calibration)  # also the STREAMING reference: none yet
         self.motion = Motion(self.T)
         self.store = TrajectoryStore(
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
@@ -93,8 +92,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self._stop_loop = threading.Event()
         self._exit_done = threading.Event()
         self._truncated = False
-        self.lateness = 0.0
-        self.compute = 0.0
+        self.lateness = self.compute = 0.0
         self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog
         self.exit_code = 0
