@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test unit hil lint format bench clean install
+.PHONY: demo test unit hil lint format bench bench-hil clean install
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -42,6 +42,12 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_codec.py
 	$(BIN)/python bench/bench_offline.py
 	$(BIN)/python bench/bench_loop.py
+
+# the cycle's frames over a real SocketCAN bus (bench/bench_socketcan.py): natively on vcan0, else in the
+# qemu guest of tools/vcan-guest.sh (emulated: compare its ratios, not its times)
+bench-hil: $(STAMP)
+	if [ -e /sys/class/net/vcan0 ]; then $(BIN)/python bench/bench_socketcan.py; \
+	else VM_TIMEOUT=1800 bash tools/vcan-guest.sh -- sh -c "exec $(BIN)/python bench/bench_socketcan.py"; fi
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -111,7 +111,7 @@ def test_files_and_classes_fit_on_a_few_screens():
 LAYERS = (  # docs/architecture.md, top to bottom: a module may import its own layer and the ones above
     ("ndoarm", "ndoarm.config", "ndoarm.logs"),
     ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor"),
-    ("ndoarm.bus", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.client"),
+    ("ndoarm.bus", "ndoarm.bus_fast", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.client"),
     ("ndoarm.sim",),
     ("ndoarm.offline",),
     ("ndoarm.daemon",),

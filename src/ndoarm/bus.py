@@ -18,6 +18,8 @@ from typing import Any
 
 import can
 
+from ndoarm.bus_fast import FastSocket
+
 
 @dataclass(slots=True)
 class BusCounters:
@@ -77,9 +79,16 @@ HOST_CLOCK_STAMPS = ("socketcan", "virtual")  # interfaces whose msg.timestamp i
 
 class Bus:
     def __init__(
-        self, bus: can.BusABC, reply_ids: set[int] | None = None, *, interface: str = "virtual"
+        self,
+        bus: can.BusABC,
+        reply_ids: set[int] | None = None,
+        *,
+        interface: str = "virtual",
+        fast_path: bool = False,
     ) -> None:
         self.bus = bus
+        sock = getattr(bus, "socket", None)
+        self.fast = FastSocket(sock) if fast_path and interface == "socketcan" and sock is not None else None
         self.interface = interface
         self.counters = BusCounters()
         self.last_error = ""
@@ -117,6 +126,11 @@ class Bus:
     def now() -> float:
         return time.time()
 
+    @property
+    def path(self) -> str:
+        """How the loop's frames move: "socketcan fast path" (bus_fast.py) or "python-can"."""
+        return "socketcan fast path" if self.fast is not None else "python-can"
+
     @classmethod
     def open(cls, interface: str, channel: str, bitrate: float | None = None, **kw: Any) -> Bus:
         args: dict[str, Any] = {"interface": interface, "channel": channel, "receive_own_messages": False}
@@ -138,7 +152,14 @@ class Bus:
         """One frame or None; a socket error (the link went down) is counted and becomes the bus state,
         never an exception in the loop; a frame read after it means the link is back."""
         try:
-            msg = self.bus.recv(timeout=timeout)
+            if self.fast is not None:
+                msg = self.fast.recv() if timeout <= 0.0 or self.fast.wait(timeout) else None
+            else:
+                msg = self.bus.recv(timeout=timeout)
+        except OSError as exc:  # the fast path's socket error
+            self._socket_error(can.CanOperationError(f"Error receiving: {exc.strerror}", exc.errno))
+            self.counters.recv_errors += 1
+            return None
         except can.CanError as exc:
             self._socket_error(exc)
             self.counters.recv_errors += 1
@@ -190,6 +211,15 @@ class Bus:
         return n
 
     def send(self, arbitration_id: int, data: bytes) -> bool:
+        if self.fast is not None:
+            try:
+                self.fast.send(arbitration_id, data)
+                self.counters.sent += 1
+                return True
+            except OSError as exc:
+                return self._send_failed(
+                    can.CanOperationError(f"Failed to transmit: {exc.strerror}", exc.errno)
+                )
         try:
             self.bus.send(
                 can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False), timeout=0.0
@@ -197,12 +227,15 @@ class Bus:
             self.counters.sent += 1
             return True
         except can.CanError as exc:  # ENOBUFS (TX queue full), bus-off, ...: drop, count, go on
-            self.counters.send_errors += 1
-            if getattr(exc, "error_code", None) == errno.ENOBUFS or "No buffer space" in str(exc):
-                self.counters.tx_overflows += 1
-            self._socket_error(exc)
-            self.last_error = str(exc)
-            return False
+            return self._send_failed(exc)
+
+    def _send_failed(self, exc: can.CanError) -> bool:
+        self.counters.send_errors += 1
+        if getattr(exc, "error_code", None) == errno.ENOBUFS or "No buffer space" in str(exc):
+            self.counters.tx_overflows += 1
+        self._socket_error(exc)
+        self.last_error = str(exc)
+        return False
 
     def shutdown(self) -> None:
         self.bus.shutdown()

@@ -122,6 +122,7 @@ class RequestApi:
             "bus": {
                 "state": self.bus.state,
                 "channel": self.cfg.bus.channel,
+                "path": self.bus.path,
                 "error_frames": self.bus.counters.error_frames,
                 "send_errors": self.bus.counters.send_errors,
                 "tx_overflows": self.bus.counters.tx_overflows,

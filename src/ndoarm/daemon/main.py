@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _open_bus(cfg: DaemonConfig, log: Any) -> Bus:
     b = cfg.bus
     if cfg.sim is None:
-        return Bus.open(b.interface, b.channel, b.bitrate)
+        return Bus.open(b.interface, b.channel, b.bitrate, fast_path=b.fast_path)
     if b.interface != "virtual":
         raise ConfigError("sim.embedded", "needs bus.interface: virtual")
     from ndoarm.sim.embedded import EmbeddedBus

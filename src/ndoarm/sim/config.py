@@ -18,6 +18,7 @@ class BusConfig:
     interface: str = "virtual"
     channel: str = "ndoarm"
     bitrate: float = 1_000_000.0
+    fast_path: bool = True  # socketcan: the loop's frames straight on the socket (bus_fast.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,14 +79,18 @@ class SimConfig:
 
 def parse_bus(d: Any, path: str = "bus") -> BusConfig:
     d = section(d, path, required=False)
-    check_keys(d, path, {"interface", "channel", "bitrate", "dbc"})
+    check_keys(d, path, {"interface", "channel", "bitrate", "dbc", "fast_path"})
     iface = d.get("interface", "virtual")
     chan = d.get("channel", "ndoarm")
     if not isinstance(iface, str) or not iface:
         raise ConfigError(f"{path}.interface", f"expected a python-can interface name, got {iface!r}")
     if not isinstance(chan, str | int) or chan == "":
         raise ConfigError(f"{path}.channel", f"expected a channel name, got {chan!r}")
-    return BusConfig(iface, str(chan), number(d, "bitrate", path, 1_000_000.0, lo=10_000.0, hi=1_000_000.0))
+    fast = d.get("fast_path", True)
+    if not isinstance(fast, bool):
+        raise ConfigError(f"{path}.fast_path", f"expected true or false, got {fast!r}")
+    rate = number(d, "bitrate", path, 1_000_000.0, lo=10_000.0, hi=1_000_000.0)
+    return BusConfig(iface, str(chan), rate, fast)
 
 
 def _joint(d: Any, path: str) -> int:
