@@ -135,6 +135,11 @@ def per_frame(n: int) -> dict[str, float]:
     return {k: _med_us(v) for k, v in out.items()}
 
 
+def _enabled(cfg, i: int) -> int:
+    """The status field of an enabled motor that reports no fault (Damiao: 1, others: 0)."""
+    return 1 if cfg.joints[i].motor.reply == "damiao8" else 0
+
+
 def cycle(n: int, path: str) -> float:
     """Median us of Daemon.cycle in HOLD, its 3 replies sent just before each (from another socket)."""
     cfg = load_config(CONFIG)
@@ -149,7 +154,9 @@ def cycle(n: int, path: str) -> float:
     q = (0.0, -1.5707963, 0.0)
     replies = [
         can.Message(arbitration_id=a, data=codec_reply, is_extended_id=False)
-        for a, codec_reply in (codec.encode_reply(i, q[i], 0.0, 0.0, 30.0, 0) for i in range(3))
+        for a, codec_reply in (
+            codec.encode_reply(i, q[i], 0.0, 0.0, 30.0, _enabled(cfg, i)) for i in range(3)
+        )
     ]
     times = []
     for k in range(n + 50):

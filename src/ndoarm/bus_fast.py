@@ -57,10 +57,9 @@ def parse_frame(buf: bytes | bytearray | memoryview, n: int, timestamp: float) -
 
 
 def _stamp(anc: list[tuple[int, int, bytes]]) -> float:
-    for level, kind, data in anc:
-        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
-            s, ns = TIMESPEC.unpack_from(data)
-            return s + ns * 1e-9
+    if anc and anc[0][1] == SO_TIMESTAMPNS:  # the one control message python-can's socket asks for
+        s, ns = TIMESPEC.unpack_from(anc[0][2])
+        return s + ns * 1e-9
     return -1.0  # no kernel timestamp: never fresh (the loop's freshness check fails safe)
 
 
