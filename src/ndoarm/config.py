@@ -42,6 +42,17 @@ def deep_merge(base: Any, over: Any) -> Any:
     return out
 
 
+def flatten(d: Mapping[str, Any], pre: str = "") -> dict[str, Any]:
+    """{"a": {"b": 1}} -> {"a.b": 1}: a section's keys as the dotted paths errors and ``gains`` use."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(flatten(v, f"{pre}{k}."))
+        else:
+            out[f"{pre}{k}"] = v
+    return out
+
+
 # every section a config file may have, and who parses it (a misspelt one must not be ignored)
 SECTIONS = (
     "arm",  # control/params.py

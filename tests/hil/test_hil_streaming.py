@@ -5,19 +5,10 @@ decelerates to rest within streaming.max_accel and the daemon holds, near the la
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-import threading
-
-import numpy as np
-
-from ndoarm.client import Arm
-
+from ..test_streaming_ndod import Recorder, check_stopped_stream, run_streamer
 from .conftest import ACCEL, SLOW
 
 WAIT = 1800.0 if SLOW else 120.0
-STREAMING, STOPPING = 6, 3
 STREAMER = r"""
 import json, math, sys, time
 from ndoarm.client import Arm, ArmError
@@ -45,37 +36,11 @@ def test_streaming_setpoints_over_vcan_stop_smoothly_on_holdover(hil):
     cfg = hil.config()
     hil.simarm(cfg, truth=False)
     hil.ndod(cfg)
+    assert hil.status()["bus"]["path"] == "socketcan fast path"  # ndod's default on socketcan
     hil.ctl("enable")
-    rows: list[np.ndarray] = []
-    done = threading.Event()
-
-    def record() -> None:
-        for batch, _ in Arm(hil.sock, timeout=60).telemetry_batches():
-            rows.append(batch)
-            if done.is_set():
-                return
-
-    rec = threading.Thread(target=record, daemon=True)
-    rec.start()
-    p = subprocess.run(
-        [sys.executable, "-c", STREAMER, str(hil.sock)], capture_output=True, text=True, timeout=WAIT
-    )
-    assert p.returncode == 0, p.stderr
-    out = json.loads(p.stdout)
+    rec = Recorder(hil.sock, timeout=60)
+    out = run_streamer(STREAMER, hil.sock, WAIT)
     st = hil.wait_state("HOLD", WAIT)
-    done.set()
-    rec.join(60)
-    assert out["sent"] == 50 and out["state"] == "STREAMING", out
-    assert out["refused"][0] == "refused" and "outside its limits" in out["refused"][1]
-    r = np.concatenate(rows)
-    state, q_ref, qd_ref, q = r[:, 2], r[:, 11], r[:, 14], r[:, 5]
-    streaming = state == STREAMING
-    after = np.nonzero(streaming)[0][-1]
-    acc = np.abs(np.diff(qd_ref[after - 5 :])).max() / 1e-3
-    drift = abs(st["hold_q"][0] - out["last"][0])
-    print(f"HIL ({ACCEL}) streaming: qd_ref {qd_ref[after]:+.3f} rad/s when it stopped, peak decel"
-          f" {acc:.1f} rad/s^2, rest {drift * 1e3:.1f} mrad past the last setpoint", flush=True)  # fmt: skip
-    assert streaming.sum() > 400 and (state == STOPPING).any()
-    assert acc <= 50.0 + 1e-6 and abs(qd_ref[-1]) < 1e-9 and abs(qd_ref[after]) > 0.1
-    assert drift < abs(qd_ref[after]) * (0.1 + 0.2 / 2) + 0.02
-    assert np.abs(q - q_ref)[streaming].max() < 0.02
+    v, acc, drift = check_stopped_stream(rec.stop(), out, st["hold_q"])
+    print(f"HIL ({ACCEL}) streaming: qd_ref {v:+.3f} rad/s when it stopped, peak decel {acc:.1f} rad/s^2,"
+          f" rest {drift * 1e3:.1f} mrad past the last setpoint", flush=True)  # fmt: skip

@@ -22,16 +22,6 @@ def _socket_path(args: argparse.Namespace) -> Path:
     return config_socket(args.config, args.bus)
 
 
-def _flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{pre}{k}."))
-        else:
-            out[f"{pre}{k}"] = v
-    return out
-
-
 def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
     if verb == "status":
         bus = res.get("bus", {}).get("state", "error-active")
@@ -93,7 +83,9 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         _out(f"unloaded {res['unloaded']}")
     elif verb == "gains" and "gains" in res:
         _out(f"controller {res['controller']}")
-        for k, v in _flat(res["gains"]).items():
+        from ndoarm.config import flatten
+
+        for k, v in flatten(res["gains"]).items():
             _out(f"  {k:<24} {v}")
     elif verb == "gains":
         for k, (old, new) in res["changed"].items():

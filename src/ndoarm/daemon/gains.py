@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ndoarm.config import ConfigError
+from ndoarm.config import ConfigError, flatten
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 
@@ -33,16 +33,6 @@ def as_section(c: ControllerConfig) -> dict[str, Any]:
     return d
 
 
-def _flat(d: dict[str, Any], pre: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{pre}{k}."))
-        else:
-            out[f"{pre}{k}"] = v
-    return out
-
-
 def change(
     current: ControllerConfig,
     changes: dict[str, Any],
@@ -53,7 +43,7 @@ def change(
     naming the key otherwise. ``changes``: {"reaching.k2": [0.6, 0.6, 0.3], "observer.gain": 1.2, ...}
     (values already parsed, e.g. by YAML)."""
     sec = as_section(current)
-    known = _flat(sec)
+    known = flatten(sec)
     for key, value in changes.items():
         if key in NOT_RUNTIME:
             raise ConfigError(f"controller.{key}", "not a runtime gain: change the config and restart ndod")
@@ -71,7 +61,7 @@ def change(
             raise ConfigError(
                 f"controller.torque_limit[{i}]", f"{t:g} N m exceeds the safety limit {lim:g} N m"
             )
-    old_f, new_f = _flat(as_section(current)), _flat(as_section(new))
+    old_f, new_f = flatten(as_section(current)), flatten(as_section(new))
     diff = {k: (old_f[k], new_f[k]) for k in new_f if new_f[k] != old_f[k]}
     ev: dict[str, float] = {}
     if "observer.gain" in diff or "observer.structure" in diff:
