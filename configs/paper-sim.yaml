@@ -53,6 +53,7 @@ scenario:
   q0: [0.5, 0.5, 0.5]               # rad, FOUND ("initial state is not zero"); qd0 = 0
   trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}   # q_d = sin t, INFERRED
   disturbance_step: {time: 1.57, torque: [10.0, 8.0, 5.0]}  # optional explicit step (--disturbance-step)
-  plant_rate_hz: 10000              # sampled mode: plant RK4 rate
+  plant_rate_hz: 2000               # sampled mode: plant RK4 rate, CHOSEN: every controller's MSE within
+                                    # 0.35 % of the 10 kHz reference at 2.5x the speed (docs/controller.md 5.4)
   continuous_dt: 1.0e-4             # continuous mode: RK4 step with the controller in the RHS
   use_motor_torque_limits: false

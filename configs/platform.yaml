@@ -46,6 +46,6 @@ scenario:
   q0: [0.5, 0.5, 0.5]
   trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}
   disturbance_step: {time: 1.57, torque: [0.3, 0.3, 0.1]}
-  plant_rate_hz: 10000
+  plant_rate_hz: 2000              # CHOSEN: MSE within 0.12 % of 10 kHz (docs/controller.md 5.4)
   continuous_dt: 1.0e-4
   use_motor_torque_limits: true

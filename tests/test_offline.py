@@ -123,3 +123,18 @@ def test_cli_errors_have_exit_code_2(tmp_path, capsys):
     bad.write_text("arm: {link_masses: [1, 1, 1]}\n")
     assert ndoctl(["simulate", "--scenario", str(bad), "--out", str(tmp_path)]) == 2
     assert "arm.link_lengths: missing" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("scenario", ["paper-sim", "platform"])
+def test_the_2khz_plant_keeps_every_mse_within_1pct_of_the_10khz_reference(scenario):
+    """The sampled mode's plant integrator (issue 15): 2 kHz RK4 instead of 10 kHz, MSE within 1 %."""
+    import numpy as np
+
+    s = load_setup(scenario, "sampled")
+    assert s.scenario.plant_rate_hz == 2000.0
+    ref = replace(s, scenario=replace(s.scenario, plant_rate_hz=10000.0))
+    for name in ALL:
+        fast, slow = simulate(s, name, "sampled"), simulate(ref, name, "sampled")
+        m_fast = np.mean((fast.q - fast.q_ref) ** 2, axis=0)
+        m_slow = np.mean((slow.q - slow.q_ref) ** 2, axis=0)
+        assert np.all(np.abs(m_fast / m_slow - 1.0) < 0.01), (name, m_fast, m_slow)
