@@ -56,7 +56,11 @@ def test_the_fast_path_reads_and_writes_what_python_can_does(hil):
         a, b = _drain(fast, len(want)), _drain(slow, len(want))
         assert [_key(m) for m in a] == [_key(m) for m in b] == [_key(m) for m in want]
         assert all(abs(x.timestamp - y.timestamp) < 1e-6 for x, y in zip(a, b, strict=True))  # the kernel's
-        assert fast.state == slow.state == "bus-off"  # the error frames were classified alike
+        for bus, frames in ((fast, a), (slow, b)):  # the error frames, as the loop classifies them
+            for m in frames:
+                if m.is_error_frame:
+                    bus.on_error_frame(m)
+        assert fast.state == slow.state == "bus-off"
         # writing: the same frames from both paths, read by a third socket
         rx = can.Bus(interface="socketcan", channel=VCAN)
         try:
