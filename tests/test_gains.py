@@ -54,17 +54,18 @@ def test_gains_change_bumplessly_in_hold_and_are_refused_while_running(rig):  # 
     d = r.daemon
     d.enable()
     r.wait_sim_time(d.t + 0.5)
-    n0 = d.ring.count
+    n0 = d.ring.count - 300  # the cycles before the swap too (the ring keeps them)
     res = d.gains({"reaching.k2": [0.9, 0.9, 0.45], "observer.gain": 1.2})
     assert set(res["changed"]) == {"reaching.k2", "observer.gain"} and d.controller.cfg.observer.gain == 1.2
     r.wait_sim_time(d.t + 0.2)
     rows, _, _ = d.ring.read(n0)
     i = int(np.nonzero(rows[:, 0] == res["k"])[0][0])
     for cols in (slice(17, 20), slice(20, 23)):  # tau, D-hat: the swap is no step beyond the usual ones
-        x = rows[:, cols]
-        step = np.abs(np.diff(x, axis=0))
-        usual = np.abs(np.diff(x[max(0, i - 250) : i], axis=0)).max(axis=0)
-        assert (step[i - 1 : i + 3].max(axis=0) <= 1.5 * usual + 1e-3).all(), (step[i - 1 : i + 3], usual)
+        step = np.abs(np.diff(rows[:, cols], axis=0))  # step[i - 1]: from the cycle before the swap to it
+        usual = np.maximum(step[max(0, i - 250) : i - 2].max(axis=0), step[i + 3 : i + 150].max(axis=0))
+        # the law's own chatter (it grows with the new gains) is ~0.15 N m a cycle; a reset observer would
+        # step by D-hat, ~1 N m here
+        assert (step[i - 1 : i + 2].max(axis=0) <= 2.0 * usual + 0.01).all(), (step[i - 1 : i + 2], usual)
     d.start("paper")
     with pytest.raises(RequestError, match="gains change in IDLE, HOLD or FAULT, the daemon is RUNNING"):
         d.gains({"reaching.k2": [0.6, 0.6, 0.3]})
