@@ -109,6 +109,7 @@ class RequestApi:
 
     def status(self) -> dict[str, Any]:
         fb = self.feedback
+        cal = self.cal.summary()
         return {
             "state": self.state.name,
             "fault": self.fault_reason,
@@ -156,7 +157,7 @@ class RequestApi:
                     "fault_name": self.safety.fault_name(i, fb.faults[i]),
                     "temperature_warning": i in self.warm,
                     "temperature": fb.temperature[i],
-                    **{f"homing_{k}": v for k, v in self.cal.summary()[i].items()},
+                    **{f"homing_{k}": v for k, v in cal[i].items()},
                 }
                 for i, j in enumerate(self.cfg.joints)
             ],

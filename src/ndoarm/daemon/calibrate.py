@@ -39,12 +39,11 @@ class HomingRequests:
         self.seek_queue = []
         self.home_at = ""
         self.power_fault: str | None = None  # this cycle's power-cycle sign while enabled
-        self.stream = None  # the STREAMING reference (daemon/streaming.py)
 
     def _limits_apply(self) -> list[bool]:
         """Which joints' position limits mean something this cycle: the homed ones, but not the one
         seeking its stop (beyond its limits; the guided move's own bounds apply)."""
-        homed = [c.homed for c in self.cal.joints]
+        homed = self.cal.homed()
         if self.seek is not None:
             homed[self.seek.i] = False
         return homed
@@ -99,8 +98,7 @@ class HomingRequests:
         if not stops:
             return None, {**result, "state": self.state.name}
         fb_q = fb.position()
-        homed = [c.homed for c in cal.joints]
-        why = self.safety.check_enable(fb_q, fb.ages, fb.faults, fb.have, fb.temperature, homed)
+        why = self.safety.check_enable(fb_q, fb.ages, fb.faults, fb.have, fb.temperature, cal.homed())
         if why:
             raise RequestError("refused", f"not homing: {why}")
         self.home_at = at
@@ -198,7 +196,7 @@ class HomingRequests:
         """After the read: a power-cycle sign unhomes a joint; if the motors are enabled, FAULT."""
         fb = self.feedback
         active = self.state in ACTIVE
-        left = [active and e is False for e in fb.enabled] if active else _NO3
+        left = [e is False for e in fb.enabled] if active else _NO3
         out = self.cal.observe(fb.have, fb.ages, fb.jumped, left)
         if not out:
             return None

@@ -61,8 +61,8 @@ def change(
             raise ConfigError(
                 f"controller.torque_limit[{i}]", f"{t:g} N m exceeds the safety limit {lim:g} N m"
             )
-    old_f, new_f = flatten(as_section(current)), flatten(as_section(new))
-    diff = {k: (old_f[k], new_f[k]) for k in new_f if new_f[k] != old_f[k]}
+    new_f = flatten(as_section(new))
+    diff = {k: (known[k], new_f[k]) for k in new_f if new_f[k] != known[k]}
     ev: dict[str, float] = {}
     if "observer.gain" in diff or "observer.structure" in diff:
         from ndoarm.control.observer import eigenvalue_range  # numpy: the service process only

@@ -71,6 +71,9 @@ class Calibration:
     def offsets(self) -> list[float]:
         return [j.offset for j in self.joints]
 
+    def homed(self) -> list[bool]:
+        return [j.homed for j in self.joints]
+
     def all_homed(self) -> bool:
         return all(j.homed for j in self.joints)
 

@@ -71,7 +71,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.controller = make_controller(cfg.controller, cfg.arm)
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
-        self._init_homing(stored_calibration)  # also the STREAMING reference: none yet
+        self._init_homing(stored_calibration)
         self.motion = Motion(self.T)
         self.store = TrajectoryStore(
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end

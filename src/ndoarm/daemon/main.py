@@ -142,8 +142,7 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sd
             ctrl_loop.close()
             bulk_rx.close()
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
-            handler = Handler(d.store, link, d.ring, main_pid, d.cfg.streaming.max_step)
-            handler.state_dir, handler.channel, handler.hbar = sdir, d.cfg.bus.channel, d.cfg.controller.hbar
+            handler = Handler(d.store, link, d.ring, main_pid, d.cfg, sdir)
             if d.cfg.live is not None:
                 handler.live = PlotJugglerStream(d.cfg.live, d.ring)
                 handler.live.start(server.stopped)
@@ -222,8 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     if cal_path is None:
         log.warning("calibration_not_persisted", why="no --state-dir and no $STATE_DIRECTORY")
     else:
+        gpath = gains_path(sdir, bus_cfg.channel)  # type: ignore[arg-type]
         try:
-            saved = load_saved(gains_path(sdir, bus_cfg.channel), cfg.controller)  # type: ignore[arg-type]
+            saved = load_saved(gpath, cfg.controller)
         except ConfigError as exc:
             log.error("config_error", error=str(exc))
             bus.shutdown()
@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         if saved is not None:
             tl = tuple(min(a, b) for a, b in zip(saved.torque_limit, cfg.safety.torque_limit, strict=True))
             cfg = replace(cfg, controller=replace(saved, torque_limit=tl))
-            log.info("gains_loaded", path=str(gains_path(sdir, bus_cfg.channel)))  # type: ignore[arg-type]
+            log.info("gains_loaded", path=str(gpath))
     try:
         d = Daemon(
             cfg,

@@ -92,7 +92,7 @@ class RequestHandling:
                     fb.faults,
                     fb.have,
                     fb.temperature,
-                    [c.homed for c in self.cal.joints],
+                    self.cal.homed(),
                 )
                 or fb.inconsistency
                 or (f"the bus is {self.bus.state}" if self.bus.state in BUS_FAULT_STATES else None)

@@ -13,7 +13,8 @@ import os
 import signal
 import time
 from collections.abc import Iterator
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from ndoarm.daemon.api import now_iso
 from ndoarm.daemon.errors import RequestError
@@ -26,6 +27,9 @@ from ndoarm.telemetry import COLUMNS, Ring
 from ndoarm.telemetry.wire import ENCODING, encode_rows
 from ndoarm.trajectory import TrajectoryError
 
+if TYPE_CHECKING:
+    from ndoarm.daemon.config import DaemonConfig
+
 RECORD_BATCH_S = 0.05  # a recording stream sends what the ring gained this often (CHOSEN)
 DAEMON_VERBS = ("enable", "disable", "stop", "estop", "reset")
 
@@ -34,16 +38,20 @@ class Handler:
     """cmd, args -> result (or an iterator, for a stream); raises IpcError with the loop's own codes."""
 
     def __init__(
-        self, store: TrajectoryStore, link: ServiceLink, ring: Ring, main_pid: int, max_step: float = 0.05
+        self,
+        store: TrajectoryStore,
+        link: ServiceLink,
+        ring: Ring,
+        main_pid: int,
+        cfg: DaemonConfig,
+        state_dir: Path | None = None,
     ) -> None:
         self.store = store
-        self.max_step = max_step  # streaming.max_step
+        self.cfg = cfg
         self.sp_prev: tuple[float, float, float] | None = None  # the last accepted setpoint
         self.sp_accepted = 0
-        self.state_dir: Any = None  # where `gains --save` writes (ndod's --state-dir), and its bus
-        self.channel = ""
+        self.state_dir = state_dir  # where `gains --save` writes (ndod's --state-dir)
         self.live: Any = None  # the PlotJuggler stream (telemetry/live.py), if configured
-        self.hbar = 0.98
         self.link = link
         self.ring = ring
         self.main_pid = main_pid
@@ -69,6 +77,7 @@ class Handler:
                 out["ipc"] = dict(self.server.counters)
             if self.live is not None:
                 out["telemetry_live"] = dict(self.live.counters)
+            out["setpoints_coalesced"] = self.link.sp_coalesced  # newer ones came before the loop took them
             return out
         if cmd == "list":
             return self.store.listing()
@@ -117,8 +126,8 @@ class Handler:
 
         try:
             parsed = {str(k): yaml.safe_load(v) if isinstance(v, str) else v for k, v in changes.items()}
-            current = parse_controller(shown["gains"], hbar=self.hbar)
-            new, diff, ev = change(current, parsed, self.store.safety.torque_limit, self.store.nominal)
+            current = parse_controller(shown["gains"], hbar=self.cfg.controller.hbar)
+            new, diff, ev = change(current, parsed, self.cfg.safety.torque_limit, self.store.nominal)
         except (ConfigError, yaml.YAMLError) as exc:
             raise IpcError("bad_argument", f"gains: {exc}") from None
         res = self.link.call("gains_set", {"config": new, "diff": diff})
@@ -128,7 +137,7 @@ class Handler:
                 raise IpcError(
                     "refused", "gains applied but not saved: ndod has no state directory (--state-dir)"
                 )
-            p = gains_path(self.state_dir, self.channel)
+            p = gains_path(self.state_dir, self.cfg.bus.channel)
             save(p, new)
             out["saved"] = str(p)
         return out
@@ -141,10 +150,10 @@ class Handler:
             raise IpcError(
                 "bad_state", f"setpoints need STREAMING (stream_begin), the daemon is {st['state']}"
             )
-        sf = self.store.safety
+        sf = self.cfg.safety
         try:
             q, qd, qdd = check_setpoint(
-                args, self.sp_prev, sf.position_limits, sf.velocity_limit, self.max_step
+                args, self.sp_prev, sf.position_limits, sf.velocity_limit, self.cfg.streaming.max_step
             )
         except ValueError as exc:
             raise IpcError("refused", f"setpoint refused: {exc}") from None

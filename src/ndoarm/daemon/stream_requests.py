@@ -15,7 +15,7 @@ from ndoarm.daemon.streaming import Stream, check_setpoint
 class StreamRequests:
     """Needs the Daemon's cfg, motion, state, k, T, log."""
 
-    stream: Stream | None
+    stream: Stream | None = None  # the STREAMING reference; none until stream_begin
 
     def _stream_begin(self) -> tuple[None, Any]:
         if self.state != State.HOLD:
