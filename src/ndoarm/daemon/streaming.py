@@ -126,7 +126,9 @@ class Stream:
         return [b[i] + vel[i] * (s - h) for i in range(3)], list(vel)
 
     def on_setpoint(self, k: int, q: Vec3, qd: Vec3 | None, qdd: Vec3 | None) -> None:
-        """A checked setpoint taken in cycle k: the target heads for it from where it is."""
+        """A checked setpoint taken in cycle k: the target heads for it from where it is, continued at
+        ``qd`` (given) past it. ``qdd`` is checked but not followed: the filter makes the reference's
+        acceleration, within max_accel."""
         dt = max(k - self.last_k, 1) * self.T
         x = min(dt, self.cfg.max_interval_s)
         # the segment's length: the setpoints' interval, smoothed (a late or early one must not make the
