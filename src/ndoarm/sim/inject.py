@@ -49,6 +49,7 @@ class Injections:
     cfg: Any
     motors: Any
     temperatures: list[float]
+    _powered_once: bool
     extra_cuts: list[tuple[float, float]]
 
     def power_up(self) -> None:
@@ -56,7 +57,7 @@ class Injections:
         turns = self.cfg.power_up_turns
         if turns is None:
             ks = (0, 0, 0)
-        elif turns == "random" or getattr(self, "_powered_once", False):
+        elif turns == "random" or self._powered_once:
             ks = tuple(self.rng.randint(-3, 3) for _ in range(3))
         else:
             ks = turns
