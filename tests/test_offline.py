@@ -10,6 +10,8 @@ import pytest
 from ndoarm.cli import main as ndoctl
 from ndoarm.offline import load_setup, metrics, run_comparison, simulate
 
+from .conftest import CONFIGS
+
 OTHERS = ("bgftsmc", "ndo-lsmc", "ndo-nftsmc", "ctpd")
 ALL = ("ndo-bgftsmc", *OTHERS)
 
@@ -138,3 +140,15 @@ def test_the_2khz_plant_keeps_every_mse_within_1pct_of_the_10khz_reference(scena
         m_fast = np.mean((fast.q - fast.q_ref) ** 2, axis=0)
         m_slow = np.mean((slow.q - slow.q_ref) ** 2, axis=0)
         assert np.all(np.abs(m_fast / m_slow - 1.0) < 0.01), (name, m_fast, m_slow)
+
+
+def test_simulate_says_why_it_exits_1(tmp_path, capsys):
+    wild = tmp_path / "wild.yaml"  # a PD so stiff that the 1 kHz sampled loop diverges
+    wild.write_text(
+        f"extends: {CONFIGS / 'paper-sim.yaml'}\ncontroller: {{ctpd: {{kp: 10000000, kd: 100000}}}}\n"
+    )
+    rc = ndoctl(
+        ["simulate", "--scenario", str(wild), "--controller", "ctpd", "--no-figures", "--out", str(tmp_path)]
+    )
+    err = capsys.readouterr().err
+    assert rc == 1 and "sampled mode: ctpd not stable" in err and "metrics.json" in err, err
