@@ -49,7 +49,7 @@ class Injections:
     cfg: Any
     motors: Any
     temperatures: list[float]
-    _powered_once: bool
+    _powered_once: bool = False  # the configured power_up_turns are the first power-up's only
     extra_cuts: list[tuple[float, float]]
 
     def power_up(self) -> None:

@@ -80,7 +80,6 @@ class SimArm(ReplyFaults, Injections):
         self.temperatures = [sim.temperature] * 3
         self.extra_cuts: list[tuple[float, float]] = []  # power cuts injected (sim/inject.py)
         self._off = False
-        self._powered_once = False  # the configured power_up_turns are the first power-up's only
         self._errors_done: set[int] = set()
         self.truth: deque[tuple[float, ...]] = deque(maxlen=truth_limit)  # ground truth, newest rows
         self.counters = {
