@@ -24,10 +24,19 @@ controller:
   name: ndo-bgftsmc
   rate_hz: 1000                     # FOUND: 1 ms sampling on the platform
   torque_limit: inf                 # CHOSEN: the paper's simulation has no actuator limit
+  delay_compensation: true          # CHOSEN (docs/controller.md 8g): predict the one-sample-old reply
   observer:
-    gain: 456                       # FOUND: p = 456 L qd, D_NL = 456 L M0^-1
-    structure: lower-triangular     # FOUND; "diagonal" is the CHOSEN option (no 33 % overshoot)
+    kind: momentum                  # CHOSEN (8f): constant per-joint bandwidth; "paper" is eqs. 5-8d
+    bandwidth: 150                  # rad/s, CHOSEN (5.5: 200 = rate/5 doubles the D_hat noise here)
+    second_stage: true              # CHOSEN (8f)
+    velocity_cell: 0.5              # CHOSEN (8h): the replies round to nearest
+    position_cell: 0.5
+    gain: 456                       # FOUND: p = 456 L qd, D_NL = 456 L M0^-1 (kind: paper)
+    structure: diagonal             # kind paper: FOUND lower-triangular, CHOSEN diagonal (5.5)
     feedback_delay: 1               # CHOSEN: MIT-mode replies are one sample old
+  friction_ff:                      # eq. 8i: as `ndoctl identify friction` finds it on this arm
+    coulomb: [30.0, 22.0, 15.0]
+    viscous: [10.0, 8.0, 5.0]
   gftsm: {alpha: 7, beta: 2, p: 9, o: 5, eps: 1.0e-3}       # CHOSEN (eps: decision 3)
   reaching: {mu1: 0.5, mu2: 0.5, k1: [30, 30, 10], k2: [8, 6, 4], z: 0.5}   # RETUNED for 1 kHz (CHOSEN)
   impfal: {b: 0.5, c: 0.02, d: 1.0, f1: 1.0, f2: 1.0}      # CHOSEN
@@ -38,6 +47,8 @@ controller:
 # The offline `continuous` mode reproduces the paper's setting (controller inside ode45) with the
 # Table 2 reconstruction (docs/controller.md 2.6); these keys replace the ones above in that mode only.
 continuous_overrides:
+  observer: {kind: paper, structure: lower-triangular}     # FOUND: the paper's observer (eq. 8)
+  friction_ff: {coulomb: 0, viscous: 0}                    # the paper has no feed-forward
   reaching: {k1: 30, k2: [80, 60, 40]}                     # CHOSEN (Table 2 proposal: mu1 k2 >= D_bar)
   ctpd: {kp: 400, kd: 40}
 
@@ -53,6 +64,7 @@ scenario:
   q0: [0.5, 0.5, 0.5]               # rad, FOUND ("initial state is not zero"); qd0 = 0
   trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}   # q_d = sin t, INFERRED
   disturbance_step: {time: 1.57, torque: [10.0, 8.0, 5.0]}  # optional explicit step (--disturbance-step)
+  clean_step: {time: 3.0, torque: [10.0, 8.0, 5.0]}        # the metric's known external step (5.5)
   plant_rate_hz: 2000               # sampled mode: plant RK4 rate, CHOSEN: every controller's MSE within
                                     # 0.35 % of the 10 kHz reference at 2.5x the speed (docs/controller.md 5.4)
   continuous_dt: 1.0e-4             # continuous mode: RK4 step with the controller in the RHS

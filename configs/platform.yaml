@@ -23,15 +23,29 @@ controller:
   name: ndo-bgftsmc
   rate_hz: 1000                      # FOUND
   torque_limit: [18.0, 18.0, 7.0]    # N m: the motors' peak torque (motor table)
+  delay_compensation: true           # CHOSEN (docs/controller.md 8g)
   observer:
-    gain: 1.5                        # RETUNED (CHOSEN): D_NL eigenvalues ~1e2..1e3 1/s at 1 kHz
-    structure: lower-triangular
+    kind: momentum                   # CHOSEN (8f); "paper" is eqs. 5-8d with the gain below
+    bandwidth: 150                   # rad/s, CHOSEN (5.5)
+    second_stage: true
+    velocity_cell: 0.5               # CHOSEN (8h)
+    position_cell: 0.5
+    gain: 1.5                        # kind paper, RETUNED (CHOSEN): D_NL eigenvalues ~1e2..1e3 1/s
+    structure: diagonal              # kind paper (5.5)
+  friction_ff:                       # eq. 8i: as `ndoctl identify friction` finds it (docs/controller.md 5.6)
+    coulomb: [0.20, 0.20, 0.10]
+    viscous: [0.05, 0.05, 0.03]
   gftsm: {alpha: 7, beta: 2, p: 9, o: 5, eps: 1.0e-3}
   reaching: {mu1: 0.5, mu2: 0.5, k1: [0.3, 0.3, 0.1], k2: [0.6, 0.6, 0.3], z: 0.5}  # RETUNED (CHOSEN)
   impfal: {b: 0.5, c: 0.02, d: 1.0, f1: 1.0, f2: 1.0}
   lsmc: {lam: 5}
   nftsmc: {alpha: 7, beta: 2, gamma: 2, p: 9, q: 5}
   ctpd: {kp: 400, kd: 40}
+
+# The offline `continuous` mode runs the paper's observer without feed-forward (eq. 8).
+continuous_overrides:
+  observer: {kind: paper, structure: lower-triangular}
+  friction_ff: {coulomb: 0, viscous: 0}
 
 # CAN ids: command id = the motor's id; reply_id = the master id it answers on, set per motor (Katz
 # firmware: CAN_MASTER; Damiao: MST_ID, default can_id + 0x10). Motors left on a shared master id
@@ -46,6 +60,7 @@ scenario:
   q0: [0.5, 0.5, 0.5]
   trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}
   disturbance_step: {time: 1.57, torque: [0.3, 0.3, 0.1]}
+  clean_step: {time: 3.0, torque: [0.3, 0.3, 0.1]}
   plant_rate_hz: 2000              # CHOSEN: MSE within 0.12 % of 10 kHz (docs/controller.md 5.4)
   continuous_dt: 1.0e-4
   use_motor_torque_limits: true

@@ -11,6 +11,7 @@ import pytest
 
 from ndoarm.control import ArmState, RefSample, make_controller
 from ndoarm.control.controllers import CONTROLLERS
+from ndoarm.control.gains import FrictionFfConfig
 
 Q = np.array([0.3, 0.7, -0.4])
 QD = np.array([0.5, -0.8, 1.1])
@@ -111,6 +112,8 @@ def test_law_matches_hand_computed_torque(name, paper_cfg, paper_arm, platform_a
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_first_step_is_the_law_with_zero_estimate(name, paper_cfg, paper_arm):
+    # the law at the reply itself, without the feed-forward (8g and 8i have tests of their own)
+    paper_cfg = replace(paper_cfg, delay_compensation=False, friction_ff=FrictionFfConfig())
     ctrl = make_controller(paper_cfg, paper_arm, name)
     ctrl.reset(STATE)
     got = np.array(ctrl.step(STATE, REF))

@@ -14,6 +14,8 @@ from ndoarm.control.model import Vec3
 
 CONTROLLER_NAMES = ("ndo-bgftsmc", "bgftsmc", "ndo-lsmc", "ndo-nftsmc", "ctpd")
 OBSERVER_STRUCTURES = ("lower-triangular", "diagonal")
+OBSERVER_KINDS = ("paper", "momentum")
+CONTACT_REACTIONS = ("fault", "stop")
 
 
 @dataclass(frozen=True, slots=True)
@@ -23,6 +25,36 @@ class ObserverConfig:
     # CHOSEN: samples between a torque command and the feedback that first shows its effect; 1 for
     # MIT-mode motors, which reply to each command with the state at its arrival.
     feedback_delay: int = 1
+    # "paper": eqs. 5-8 with D_NL = gain L M0^-1 (8d). "momentum" (CHOSEN, docs/controller.md 8f): the
+    # generalized-momentum form with a constant per-joint bandwidth, D_NL = diag(bandwidth).
+    kind: str = "paper"
+    bandwidth: Vec3 | None = None  # rad/s; None: CHOSEN from the rate, rate_hz / 5 (w T = 0.2)
+    second_stage: bool = True  # CHOSEN: a second first-order stage at the same bandwidth (8f)
+    # CHOSEN: half-width, in reply LSBs, of the velocity cell the estimate is kept in (8h); 0 = off
+    velocity_cell: float = 0.5
+    position_cell: float = 0.5  # CHOSEN: the same for the position (8h); 0 = off
+
+
+@dataclass(frozen=True, slots=True)
+class FrictionFfConfig:  # eq. 8i; coefficients identified (ndoctl identify friction) or CHOSEN
+    coulomb: Vec3 = (0.0, 0.0, 0.0)  # N m
+    viscous: Vec3 = (0.0, 0.0, 0.0)  # N m s/rad
+    band: float = 0.01  # rad/s, CHOSEN: the tanh width of the Coulomb term's sign
+
+    @property
+    def active(self) -> bool:
+        return any(self.coulomb) or any(self.viscous)
+
+
+@dataclass(frozen=True, slots=True)
+class ContactConfig:  # eq. 8j, CHOSEN
+    enabled: bool = False
+    threshold: Vec3 = (1.0, 1.0, 1.0)  # N m of external-torque residual beyond its baseline
+    cycles: int = 3  # consecutive cycles beyond the threshold
+    baseline_s: float = 0.25  # time constant of the residual's level-and-trend baseline
+    reaction: str = "fault"  # "fault": zero torque; "stop": hold the measured pose
+    arm_s: float = 1.0  # the baseline is learned this long after a reset before a contact may be reported
+    stick_band: float = 0.1  # rad/s: below it the threshold widens towards 2 F_c more (sticking)
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,10 +117,29 @@ class ControllerConfig:
     lsmc: LsmcConfig = field(default_factory=LsmcConfig)
     nftsmc: NftsmcConfig = field(default_factory=NftsmcConfig)
     ctpd: CtpdConfig = field(default_factory=CtpdConfig)
+    # CHOSEN (8g): predict the one-sample-old reply to the command instant; acts when feedback_delay = 1
+    delay_compensation: bool = True
+    friction_ff: FrictionFfConfig = field(default_factory=FrictionFfConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
 
     @property
     def period(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def observer_bandwidth(self) -> Vec3:
+        """The momentum observer's per-joint bandwidth (rad/s): configured, or rate_hz / 5 (CHOSEN)."""
+        w = self.observer.bandwidth
+        if w is None:
+            return (self.rate_hz / 5.0,) * 3
+        return w
+
+
+def flag(d: Any, key: str, path: str, default: bool) -> bool:
+    v = d.get(key, default)
+    if not isinstance(v, bool):
+        raise ConfigError(f"{path}.{key}", f"expected true or false, got {v!r}")
+    return v
 
 
 def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> ControllerConfig:
@@ -107,12 +158,28 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
             "lsmc",
             "nftsmc",
             "ctpd",
+            "delay_compensation",
+            "friction_ff",
+            "contact",
         },
     )
     df = ControllerConfig()
 
     ob = section(d.get("observer"), f"{path}.observer", required=False)
-    check_keys(ob, f"{path}.observer", {"gain", "structure", "feedback_delay"})
+    check_keys(
+        ob,
+        f"{path}.observer",
+        {
+            "gain",
+            "structure",
+            "feedback_delay",
+            "kind",
+            "bandwidth",
+            "second_stage",
+            "velocity_cell",
+            "position_cell",
+        },
+    )
     fd = ob.get("feedback_delay", df.observer.feedback_delay)
     if fd not in (0, 1) or isinstance(fd, bool):
         raise ConfigError(f"{path}.observer.feedback_delay", f"expected 0 or 1 (samples), got {fd!r}")
@@ -120,6 +187,19 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
         gain=number(ob, "gain", f"{path}.observer", df.observer.gain, lo=0.0, lo_open=True),
         structure=choice(ob, "structure", f"{path}.observer", OBSERVER_STRUCTURES, df.observer.structure),
         feedback_delay=int(fd),
+        kind=choice(ob, "kind", f"{path}.observer", OBSERVER_KINDS, df.observer.kind),
+        bandwidth=(
+            None
+            if ob.get("bandwidth") is None
+            else vec3(ob, "bandwidth", f"{path}.observer", (0.0,) * 3, lo=0.0, lo_open=True)
+        ),
+        second_stage=flag(ob, "second_stage", f"{path}.observer", df.observer.second_stage),
+        velocity_cell=number(
+            ob, "velocity_cell", f"{path}.observer", df.observer.velocity_cell, lo=0.0, hi=4.0
+        ),
+        position_cell=number(
+            ob, "position_cell", f"{path}.observer", df.observer.position_cell, lo=0.0, hi=4.0
+        ),
     )
 
     pg = f"{path}.gftsm"
@@ -185,6 +265,33 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
     check_keys(ct, pc, {"kp", "kd"})
     ctpd = CtpdConfig(kp=vec3(ct, "kp", pc, df.ctpd.kp, lo=0.0), kd=vec3(ct, "kd", pc, df.ctpd.kd, lo=0.0))
 
+    pf = f"{path}.friction_ff"
+    ff = section(d.get("friction_ff"), pf, required=False)
+    check_keys(ff, pf, {"coulomb", "viscous", "band"})
+    fdf = df.friction_ff
+    friction_ff = FrictionFfConfig(
+        coulomb=vec3(ff, "coulomb", pf, fdf.coulomb, lo=0.0),
+        viscous=vec3(ff, "viscous", pf, fdf.viscous, lo=0.0),
+        band=number(ff, "band", pf, fdf.band, lo=0.0, lo_open=True),
+    )
+
+    pk = f"{path}.contact"
+    co = section(d.get("contact"), pk, required=False)
+    check_keys(co, pk, {"enabled", "threshold", "cycles", "baseline_s", "reaction", "arm_s", "stick_band"})
+    cdf = df.contact
+    cycles = co.get("cycles", cdf.cycles)
+    if isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 1000:
+        raise ConfigError(f"{pk}.cycles", f"expected a whole number of cycles in 1..1000, got {cycles!r}")
+    contact = ContactConfig(
+        enabled=flag(co, "enabled", pk, cdf.enabled),
+        threshold=vec3(co, "threshold", pk, cdf.threshold, lo=0.0, lo_open=True),
+        cycles=cycles,
+        baseline_s=number(co, "baseline_s", pk, cdf.baseline_s, lo=0.0, lo_open=True),
+        reaction=choice(co, "reaction", pk, CONTACT_REACTIONS, cdf.reaction),
+        arm_s=number(co, "arm_s", pk, cdf.arm_s, lo=0.0, hi=60.0),
+        stick_band=number(co, "stick_band", pk, cdf.stick_band, lo=0.0, lo_open=True),
+    )
+
     return ControllerConfig(
         name=choice(d, "name", path, CONTROLLER_NAMES, df.name),
         rate_hz=number(d, "rate_hz", path, df.rate_hz, lo=1.0, hi=20000.0),
@@ -197,4 +304,7 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
         lsmc=lsmc,
         nftsmc=nftsmc,
         ctpd=ctpd,
+        delay_compensation=flag(d, "delay_compensation", path, df.delay_compensation),
+        friction_ff=friction_ff,
+        contact=contact,
     )

@@ -27,6 +27,7 @@ from ndoarm.control.model import Vec3
 from ndoarm.daemon.api import RequestApi
 from ndoarm.daemon.calibrate import HomingRequests
 from ndoarm.daemon.config import DaemonConfig
+from ndoarm.daemon.contact import on_contact
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.homing import HomingError
 from ndoarm.daemon.motion import ZERO3, Motion
@@ -38,6 +39,7 @@ from ndoarm.daemon.stream_requests import StreamRequests
 from ndoarm.daemon.timing import LoopStats, PeriodicTimer
 from ndoarm.daemon.tuning import GainRequests
 from ndoarm.motor import Codec, JointReply
+from ndoarm.motor.joints import reply_lsb
 from ndoarm.telemetry import Ring
 from ndoarm.trajectory import Sinusoid, sample_sinusoid
 
@@ -68,7 +70,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.pacing = pacing or cfg.timing.pacing
         self.clock = clock
         self.T = cfg.controller.period
-        self.controller = make_controller(cfg.controller, cfg.arm)
+        self.controller = make_controller(cfg.controller, cfg.arm, reply_lsb=reply_lsb(cfg.joints))
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
         self._init_homing(stored_calibration)
@@ -177,7 +179,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
             return self._torque_frames(ZERO3)
         if why is None:
             tau = self.controller.step(ArmState(q, qd), ref)
-            why = sf.check_command(q, ref.q, tau, self.state in TRACKING)
+            why = on_contact(self) or sf.check_command(q, ref.q, tau, self.state in TRACKING)
             if why is None:
                 tau = sf.clamp(tau)
                 why = sf.check_saturation()

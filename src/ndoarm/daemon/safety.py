@@ -143,6 +143,7 @@ class SafetyCounters:
     clamped: list[int] = field(default_factory=lambda: [0, 0, 0])
     faults: int = 0
     stale_cycles: int = 0  # active cycles sent as zero torque: some joint's reply was not fresh
+    contacts: int = 0  # contacts the detector reported (docs/controller.md 8j)
 
 
 def _finite3(v: Vec3) -> bool:

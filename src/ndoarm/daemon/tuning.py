@@ -12,6 +12,7 @@ from ndoarm.control.gains import ControllerConfig
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.gains import as_section, change
 from ndoarm.daemon.safety import State
+from ndoarm.motor.joints import reply_lsb
 
 SAFE_STATES = (State.IDLE, State.HOLD, State.FAULT)
 
@@ -30,14 +31,14 @@ class GainRequests:
             )
         new_cfg: ControllerConfig = a["config"]
         old = self.controller
-        new = make_controller(new_cfg, self.cfg.arm)
+        new = make_controller(new_cfg, self.cfg.arm, reply_lsb=reply_lsb(self.cfg.joints))
         if new.observer is not None and old.observer is not None and new_cfg.observer == old.cfg.observer:
             new.observer = old.observer  # the same observer: its state goes on as it was
         elif new.observer is not None:
             qd = self.feedback.velocity()
             qd = qd if all(x == x for x in qd) else (0.0, 0.0, 0.0)
             new.observer.reset(qd, old.last_dhat)  # re-initialized at the current estimate
-        new._tau1, new._tau2, new.last_dhat, new.last_s = old._tau1, old._tau2, old.last_dhat, old.last_s
+        new.carry_from(old)
         self.controller = new
         diff = a.get("diff", {})
         self.log.info("gains", changed={k: {"old": o, "new": n} for k, (o, n) in diff.items()}, k=self.k)

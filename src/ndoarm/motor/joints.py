@@ -9,6 +9,8 @@ from typing import Any
 from ndoarm.config import ConfigError, as_number, check_keys, choice, section
 from ndoarm.motor.table import MOTORS, MotorModel, motor
 
+Vec3 = tuple[float, float, float]
+
 # --- joint map ----------------------------------------------------------------------------------------
 
 
@@ -79,3 +81,11 @@ def parse_joints(d: Any, path: str = "joints") -> tuple[JointMap, JointMap, Join
     if len({j.name for j in out}) != 3:
         raise ConfigError(path, "joint names must be unique")
     return (out[0], out[1], out[2])
+
+
+def reply_lsb(joints: tuple[JointMap, JointMap, JointMap]) -> tuple[Vec3, Vec3]:
+    """The replies' (position, velocity) resolution per joint in joint units (the motor's LSB over the
+    joint's gear ratio): the quantization cells of docs/controller.md 8h."""
+    pos = tuple(j.motor.position.lsb / abs(j.gear_ratio) for j in joints)
+    vel = tuple(j.motor.velocity.lsb / abs(j.gear_ratio) for j in joints)
+    return (pos[0], pos[1], pos[2]), (vel[0], vel[1], vel[2])

@@ -37,15 +37,28 @@ class Scenario:
     plant_rate_hz: float
     continuous_dt: float
     use_motor_torque_limits: bool
+    clean_step_time: float = 3.0  # CHOSEN: mid-motion (qd_d = cos 3 = -0.99), far from any reversal
+    clean_step_torque: Vec3 = (0.0, 0.0, 0.0)  # the known external step (N m); zero: no clean-step run
+    hold_s: float = 3.0  # CHOSEN: the static hold run (the last 2 s are judged)
+    quantize: bool = True  # sampled mode: replies quantized as the motors' MIT-mode encoding
 
 
 @dataclass(frozen=True, slots=True)
 class SimSetup:
     name: str
-    arm: ArmParams  # the true plant
+    arm: ArmParams  # the configured arm: the true plant, and (scaled by hbar) the controller's model
     controller: ControllerConfig
     scenario: Scenario
     motors: tuple[MotorModel, MotorModel, MotorModel]
+    plant_override: ArmParams | None = None  # a plant that differs from the model (sweeps: payload)
+
+    @property
+    def plant(self) -> ArmParams:
+        return self.plant_override or self.arm
+
+    @property
+    def controller_arm(self) -> ArmParams:
+        return self.arm
 
 
 def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
@@ -61,6 +74,9 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
             "plant_rate_hz",
             "continuous_dt",
             "use_motor_torque_limits",
+            "clean_step",
+            "hold_s",
+            "quantize",
         },
     )
     tp = f"{path}.trajectory"
@@ -76,10 +92,16 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
     sp = f"{path}.disturbance_step"
     st = section(d.get("disturbance_step"), sp, required=False)
     check_keys(st, sp, {"time", "torque"})
+    quant = d.get("quantize", True)
+    if not isinstance(quant, bool):
+        raise ConfigError(f"{path}.quantize", f"expected true or false, got {quant!r}")
     use_lim = d.get("use_motor_torque_limits", False)
     if not isinstance(use_lim, bool):
         raise ConfigError(f"{path}.use_motor_torque_limits", f"expected true or false, got {use_lim!r}")
     dt = number(d, "continuous_dt", path, 1e-4, lo=0.0, lo_open=True, hi=1e-4)
+    cp = f"{path}.clean_step"
+    cs = section(d.get("clean_step"), cp, required=False)
+    check_keys(cs, cp, {"time", "torque"})
     return Scenario(
         duration=number(d, "duration", path, 10.0, lo=0.5, hi=3600.0),
         q0=vec3(d, "q0", path, (0.0, 0.0, 0.0)),
@@ -89,6 +111,10 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
         plant_rate_hz=number(d, "plant_rate_hz", path, 10000.0, lo=1000.0),
         continuous_dt=dt,
         use_motor_torque_limits=use_lim,
+        clean_step_time=number(cs, "time", cp, 3.0, lo=1.0),
+        clean_step_torque=vec3(cs, "torque", cp, (0.0, 0.0, 0.0)),
+        hold_s=number(d, "hold_s", path, 3.0, lo=2.5, hi=60.0),
+        quantize=quant,
     )
 
 

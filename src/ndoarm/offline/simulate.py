@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from ndoarm.control.model import Vec3, consts, coriolis_times, forward_dynamics,
 from ndoarm.control.plant import rk4_hold
 from ndoarm.offline.scenario import MODES, SimSetup
 from ndoarm.offline.trace import Trace
+from ndoarm.trajectory import Sinusoid
 
 
 def _torque_limit(setup: SimSetup) -> Vec3:
@@ -52,22 +54,57 @@ def _true_disturbance(nom_k: Any, q: Vec3, qd: Vec3, qdd: Vec3, tau: Vec3) -> Ve
     return (m[0] + c[0] - tau[0], m[1] + c[1] + t.G2 - tau[1], m[2] + c[2] + t.G3 - tau[2])
 
 
-def simulate(setup: SimSetup, controller: str, mode: str, with_step: bool = False) -> Trace:
+VARIANTS = ("run", "clean_step", "hold")
+
+
+def variant_setup(setup: SimSetup, variant: str) -> SimSetup:
+    """``run``: the scenario; ``clean_step``: the same with the known external step (and not the paper's
+    step); ``hold``: a static hold at q0 from rest for ``hold_s`` (docs/controller.md 5.5)."""
+    sc = setup.scenario
+    if variant == "clean_step":
+        sc = replace(sc, step_time=sc.clean_step_time, step_torque=sc.clean_step_torque)
+    elif variant == "hold":
+        traj = Sinusoid(amplitude=(0.0, 0.0, 0.0), offset=sc.q0)
+        sc = replace(sc, trajectory=traj, duration=sc.hold_s, step_torque=(0.0, 0.0, 0.0))
+    elif variant != "run":
+        raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    return replace(setup, scenario=sc)
+
+
+def reply_lsb(setup: SimSetup) -> tuple[Vec3, Vec3]:
+    """The replies' (position, velocity) resolution per joint: what the sampled mode quantizes to."""
+    m = setup.motors
+    return (
+        (m[0].position.lsb, m[1].position.lsb, m[2].position.lsb),
+        (m[0].velocity.lsb, m[1].velocity.lsb, m[2].velocity.lsb),
+    )
+
+
+def simulate(
+    setup: SimSetup, controller: str, mode: str, with_step: bool = False, variant: str = "run"
+) -> Trace:
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    from dataclasses import replace
-
+    setup = variant_setup(setup, variant)
+    with_step = with_step or variant == "clean_step"
     cfg = replace(setup.controller, torque_limit=_torque_limit(setup))
-    ctrl = make_controller(cfg, setup.arm, controller)
+    lsb = reply_lsb(setup) if setup.scenario.quantize else None
+    ctrl = make_controller(cfg, setup.controller_arm, controller, reply_lsb=lsb)
     wall = time.perf_counter()
-    out = (_continuous if mode == "continuous" else _sampled)(setup, ctrl, _disturbance(setup, with_step))
+    contacts: list[tuple[float, int, float]] = []
+    run = _continuous if mode == "continuous" else _sampled
+    out = run(setup, ctrl, _disturbance(setup, with_step), contacts)
     wall = time.perf_counter() - wall
-    return Trace(controller, mode, *out, has_observer=ctrl.observer is not None, wall_s=wall)
+    tr = Trace(controller, mode, *out, has_observer=ctrl.observer is not None, wall_s=wall)
+    tr.contacts = contacts
+    return tr
 
 
-def _continuous(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> tuple[np.ndarray, ...]:
+def _continuous(
+    setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3], contacts: list[Any]
+) -> tuple[np.ndarray, ...]:
     sc = setup.scenario
-    arm = setup.arm
+    arm = setup.plant
     k_true = consts(arm)
     k_nom = ctrl.k
     traj = sc.trajectory
@@ -107,9 +144,12 @@ def _continuous(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> t
     return _split(log)
 
 
-def _sampled(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> tuple[np.ndarray, ...]:
+def _sampled(
+    setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3], contacts: list[Any]
+) -> tuple[np.ndarray, ...]:
+    """``contacts`` collects the detector's reports (t, joint, residual); the run goes on (8j)."""
     sc = setup.scenario
-    arm = setup.arm
+    arm = setup.plant
     k_true = consts(arm)
     k_nom = ctrl.k
     T = ctrl.dt
@@ -121,6 +161,8 @@ def _sampled(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> tupl
     traj = sc.trajectory
 
     def measure(x: Sequence[float]) -> ArmState:
+        if not sc.quantize:
+            return ArmState((x[0], x[1], x[2]), (x[3], x[4], x[5]))
         return ArmState(
             (pos[0].quantize(x[0]), pos[1].quantize(x[1]), pos[2].quantize(x[2])),
             (vel[0].quantize(x[3]), vel[1].quantize(x[4]), vel[2].quantize(x[5])),
@@ -134,6 +176,9 @@ def _sampled(setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3]) -> tupl
         t = i * T
         ref = traj.at(t)
         tau = ctrl.step(y, ref)
+        c = ctrl.last_contact
+        if c is not None:
+            contacts.append((t, c.joint, c.residual))
         d = tau_d(t)
         tau_in = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
         q, qd = x[0:3], x[3:6]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,3 +26,4 @@ class Trace:
     s: np.ndarray
     has_observer: bool
     wall_s: float
+    contacts: list[tuple[float, int, float]] = field(default_factory=list)  # (t, joint, residual), 8j

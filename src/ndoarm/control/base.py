@@ -1,0 +1,200 @@
+"""The discrete controller's common part (docs/controller.md 8d-8j): one interface for NDO-BGFTSMC and
+its ablations (controllers.py, ablations.py).
+
+Every controller has
+- ``law(state, ref, dhat) -> tau``: the pure torque law, used inside the offline simulator's ODE;
+- ``step(state, ref) -> tau``: one sample of the discrete controller the daemon runs at ``rate_hz``:
+  keep the velocity in the reply's quantization cell (8h), estimate D_hat, predict the one-sample-old
+  reply to the command instant (8g), compute the law, add the friction feed-forward (8i), saturate to
+  ``torque_limit``, feed the saturated torque to the observer (so the estimate stays consistent with
+  what the motors were asked to do) and the contact detector (8j);
+- ``reset(state)``: forget the observer state (D_hat = 0 at the given state);
+- ``observer``: the paper's NDO or the momentum observer (8f), or None (BGFTSMC, CTPD);
+- ``last_s`` / ``last_dhat``: the sliding variable and the estimate of the last step (telemetry).
+
+All of it is float arithmetic on 3-tuples: the daemon calls ``step`` 1000 times a second and a numpy
+call costs about as much as a whole step here (bench/bench_controller.py).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+from ndoarm.control.contact import Contact, ContactDetector
+from ndoarm.control.feedback import friction_model, in_cell, predict
+from ndoarm.control.gains import ControllerConfig
+from ndoarm.control.model import ArmParams, Terms, Vec3, consts, coriolis_times, mass_times, terms
+from ndoarm.control.momentum import MomentumObserver
+from ndoarm.control.observer import NDO
+
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+def _scale(k: float, a: Vec3) -> Vec3:
+    return (k * a[0], k * a[1], k * a[2])
+
+
+def _add(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+class ArmState(NamedTuple):
+    q: Vec3
+    qd: Vec3
+
+
+class RefSample(NamedTuple):
+    q: Vec3
+    qd: Vec3
+    qdd: Vec3
+
+
+class Controller(ABC):
+    name: str = ""
+
+    with_observer: bool = True
+
+    def __init__(
+        self, cfg: ControllerConfig, nominal: ArmParams, reply_lsb: tuple[Vec3, Vec3] | None = None
+    ) -> None:
+        self.cfg = cfg
+        self.nominal = nominal
+        self.k = consts(nominal)
+        self.dt = cfg.period
+        self.tau_limit = cfg.torque_limit
+        ob = cfg.observer
+        self.observer: NDO | MomentumObserver | None = None
+        if self.with_observer:
+            self.observer = (
+                MomentumObserver(cfg.observer_bandwidth, cfg.period, ob.second_stage)
+                if ob.kind == "momentum"
+                else NDO(ob.gain, ob.structure)
+            )
+        r = cfg.reaching
+        self._mu1, self._mu2, self._k1, self._k2, self._z = r.mu1, r.mu2, r.k1, r.k2, r.z
+        self.feedback_delay = ob.feedback_delay
+        self.predicts = cfg.delay_compensation and ob.feedback_delay == 1  # eq. 8g
+        # eq. 8h: the half-widths of the replies' quantization cells (position, velocity), or None
+        self.qcell: Vec3 | None = None
+        self.cell: Vec3 | None = None
+        if reply_lsb is not None and ob.position_cell > 0.0:
+            self.qcell = _scale(ob.position_cell, reply_lsb[0])
+        if reply_lsb is not None and ob.velocity_cell > 0.0:
+            self.cell = _scale(ob.velocity_cell, reply_lsb[1])
+        f = cfg.friction_ff
+        self.ff = f if f.active else None  # eq. 8i
+        self.contact = ContactDetector(cfg.contact, f.coulomb, cfg.period) if cfg.contact.enabled else None
+        self.reset()
+
+    def reset(self, state: ArmState | None = None) -> None:
+        if self.observer is not None:
+            self.observer.reset(state.qd if state is not None else _ZERO)
+        if self.contact is not None:
+            self.contact.reset()
+        # u: the torques the observer and the prediction are fed (what was sent, minus the feed-forward)
+        self._tau1 = self._tau2 = _ZERO  # u of the previous step, and of the one before
+        self._prior: Vec3 | None = None  # the model's velocity for the next reply (8h)
+        self._qprior: Vec3 | None = None  # and its position
+        self.last_s = _ZERO
+        self.last_dhat = _ZERO  # the estimate of D (eq. 3), feed-forward included
+        self.last_qd: Vec3 = _ZERO  # the velocity estimate (8h)
+        self.last_q: Vec3 = _ZERO  # and the position estimate
+        self.last_contact: Contact | None = None
+
+    def carry_from(self, old: Controller) -> None:
+        """Take over the sample history of the controller this one replaces (a bumpless gains change)."""
+        self._tau1, self._tau2, self._prior, self._qprior = old._tau1, old._tau2, old._prior, old._qprior
+        self.last_dhat, self.last_s = old.last_dhat, old.last_s
+
+    def saturate(self, tau: Vec3) -> Vec3:
+        lim = self.tau_limit
+        return (
+            min(max(tau[0], -lim[0]), lim[0]),
+            min(max(tau[1], -lim[1]), lim[1]),
+            min(max(tau[2], -lim[2]), lim[2]),
+        )
+
+    def step(self, state: ArmState, ref: RefSample) -> Vec3:
+        """One sample: the reply (one sample old when feedback_delay = 1) -> the torque to send now."""
+        q, qd = state
+        if self._prior is not None:  # eq. 8h
+            if self.cell is not None:
+                qd = in_cell(self._prior, qd, self.cell)
+            if self.qcell is not None and self._qprior is not None:
+                q = in_cell(self._qprior, q, self.qcell)
+        t = terms(self.k, q[1], q[2])
+        cqd = coriolis_times(t, qd, qd)
+        obs = self.observer
+        if obs is not None:
+            # The interval the observer closes now (previous sample -> this one) was driven by the
+            # torque sent ``feedback_delay`` steps before the previous one: an MIT-mode reply carries
+            # the state at the command's arrival, so feedback is one sample old (8e).
+            obs.update(t, cqd, qd, self._tau2 if self.feedback_delay else self._tau1, self.dt)
+            dhat = obs.estimate(qd)
+        else:
+            dhat = _ZERO
+        self.last_qd = qd
+        self.last_q = q
+        if self.predicts:  # eq. 8g: the state at the instant this command starts to act
+            qp, qdp = predict(t, cqd, q, qd, self._tau1, dhat, self.dt)
+            self._qprior, self._prior = qp, qdp
+            t = terms(self.k, qp[1], qp[2])
+            cqd = coriolis_times(t, qdp, qdp)
+            law_state = ArmState(qp, qdp)
+        else:
+            law_state = ArmState(q, qd)
+        f = self.ff
+        ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
+        tau = self.saturate(_add(self._law(t, cqd, law_state, ref, dhat), ff))
+        u = (tau[0] - ff[0], tau[1] - ff[1], tau[2] - ff[2])
+        if (self.cell or self.qcell) and not self.predicts:  # the next reply's prior (8h)
+            acting = u if self.feedback_delay == 0 else self._tau1
+            self._qprior, self._prior = predict(t, cqd, q, qd, acting, dhat, self.dt)
+        self._tau2 = self._tau1
+        self._tau1 = u
+        d = (dhat[0] - ff[0], dhat[1] - ff[1], dhat[2] - ff[2])
+        self.last_dhat = d
+        if self.contact is not None:  # eq. 8j
+            fr = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, qd)
+            self.last_contact = self.contact.update(_add(d, fr), qd, ref.qd)
+        return tau
+
+    def continuous(self, state: ArmState, ref: RefSample, z: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+        """The continuous-time controller for an ODE right-hand side (offline ``continuous`` mode):
+        given the observer state z, return (saturated tau, dZ/dt, D_hat). Same law as ``step``."""
+        t = terms(self.k, state.q[1], state.q[2])
+        qd = state.qd
+        cqd = coriolis_times(t, qd, qd)
+        obs = self.observer
+        if obs is None:
+            return self.saturate(self._law(t, cqd, state, ref, _ZERO)), _ZERO, _ZERO
+        if not isinstance(obs, NDO):
+            raise ValueError("observer.kind momentum is discrete: the continuous mode runs 'paper'")
+        p = obs.p(qd)
+        dhat = (z[0] + p[0], z[1] + p[1], z[2] + p[2])
+        tau = self.saturate(self._law(t, cqd, state, ref, dhat))
+        return tau, obs.derivative(t, cqd, qd, tau, z), dhat
+
+    def law(self, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3:
+        """The unsaturated torque law, pure apart from recording ``last_s``. Controllers without an
+        observer ignore ``dhat``."""
+        if self.observer is None:
+            dhat = _ZERO
+        t = terms(self.k, state.q[1], state.q[2])
+        return self._law(t, coriolis_times(t, state.qd, state.qd), state, ref, dhat)
+
+    @abstractmethod
+    def _law(self, t: Terms, cqd: Vec3, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3: ...
+
+    def _computed_torque(
+        self, t: Terms, cqd: Vec3, a: list[float], s: list[float], sw: list[float], dhat: Vec3
+    ) -> Vec3:
+        """M0 a + C0 qd + G0 - D_hat + tau_sw, recording s (the ablations' common form, controller.md 2.4)."""
+        m = mass_times(t, (a[0], a[1], a[2]))
+        self.last_s = (s[0], s[1], s[2])
+        return (
+            m[0] + cqd[0] - dhat[0] + sw[0],
+            m[1] + cqd[1] + t.G2 - dhat[1] + sw[1],
+            m[2] + cqd[2] + t.G3 - dhat[2] + sw[2],
+        )

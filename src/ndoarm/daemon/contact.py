@@ -1,0 +1,45 @@
+"""The daemon's reaction to a contact the controller's detector reports (docs/controller.md 8j,
+docs/safety.md "Contact"): ``fault`` (zero torque, then exit motor mode) or ``stop`` (hold the measured
+pose), logged with the joint, the residual and the threshold."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ndoarm.control.contact import Contact
+from ndoarm.daemon.safety import State
+
+# Where a contact is a contact: while the arm follows a reference or holds one. Not while homing (a
+# guided move into a mechanical stop is a contact by design) and not while disabled.
+CONTACT_STATES = (State.RUNNING, State.STOPPING, State.STREAMING, State.HOLD)
+
+
+def on_contact(d: Any) -> str | None:
+    """After the controller's step: if it reported a contact in a state where that means one, log it and
+    react; return the FAULT reason for ``fault``, else None."""
+    c: Contact | None = d.controller.last_contact
+    if c is None or d.state not in CONTACT_STATES:
+        return None
+    name = d.cfg.joints[c.joint].name
+    reaction = d.controller.cfg.contact.reaction
+    d.log.warning(
+        "contact",
+        joint=c.joint,
+        joint_name=name,
+        residual_nm=round(c.residual, 4),
+        threshold_nm=round(c.threshold, 4),
+        reaction=reaction,
+        state=d.state.name,
+        k=d.k,
+    )
+    d.safety.counters.contacts += 1
+    if reaction == "fault":
+        return (
+            f"contact: joint {c.joint} ({name}) external torque {c.residual:+.3g} N m "
+            f"beyond {c.threshold:.3g} N m"
+        )
+    d.motion.hold(d.feedback.position())
+    if d.state != State.HOLD:
+        d._set_state(State.HOLD, f"contact on joint {c.joint} ({name}): holding the measured pose")
+    d.controller.contact.reset()
+    return None
