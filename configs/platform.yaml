@@ -26,12 +26,18 @@ controller:
   delay_compensation: true           # CHOSEN (docs/controller.md 8g)
   observer:
     kind: momentum                   # CHOSEN (8f); "paper" is eqs. 5-8d with the gain below
-    bandwidth: 150                   # rad/s, CHOSEN (5.5)
+    bandwidth: [130, 150, 150]       # rad/s, CHOSEN (5.5: the yaw joint lower for a quiet hold)
     second_stage: true
     velocity_cell: 0.5               # CHOSEN (8h)
     position_cell: 0.5
     gain: 1.5                        # kind paper, RETUNED (CHOSEN): D_NL eigenvalues ~1e2..1e3 1/s
     structure: diagonal              # kind paper (5.5)
+  contact:                           # eq. 8j (docs/controller.md 5.5): off until friction is identified
+    enabled: false
+    threshold: [0.03, 0.1, 0.02]     # N m, CHOSEN: ~45 % of a contact of 20 % of the peak torque
+    cycles: 3
+    baseline_s: 0.25
+    reaction: fault                  # or stop: hold the measured pose
   friction_ff:                       # eq. 8i: as `ndoctl identify friction` finds it (docs/controller.md 5.6)
     coulomb: [0.20, 0.20, 0.10]
     viscous: [0.05, 0.05, 0.03]

@@ -1,0 +1,116 @@
+"""Issue 12's acceptance in the offline simulator's sampled mode (1 kHz, one-sample-old replies, MIT-mode
+quantization), with the controller objects the daemon runs: docs/controller.md 5.5."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ndoarm.control.controllers import PAPER_COMPARISON
+from ndoarm.control.gains import ContactConfig
+from ndoarm.offline.compare import run_comparison
+from ndoarm.offline.response import mse_after
+from ndoarm.offline.scenario import load_setup
+from ndoarm.offline.simulate import simulate
+
+_RUNS: dict[str, dict] = {}
+
+
+def _comparison(name, tmp_path_factory):
+    if name not in _RUNS:
+        out = tmp_path_factory.mktemp(name)
+        _RUNS[name] = run_comparison(name, list(PAPER_COMPARISON), "sampled", out, jobs=2, figures=False)
+    return _RUNS[name]
+
+
+@pytest.fixture(scope="module", params=["paper-sim", "platform"])
+def sampled(request, tmp_path_factory):
+    return request.param, _comparison(request.param, tmp_path_factory)
+
+
+def test_the_one_sample_lag_was_the_whole_tracking_error_and_prediction_removes_it():
+    """Finding 1 of issue 12: without the prediction, MSE after 1 s is (T qd_d)^2 / 2 = 5.0e-7 on every
+    joint (the arm one sample ahead of its reference); with it (8g), at most 1e-7."""
+    for name in ("paper-sim", "platform"):
+        s = load_setup(name, "sampled")
+        off = replace(s, controller=replace(s.controller, delay_compensation=False))
+        lagging = mse_after(simulate(off, "ndo-bgftsmc", "sampled"))
+        assert all(4.0e-7 < m < 6.5e-7 for m in lagging), (name, lagging)
+        assert all(m <= 1e-7 for m in mse_after(simulate(s, "ndo-bgftsmc", "sampled"))), name
+
+
+def test_ndo_bgftsmc_tracks_within_1e7_and_quietly(sampled):
+    name, res = sampled
+    m = res["controllers"]["ndo-bgftsmc"]
+    assert all(x <= 1e-7 for x in m["mse_after_1s"]), m["mse_after_1s"]
+    assert all(x <= 0.5 for x in m["dhat_noise_rms"]), m["dhat_noise_rms"]
+    if name == "paper-sim":
+        assert all(x <= 1000.0 for x in m["torque_tv"]), m["torque_tv"]
+    assert m["stable"]
+
+
+def test_ndo_bgftsmc_leads_the_observer_ablations_after_the_start_up(sampled):
+    _, res = sampled
+    ctl = res["controllers"]
+    ref = ctl["ndo-bgftsmc"]["mse_after_1s"]
+    for other in ("ndo-lsmc", "ndo-nftsmc"):
+        assert all(r < o for r, o in zip(ref, ctl[other]["mse_after_1s"], strict=True)), other
+
+
+def test_platform_clean_step_and_hold_meet_their_targets(tmp_path_factory):
+    """Met on the platform; paper-sim's clean step misses on joint 2 (docs/controller.md 5.5)."""
+    m = _comparison("platform", tmp_path_factory)["controllers"]["ndo-bgftsmc"]
+    for j, c in enumerate(m["clean_step"]):
+        assert c["settling_s"] <= 0.04 and c["overshoot_pct"] <= 5.0, (j, c)
+    for j, h in enumerate(m["hold_chatter"]):
+        assert h["sign_changes_per_s"] <= 50 and h["peak_to_peak"] <= 0.1, (j, h)
+
+
+def test_robust_to_friction_mis_identification_and_model_error_on_the_platform():
+    s = load_setup("platform", "sampled")
+    f = s.controller.friction_ff
+    cases = [
+        replace(f, coulomb=tuple(k * x for x in f.coulomb), viscous=tuple(k * x for x in f.viscous))
+        for k in (0.8, 1.2)
+    ]
+    for c in [replace(s.controller, friction_ff=x) for x in cases] + [
+        replace(s.controller, hbar=h) for h in (0.9, 1.1)
+    ]:
+        tr = simulate(replace(s, controller=c), "ndo-bgftsmc", "sampled")
+        assert all(m <= 2e-7 for m in mse_after(tr)), (c.hbar, c.friction_ff)
+
+
+def _contact_setup(name, thresholds):
+    s = load_setup(name, "sampled")
+    cfg = replace(s.controller, contact=ContactConfig(enabled=True, threshold=thresholds, cycles=3))
+    return replace(s, controller=cfg)
+
+
+@pytest.mark.parametrize(
+    "name, thresholds", [("platform", (0.03, 0.1, 0.02)), ("paper-sim", (5.0, 6.0, 2.5))]
+)
+def test_a_contact_of_20_percent_of_peak_torque_is_found_within_20_ms(name, thresholds):
+    s = _contact_setup(name, thresholds)
+    tr = simulate(s, "ndo-bgftsmc", "sampled")
+    peak = np.abs(tr.tau[tr.t >= 0.245]).max(axis=0)
+    for j in range(3):
+        for sign in (1.0, -1.0):
+            step = [0.0, 0.0, 0.0]
+            step[j] = sign * 0.2 * float(peak[j])
+            sc = replace(s.scenario, clean_step_torque=tuple(step))
+            got = simulate(replace(s, scenario=sc), "ndo-bgftsmc", "sampled", variant="clean_step")
+            hits = [c for c in got.contacts if c[0] >= sc.clean_step_time and c[1] == j]
+            assert hits and hits[0][0] - sc.clean_step_time <= 0.020, (j, sign, got.contacts[:3])
+
+
+def test_no_false_contact_in_60_s_of_the_paper_trajectory_on_the_platform():
+    s = _contact_setup("platform", (0.03, 0.1, 0.02))
+    s = replace(s, scenario=replace(s.scenario, duration=60.0))
+    assert simulate(s, "ndo-bgftsmc", "sampled").contacts == []
+
+
+def test_continuous_mode_still_runs_the_papers_observer():
+    s = load_setup("paper-sim", "continuous")
+    assert s.controller.observer.kind == "paper" and not s.controller.friction_ff.active

@@ -1,0 +1,155 @@
+"""The discrete controller's handling of one-sample-old, quantized replies (docs/controller.md 8f-8j),
+unit by unit, with no bus: prediction, quantization cells, the momentum observer, the friction
+feed-forward and the contact detector."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from ndoarm.config import ConfigError
+from ndoarm.control.contact import ContactDetector
+from ndoarm.control.controllers import ArmState, RefSample, make_controller
+from ndoarm.control.feedback import friction_model, in_cell, predict
+from ndoarm.control.gains import ContactConfig, FrictionFfConfig, parse_controller
+from ndoarm.control.model import consts, coriolis_times, terms
+from ndoarm.control.momentum import MomentumObserver
+from ndoarm.control.plant import rk4_hold
+
+T = 1e-3
+Q = (0.3, 0.5, -0.4)
+QD = (0.7, -0.4, 0.9)
+
+
+def _frictionless(arm):
+    return replace(arm, viscous=(0.0, 0.0, 0.0), coulomb=(0.0, 0.0, 0.0))
+
+
+def test_prediction_is_the_nominal_plant_one_period_ahead(paper_arm):
+    nominal = _frictionless(paper_arm.scaled(0.98))
+    k = consts(nominal)
+    t = terms(k, Q[1], Q[2])
+    u = (5.0, -12.0, 3.0)
+    dhat = (1.5, 2.0, -0.5)  # a disturbance acting as a torque: the plant sees u + dhat
+    qp, qdp = predict(t, coriolis_times(t, QD, QD), Q, QD, u, dhat, T)
+    x = rk4_hold(nominal, (*Q, *QD), (u[0] + dhat[0], u[1] + dhat[1], u[2] + dhat[2]), T / 10, 10)
+    for i in range(3):
+        assert qp[i] == pytest.approx(x[i], abs=5e-8)  # O(T^3) rad
+        # O(T^2) rad/s: within 1 % of the velocity change it predicts (T qdd, 0.01-0.12 rad/s here)
+        assert abs(qdp[i] - x[3 + i]) <= 0.01 * abs(x[3 + i] - QD[i])
+    # and it is a real correction: the reply itself is off by about T qd
+    assert abs(x[0] - Q[0]) > 5e-4
+
+
+def test_the_estimate_stays_in_the_cell_the_reply_allows():
+    half = (0.01, 0.01, 0.01)
+    got = in_cell((1.0, 2.005, -3.1), (1.02, 2.0, -3.0), half)
+    assert got == pytest.approx((1.01, 2.005, -3.01))
+
+
+def test_momentum_observer_finds_a_constant_external_torque(paper_arm):
+    nominal = _frictionless(paper_arm.scaled(0.98))
+    k = consts(nominal)
+    obs = MomentumObserver((150.0, 150.0, 150.0), T, second_stage=True)
+    d = (4.0, -6.0, 2.5)
+    x = (*Q, *QD)
+    u = (1.0, 20.0, 8.0)
+    tau_in = (u[0] + d[0], u[1] + d[1], u[2] + d[2])
+    for _ in range(80):  # 80 ms: two stages at 150 rad/s are within 0.1 % by then
+        q, qd = x[0:3], x[3:6]
+        t = terms(k, q[1], q[2])
+        obs.update(t, coriolis_times(t, qd, qd), qd, u, T)
+        x = rk4_hold(nominal, x, tau_in, T / 4, 4)
+    assert obs.estimate() == pytest.approx(d, abs=0.02)
+
+
+def test_one_velocity_lsb_moves_the_momentum_estimate_by_its_inertia_times_bandwidth(paper_arm):
+    """The paper's D_NL = lam L M0^-1 moves D_hat by ~lam * LSB on every joint; the momentum form by
+    (1 - e^{-wT}) M0 dv / T: the noise scales with the joint's inertia (8f)."""
+    k = consts(paper_arm.scaled(0.98))
+    t = terms(k, Q[1], Q[2])
+    obs = MomentumObserver((150.0, 150.0, 150.0), T, second_stage=False)
+    zero = (0.0, 0.0, 0.0)
+    obs.update(t, zero, zero, zero, T)
+    obs.update(t, zero, zero, (0.0, t.G2, t.G3), T)  # at rest, holding gravity: D_hat stays 0
+    assert obs.estimate() == pytest.approx(zero, abs=1e-9)
+    dv = 0.0244  # one AK80-9 velocity LSB
+    obs.update(t, zero, (dv, 0.0, 0.0), (0.0, t.G2, t.G3), T)
+    a = 1.0 - math.exp(-150.0 * T)
+    assert obs.estimate()[0] == pytest.approx(a * t.m11 * dv / T, rel=0.02)
+
+
+def test_friction_feed_forward_is_sent_but_not_learned_by_the_observer(paper_cfg, paper_arm):
+    f = FrictionFfConfig(coulomb=(3.0, 2.0, 1.0), viscous=(1.0, 0.5, 0.2), band=0.01)
+    cfg = replace(paper_cfg, friction_ff=f, delay_compensation=False)
+    with_ff = make_controller(cfg, paper_arm)
+    without = make_controller(replace(cfg, friction_ff=FrictionFfConfig()), paper_arm)
+    ref = RefSample((0.0, 0.0, 0.0), (0.5, -0.2, 0.0), (0.0, 0.0, 0.0))
+    s = ArmState(Q, QD)
+    a, b = with_ff.step(s, ref), without.step(s, ref)
+    ff = friction_model(f.coulomb, f.viscous, f.band, ref.qd)
+    assert a == pytest.approx(tuple(b[i] + ff[i] for i in range(3)))
+    assert ff[0] == pytest.approx(3.0 * math.tanh(50.0) + 0.5)
+    assert ff[2] == 0.0
+    # the observer is fed what the law asked for: the feed-forward is model, not disturbance
+    assert with_ff._tau1 == pytest.approx(without._tau1)
+
+
+def test_predicted_controller_differs_from_the_law_at_the_reply(paper_cfg, paper_arm):
+    on = make_controller(paper_cfg, paper_arm)
+    off = make_controller(replace(paper_cfg, delay_compensation=False), paper_arm)
+    ref = RefSample((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+    s = ArmState(Q, QD)
+    assert on.predicts and not off.predicts
+    assert on.step(s, ref) != pytest.approx(off.step(s, ref))
+
+
+def _detector(**kw):
+    cfg = replace(ContactConfig(enabled=True, threshold=(0.1, 0.1, 0.1), cycles=3, arm_s=0.1), **kw)
+    return ContactDetector(cfg, (0.2, 0.2, 0.2), T)
+
+
+MOVING = (1.0, 1.0, 1.0)
+
+
+def test_contact_is_reported_after_its_cycles_beyond_the_threshold_and_names_the_joint():
+    det = _detector()
+    for _ in range(200):  # learn a baseline of 0.5 N m
+        assert det.update((0.5, 0.5, 0.5), MOVING, MOVING) is None
+    got = [det.update((0.5, 0.5, 0.75), MOVING, MOVING) for _ in range(3)]
+    assert got[0] is None and got[1] is None
+    assert got[2] is not None and got[2].joint == 2
+    assert got[2].residual == pytest.approx(0.25, abs=1e-6)
+
+
+def test_slow_model_error_and_a_stuck_joint_are_not_contacts():
+    det = _detector()
+    for k in range(3000):  # a 1 N m/s drift of the residual is model error
+        assert det.update((0.001 * k, 0.0, 0.0), MOVING, MOVING) is None
+    det = _detector()
+    for _ in range(200):
+        det.update((0.0, 0.0, 0.0), MOVING, MOVING)
+    stuck = (0.0, 0.0, 0.0)  # at rest friction is anywhere in +-F_c: a 0.3 N m jump is not a contact
+    assert all(det.update((0.3, 0.0, 0.0), stuck, stuck) is None for _ in range(50))
+
+
+def test_no_contact_is_reported_while_the_baseline_is_learned():
+    det = _detector(arm_s=0.1)
+    assert all(det.update((5.0 * (k % 2), 0.0, 0.0), MOVING, MOVING) is None for k in range(100))
+
+
+def test_observer_and_contact_config_errors_name_the_key():
+    with pytest.raises(ConfigError, match=r"controller\.observer\.kind"):
+        parse_controller({"observer": {"kind": "kalman"}})
+    with pytest.raises(ConfigError, match=r"controller\.observer\.bandwidth"):
+        parse_controller({"observer": {"bandwidth": [100, 0, 100]}})
+    with pytest.raises(ConfigError, match=r"controller\.contact\.cycles"):
+        parse_controller({"contact": {"cycles": 0}})
+    with pytest.raises(ConfigError, match=r"controller\.contact\.reaction"):
+        parse_controller({"contact": {"reaction": "scream"}})
+    with pytest.raises(ConfigError, match=r"controller\.friction_ff\.coulomb"):
+        parse_controller({"friction_ff": {"coulomb": [-1, 0, 0]}})
+    with pytest.raises(ConfigError, match=r"controller\.delay_compensation"):
+        parse_controller({"delay_compensation": "yes"})
