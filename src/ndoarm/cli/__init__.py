@@ -2,6 +2,7 @@
 
 Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
 home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, watch [--rate HZ],
+identify friction [--joint J] [--speeds V,V] [--band RAD] [--out FILE],
 gains show | set KEY=VALUE... [--save],
 load FILE [--name N] [--replace], unload NAME, list, stats, record start FILE | stop | run FILE
 [--duration S]. Local verbs: plot FILE, simulate, dbc. ndoctl reads trajectory files and writes
@@ -45,6 +46,16 @@ def _global_options(common: argparse.ArgumentParser, daemon: argparse.ArgumentPa
     daemon.add_argument(
         "--timeout", type=float, default=dft(10.0), help="seconds to wait for the daemon (default: 10)"
     )
+
+
+def _floats(s: str) -> list[float]:
+    try:
+        v = [float(x) for x in s.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {s!r}") from None
+    if not v or not all(x > 0 for x in v):
+        raise argparse.ArgumentTypeError(f"expected positive speeds, got {s!r}")
+    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,6 +145,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("file", nargs="?")
     s.add_argument("--duration", type=float, help="run: stop after this many seconds")
     s.add_argument("--done", help=argparse.SUPPRESS)  # run: write the result here (record start's child)
+    s.set_defaults(func=_cmd_daemon)
+
+    s = sub.add_parser(
+        "identify",
+        help="constant-velocity sweeps on the arm (enabled, HOLD): fit Coulomb and viscous friction",
+        parents=[common, daemon],
+    )
+    s.add_argument("what", choices=["friction"])
+    s.add_argument("--joint", type=int, action="append", choices=[0, 1, 2], help="only this joint")
+    s.add_argument(
+        "--speeds",
+        type=_floats,
+        default=[0.1, 0.2, 0.4, 0.6],
+        help="rad/s, comma list (default 0.1,0.2,0.4,0.6)",
+    )
+    s.add_argument("--band", type=float, default=1.2, help="rad swept around the current pose (default 1.2)")
+    s.add_argument("--sweep-timeout", type=float, default=120.0, help="seconds one sweep may take")
+    s.add_argument("--out", help="where the config fragment is saved (default friction-CONFIG.yaml)")
     s.set_defaults(func=_cmd_daemon)
 
     s = sub.add_parser("plot", help="PNG plots of a telemetry recording", parents=[common])

@@ -179,6 +179,10 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
         elif verb == "gains":
             call_args = _gain_args(args)
         path = _socket_path(args)
+        if verb == "identify":
+            from ndoarm.cli.identify import run as identify
+
+            return identify(path, args)
         if verb in ("home", "zero", "clear-faults", "watch"):
             from ndoarm.cli.homing import run
 

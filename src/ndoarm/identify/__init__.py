@@ -1,0 +1,1 @@
+"""Identification on the arm (friction: docs/controller.md 5.6)."""
