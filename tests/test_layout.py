@@ -7,7 +7,7 @@ import ast
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
-PURE = ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor")
+PURE = ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor", "ndoarm.identify")
 IO = ("ndoarm.daemon", "ndoarm.bus", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.sim", "ndoarm.cli")
 MAX_FILE_LINES = 350
 MAX_CLASS_LINES = 200
@@ -110,7 +110,7 @@ def test_files_and_classes_fit_on_a_few_screens():
 
 LAYERS = (  # docs/architecture.md, top to bottom: a module may import its own layer and the ones above
     ("ndoarm", "ndoarm.config", "ndoarm.logs"),
-    ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor"),
+    ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor", "ndoarm.identify"),
     ("ndoarm.bus", "ndoarm.bus_fast", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.client"),
     ("ndoarm.sim",),
     ("ndoarm.offline",),
