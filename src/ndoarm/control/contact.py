@@ -8,7 +8,10 @@ contact is |r - b| beyond the joint's threshold for ``cycles`` consecutive cycle
 Coulomb term is unknown within +-F_c (sticking, and the observer re-converging after the flip), so the
 threshold widens there by 2 F_c (1 - tanh(v / stick_band)), v the smaller of |qd| and |qd_ref|.
 The baseline stops following while the residual is beyond the threshold,
-so a contact is not learned as model error. After a reset (enable, a reported contact) the detector learns
+so a contact is not learned as model error, and while the joint is near sticking (the threshold widened
+to more than twice its value) for at most FREEZE_S, so a contact made at a reversal is found once the
+joint moves again.
+After a reset (enable, a reported contact) the detector learns
 its baseline for ``arm_s`` before it may report: the observer converges and the baseline settles.
 """
 
@@ -19,6 +22,9 @@ from typing import NamedTuple
 
 from ndoarm.control.gains import ContactConfig
 from ndoarm.control.model import Vec3
+
+FREEZE_S = 0.3  # CHOSEN: the baseline is held near sticking at most this long (a reversal's dwell is
+# shorter); a joint at rest for longer (HOLD) learns again
 
 
 class Contact(NamedTuple):
@@ -37,12 +43,14 @@ class ContactDetector:
         self._alpha = 1.0 - (1.0 - g) ** 2  # critically damped double exponential smoothing (Brown)
         self._beta = g * g
         self._arm_n = max(1, round(cfg.arm_s / period))
+        self._freeze_n = round(FREEZE_S / period)
         self.reset()
 
     def reset(self) -> None:
         self.level: list[float] | None = None
         self.trend = [0.0, 0.0, 0.0]
         self.count = [0, 0, 0]
+        self.stuck = [0, 0, 0]  # cycles the baseline has been held near sticking
         self.last: Vec3 = (0.0, 0.0, 0.0)  # r - baseline, telemetry
         self.k = 0
 
@@ -69,7 +77,13 @@ class ContactDetector:
                 level[i] = pred  # frozen: a contact is not model error
                 if count[i] >= cfg.cycles and hit is None:
                     hit = Contact(i, dev, thr)
+            elif thr > 2.0 * cfg.threshold[i] and self.stuck[i] < self._freeze_n:
+                count[i] = 0
+                self.stuck[i] += 1
+                level[i] = pred  # near sticking: not learned either, so a contact then is found after
             else:
+                if thr <= 2.0 * cfg.threshold[i]:
+                    self.stuck[i] = 0
                 count[i] = 0
                 level[i] = pred + self._alpha * dev
                 trend[i] += self._beta * dev / T

@@ -6,6 +6,7 @@ power cut (MIT-mode firmware keeps no zero).
 Frame: 8 bytes, ``<BBxxf``: op, joint, value.
   1 fault code (value: the code; 0 clears)      2 temperature (value: degC; joint 255 = every joint)
   3 error frame (value: ERROR_FRAMES index)      4 power cut of every motor (value: seconds, sim time)
+  5 contact: an external torque on the joint from now on (value: N m; 0 takes the joint's contacts away)
 """
 
 from __future__ import annotations
@@ -16,8 +17,10 @@ from typing import Any
 
 import can
 
+from ndoarm.sim.config import Disturbance
+
 INJECT = struct.Struct("<BBxxf")
-OP_FAULT, OP_TEMPERATURE, OP_ERROR_FRAME, OP_POWER_CUT = 1, 2, 3, 4
+OP_FAULT, OP_TEMPERATURE, OP_ERROR_FRAME, OP_POWER_CUT, OP_CONTACT = 1, 2, 3, 4, 5
 # (name, can_id class bits, data[1] controller state) as the kernel reports them (linux/can/error.h)
 ERROR_FRAMES = (
     ("error-passive", 0x004, 0x30),
@@ -48,6 +51,7 @@ class Injections:
 
     cfg: Any
     motors: Any
+    plant: Any
     temperatures: list[float]
     _powered_once: bool = False  # the configured power_up_turns are the first power-up's only
     extra_cuts: list[tuple[float, float]]
@@ -85,6 +89,12 @@ class Injections:
             self.bus.send(error_frame(ERROR_FRAMES[int(value)][0]))
         elif op == OP_POWER_CUT and value > 0.0:
             self.extra_cuts.append((self.now(), float(value)))
+        elif op == OP_CONTACT and joint < 3 and math.isfinite(value):
+            p = self.plant
+            kept = tuple(x for x in p.disturbances if not (x.kind == "contact" and x.joint == joint))
+            if value != 0.0:  # a step from the plant's present instant (plant.disturbance_at)
+                kept = (*kept, Disturbance("contact", joint, float(value), time=p.t))
+            p.disturbances = kept
         else:
             self.counters["rejected"] += 1
             return

@@ -13,7 +13,7 @@ from ndoarm.sim.config import Disturbance
 def disturbance_at(dist: tuple[Disturbance, ...], t: float) -> Vec3:
     d = [0.0, 0.0, 0.0]
     for x in dist:
-        if x.kind == "step":
+        if x.kind in ("step", "contact"):  # "contact": injected at run time (sim/inject.py)
             if t >= x.time:
                 d[x.joint] += x.torque
         elif x.kind == "sine":
