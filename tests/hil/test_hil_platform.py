@@ -1,0 +1,91 @@
+"""HIL: the paper's platform experiment redone over the bus (docs/controller.md 5.5): NDO-BGFTSMC and
+NDO-LSMC track the paper trajectory on the platform arm (ndo-simarm, lockstep, vcan0), recorded by
+ndoctl and judged by the offline simulator's metrics; then a contact injected mid-motion on the
+NDO-BGFTSMC run (sim.inject_id, op 5) ends it in a contact FAULT."""
+
+from __future__ import annotations
+
+import json
+
+import can
+
+from ndoarm.offline.metrics import metrics
+from ndoarm.offline.recording import trace_from_recording
+from ndoarm.offline.response import mse_after, reversal
+from ndoarm.sim.inject import OP_CONTACT, make_inject
+from ndoarm.telemetry import load_recording
+
+from .conftest import ACCEL, SLOW
+
+RUN_TIMEOUT = 1800.0 if SLOW else 120.0
+INJECT_ID = 0x1F0ADA00
+CONTACT_AT = 9.4  # s of the trajectory: qd_d = cos 9.4 = -1.0 rad/s, mid-motion
+JUDGED = (0.0, 9.3)  # the metrics' window, before the contact
+
+
+def _print(*a: object) -> None:
+    print(*a, flush=True)
+
+
+def _run(hil, controller: str, contact: bool) -> dict:
+    top = f"controller: {{name: {controller}" + (", contact: {enabled: true}}\n" if contact else "}\n")
+    cfg = hil.config(f"  inject_id: {INJECT_ID}\n", top=top)
+    sim = hil.simarm(cfg, truth=False)
+    nd = hil.ndod(cfg)
+    hil.ctl("enable")
+    rec = hil.tmp / f"{controller}.csv"
+    hil.ctl("record", "start", str(rec))
+    res = json.loads(hil.ctl("start", "paper", "--json").stdout)["result"]
+    st = hil.status()
+    t_track = st["t"] + res["approach_s"]  # at most a few cycles late: start answered, then status
+    out: dict = {}
+    if contact:
+        hil.wait_for(lambda: hil.status()["t"] >= t_track + CONTACT_AT, "mid-motion", RUN_TIMEOUT)
+        hil.bus.send(
+            can.Message(arbitration_id=INJECT_ID, is_extended_id=True, data=make_inject(OP_CONTACT, 1, 0.25))
+        )
+        st = hil.wait_state("FAULT", RUN_TIMEOUT)
+        out["fault"], out["fault_t"] = st["fault"], st["fault_k"] * 1e-3
+    else:
+        hil.wait_state("HOLD", RUN_TIMEOUT)
+    hil.ctl("record", "stop")
+    stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
+    sim.stop()
+    nd.stop()
+    d = load_recording(rec)
+    run = d["state"] == 2  # RUNNING
+    t_track = d["t"][run][0] + res["approach_s"]  # exact, from the recording
+    tr = trace_from_recording(d, controller, t_track + JUDGED[0], t_track + JUDGED[1], 1e-3)
+    rev = reversal(tr)
+    out.update(
+        mse_after_1s=mse_after(tr),
+        torque_tv=metrics(tr)["torque_tv"],
+        response_ms=rev["reversal_response_ms"],
+        glitch_mrad=rev["reversal_glitch_mrad"],
+        max_e=float(abs(tr.q - tr.q_ref)[tr.t >= 1.0].max()),
+        faults=stats["faults"],
+        t_track=t_track,
+    )
+    return out
+
+
+def test_the_platform_experiment_over_the_bus(hil):
+    got = {c: _run(hil, c, contact=c == "ndo-bgftsmc") for c in ("ndo-bgftsmc", "ndo-lsmc")}
+    f = lambda v, fmt: " / ".join(format(x, fmt) for x in v)  # noqa: E731
+    _print(f"HIL ({ACCEL}) platform experiment over vcan0, t in [1, 9.3] s of the paper trajectory:")
+    _print("| controller | MSE after 1 s (rad^2) | reversal response (ms) | glitch (mrad) | torque TV (N m/s) |")
+    for c, m in got.items():
+        _print(
+            f"| {c} | {f(m['mse_after_1s'], '.2e')} | {f(m['response_ms'], '.0f')} "
+            f"| {f(m['glitch_mrad'], '.2f')} | {f(m['torque_tv'], '.1f')} |"
+        )
+    b, lsmc = got["ndo-bgftsmc"], got["ndo-lsmc"]
+    red = [(o - r) / o * 100 for r, o in zip(b["mse_after_1s"], lsmc["mse_after_1s"], strict=True)]
+    _print(f"HIL: NDO-BGFTSMC lowers NDO-LSMC's MSE after 1 s by {f(red, '.0f')} % (paper: 55 %)")
+    _print(f"HIL: contact -> {b['fault']}")
+    assert all(m["max_e"] < 0.01 for m in got.values()), got
+    assert all(r < o for r, o in zip(b["mse_after_1s"], lsmc["mse_after_1s"], strict=True)), got
+    assert all(x <= 1e-7 for x in b["mse_after_1s"]), b
+    assert b["fault"].startswith("contact: joint 1 (shoulder)"), b["fault"]
+    assert b["fault_t"] >= b["t_track"] + CONTACT_AT - 0.005, b  # no false contact before it
+    _print(f"HIL: the contact FAULT {1e3 * (b['fault_t'] - b['t_track'] - CONTACT_AT):.0f} ms after it")
