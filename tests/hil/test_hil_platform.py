@@ -73,7 +73,7 @@ def test_the_platform_experiment_over_the_bus(hil):
     got = {c: _run(hil, c, contact=c == "ndo-bgftsmc") for c in ("ndo-bgftsmc", "ndo-lsmc")}
     f = lambda v, fmt: " / ".join(format(x, fmt) for x in v)  # noqa: E731
     _print(f"HIL ({ACCEL}) platform experiment over vcan0, t in [1, 9.3] s of the paper trajectory:")
-    _print("| controller | MSE after 1 s (rad^2) | reversal response (ms) | glitch (mrad) | torque TV (N m/s) |")
+    _print("| controller | MSE after 1 s (rad^2) | reversal response (ms) | glitch (mrad) | TV (N m/s) |")
     for c, m in got.items():
         _print(
             f"| {c} | {f(m['mse_after_1s'], '.2e')} | {f(m['response_ms'], '.0f')} "
