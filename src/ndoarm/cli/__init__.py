@@ -58,6 +58,16 @@ def _floats(s: str) -> list[float]:
     return v
 
 
+def _nonneg(s: str) -> list[float]:
+    try:
+        v = [float(x) for x in s.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {s!r}") from None
+    if not v or not all(x >= 0 for x in v):
+        raise argparse.ArgumentTypeError(f"expected numbers >= 0, got {s!r}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     daemon = argparse.ArgumentParser(add_help=False)
@@ -182,6 +192,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--disturbance-step", action="store_true", help="add the scenario's external torque step")
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: one per core)")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.add_argument(
+        "--sweep",
+        action="store_true",
+        help="robustness sweep: hbar, payload, friction, quantization (--scenario may be both)",
+    )
+    s.add_argument(
+        "--executor", default="process", help="sweep: process (default), dask:local or dask:ADDRESS"
+    )
+    s.add_argument("--hbar", type=_floats, help="sweep: hbar values (default 0.8,0.9,1,1.1,1.2)")
+    s.add_argument("--payload", type=_nonneg, help="sweep: payloads in kg (default 0,0.25,0.5)")
+    s.add_argument("--friction", type=_floats, help="sweep: plant friction factors (default 0.7,1,1.3)")
+    s.add_argument("--quantize", choices=["both", "on", "off"], default="both", help="sweep: feedback")
+    s.add_argument("--duration", type=float, help="sweep: seconds of the trajectory (default: scenario's)")
     s.set_defaults(func=_cmd_simulate)
 
     d = sub.add_parser("dbc", help="generate or check the DBC files from the motor table", parents=[common])

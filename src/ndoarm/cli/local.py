@@ -26,6 +26,36 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace, names: list[str]) -> int:
+    from ndoarm.config import ConfigError
+    from ndoarm.offline import stderr_progress
+    from ndoarm.offline.sweep import GRID, cases, run_sweep
+
+    scenarios = ["paper-sim", "platform"] if args.scenario == "both" else [args.scenario]
+    q = {"both": (True, False), "on": (True,), "off": (False,)}[args.quantize]
+    grid = {
+        "hbar": args.hbar or GRID["hbar"],
+        "payload_kg": args.payload or GRID["payload_kg"],
+        "friction": args.friction or GRID["friction"],
+        "quantize": q,
+        "duration": args.duration,
+    }
+    try:
+        todo = cases(scenarios, names, grid)
+        res = run_sweep(
+            todo, args.out, args.executor, args.jobs, progress=stderr_progress, figures=not args.no_figures
+        )
+    except (ConfigError, ValueError) as exc:
+        _err(f"ndoctl simulate --sweep: {exc}")
+        return EXIT_USAGE
+    if args.json:
+        _out(json.dumps({k: v for k, v in res.items() if k != "rows"}))
+    else:
+        sys.stdout.write(Path(args.out, "sweep.md").read_text())
+        _out(f"\nwrote {args.out}/sweep.json, sweep.md and sweep.png ({res['wall_s']:.0f} s)")
+    return EXIT_OK
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ndoarm.config import ConfigError
     from ndoarm.offline import MODES, default_controllers, run_comparison, stderr_progress
@@ -34,6 +64,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         names = default_controllers(args.controller)
     except ValueError as exc:
         _err(f"ndoctl simulate: {exc}")
+        return EXIT_USAGE
+    if args.sweep:
+        return _cmd_sweep(args, names)
+    if args.scenario == "both":
+        _err("ndoctl simulate: --scenario both is for --sweep; name one scenario")
         return EXIT_USAGE
     modes = list(MODES) if args.mode == "both" else [args.mode]
     status = EXIT_OK

@@ -103,3 +103,32 @@ def comparison_figures(traces: dict[str, Trace], out: Path) -> list[Path]:
     _save(fig, p := out / "fig8_errors.png")
     written.append(p)
     return written
+
+
+SWEEP_PLOTS = (("mse_after_1s", "MSE after 1 s (rad²)"), ("torque_tv", "torque TV (N m/s)"))
+SWEEP_FACTORS = (("hbar", "hbar"), ("payload_kg", "payload (kg)"), ("friction", "plant friction ×"))
+
+
+def sweep_figure(rows: list[dict], path: Path) -> Path:
+    """Each metric's worst case per controller against each factor (worst over the other factors and
+    over quantization on / off), one line per scenario / controller, log scale."""
+    keys = sorted({f"{r['scenario']}/{r['controller']}" for r in rows})
+    fig, axes = plt.subplots(len(SWEEP_PLOTS), len(SWEEP_FACTORS), figsize=(13, 7), squeeze=False)
+    for i, (m, label) in enumerate(SWEEP_PLOTS):
+        for j, (f, flabel) in enumerate(SWEEP_FACTORS):
+            ax = axes[i][j]
+            for key in keys:
+                mine = [r for r in rows if f"{r['scenario']}/{r['controller']}" == key]
+                xs = sorted({r[f] for r in mine})
+                if len(xs) < 2:
+                    continue
+                ys = [max(r[m] for r in mine if r[f] == x) for x in xs]
+                ax.plot(xs, ys, marker="o", label=key)
+            ax.set_yscale("log")
+            ax.set_xlabel(flabel)
+            ax.set_ylabel(f"worst {label}")
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Robustness sweep (sampled, 1 kHz): worst case per controller")
+    _save(fig, path)
+    return path

@@ -37,6 +37,8 @@ def _step_response(tr: Trace, j: int) -> tuple[float, float] | None:
     flips = np.nonzero(dD >= 0.5 * dD.max())[0]
     ia = i0 + int(flips[0]) + 1  # first sample after the first flip
     ib = i0 + int(flips[-1]) + 1  # first sample after the last flip
+    if ib >= t.size or t[ib] + STEP_HORIZON_S > t[-1]:  # the run ends before the judging horizon
+        return None
     jump = tr.D[ib, j] - tr.D[ia - 1, j]
     if abs(jump) < 1e-9:
         return None
