@@ -114,3 +114,22 @@ def test_no_false_contact_in_60_s_of_the_paper_trajectory_on_the_platform():
 def test_continuous_mode_still_runs_the_papers_observer():
     s = load_setup("paper-sim", "continuous")
     assert s.controller.observer.kind == "paper" and not s.controller.friction_ff.active
+
+
+def test_a_recording_is_re_timed_by_one_cycle_and_judged_like_a_simulation():
+    """A daemon's recording carries at cycle k the reply to command k-1 (the state at t_{k-1}); the HIL
+    experiment judges it with the offline metrics (offline/recording.py)."""
+    from ndoarm.offline.metrics import metrics
+    from ndoarm.offline.recording import trace_from_recording
+    from ndoarm.offline.response import reversal
+
+    t = np.arange(0.0, 12.0, 1e-3)
+    d = {"t": t}
+    for j in (1, 2, 3):
+        d |= {f"q{j}": np.sin(t - 1e-3), f"qd{j}": np.cos(t - 1e-3), f"q_ref{j}": np.sin(t)}
+        d |= {f"qd_ref{j}": np.cos(t), f"tau{j}": np.cos(t), f"dhat{j}": 0 * t, f"s{j}": 0 * t}
+    tr = trace_from_recording(d, "x", 0.5, 9.3, 1e-3)
+    assert max(mse_after(tr)) < 1e-9  # one cycle late as recorded, on time once re-timed
+    m = metrics(tr)  # D is unknown in a recording: no step metric, no error
+    assert m["ndo_settling_s"] is None and m["stable"]
+    assert all(abs(x) <= 1.0 for x in reversal(tr)["reversal_response_ms"])

@@ -27,7 +27,7 @@ def _step_response(tr: Trace, j: int) -> tuple[float, float] | None:
     flip until |D_hat - D| stays within 5 % of |J| (judged over STEP_HORIZON_S); overshoot = largest
     (D_hat - D) sgn(J) after the last flip, in % of |J|.
     """
-    if not tr.has_observer:
+    if not tr.has_observer or not np.isfinite(tr.D).all():  # D unknown: a recording (offline/recording.py)
         return None
     t = tr.t
     i0, i1 = (int(i) for i in np.searchsorted(t, STEP_SEARCH))

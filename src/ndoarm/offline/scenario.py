@@ -41,6 +41,7 @@ class Scenario:
     clean_step_torque: Vec3 = (0.0, 0.0, 0.0)  # the known external step (N m); zero: no clean-step run
     hold_s: float = 3.0  # CHOSEN: the static hold run (the last 2 s are judged)
     quantize: bool = True  # sampled mode: replies quantized as the motors' MIT-mode encoding
+    continuous_coarsen: int = 2  # continuous mode: steps of this many continuous_dt away from reversals
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +78,7 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
             "clean_step",
             "hold_s",
             "quantize",
+            "continuous_coarsen",
         },
     )
     tp = f"{path}.trajectory"
@@ -115,7 +117,15 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
         clean_step_torque=vec3(cs, "torque", cp, (0.0, 0.0, 0.0)),
         hold_s=number(d, "hold_s", path, 3.0, lo=2.5, hi=60.0),
         quantize=quant,
+        continuous_coarsen=_coarsen(d, path),
     )
+
+
+def _coarsen(d: Any, path: str) -> int:
+    v = d.get("continuous_coarsen", 2)
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 8:
+        raise ConfigError(f"{path}.continuous_coarsen", f"expected a whole number 1..8, got {v!r}")
+    return v
 
 
 def load_setup(name_or_path: str, mode: str = "sampled") -> SimSetup:

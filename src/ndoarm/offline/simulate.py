@@ -124,24 +124,50 @@ def _continuous(
         qdd = forward_dynamics(arm, k_true, q, qd, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]))
         return (*qd, *qdd, *zd), (tau, dhat, ref, qdd)
 
+    def rk4(t: float, x: tuple[float, ...], k1: tuple[float, ...], h2: float) -> tuple[float, ...]:
+        h = 0.5 * h2
+        k2, _ = rhs(t + h, [a + h * b for a, b in zip(x, k1, strict=True)])
+        k3, _ = rhs(t + h, [a + h * b for a, b in zip(x, k2, strict=True)])
+        k4, _ = rhs(t + h2, [a + h2 * b for a, b in zip(x, k3, strict=True)])
+        return tuple(
+            a + h2 / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
+            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)
+        )
+
+    # CHOSEN (docs/controller.md 3.2): steps of `coarsen` x dt, each redone as one step of dt when a
+    # joint velocity or a sliding variable changes sign over it (the Coulomb friction and the reaching
+    # law's sgn(s) are discontinuities RK4 cannot step across accurately);
+    # coarsen = 1 is the fixed-step RK4 reference
+    big = sc.continuous_coarsen
     x = (*sc.q0, 0.0, 0.0, 0.0, *z0)
-    for i in range(n + 1):
+    i = rows = 0
+    while True:
         t = i * dt
         k1, (tau, dhat, ref, qdd) = rhs(t, x)
         q, qd = x[0:3], x[3:6]
         D = _true_disturbance(k_nom, q, qd, qdd, tau)
-        log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *dhat, *D, *ctrl.last_s)
-        if i == n:
+        log[rows] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *dhat, *D, *ctrl.last_s)
+        rows += 1
+        if i >= n:
             break
-        h = 0.5 * dt
-        k2, _ = rhs(t + h, [a + h * b for a, b in zip(x, k1, strict=True)])
-        k3, _ = rhs(t + h, [a + h * b for a, b in zip(x, k2, strict=True)])
-        k4, _ = rhs(t + dt, [a + dt * b for a, b in zip(x, k3, strict=True)])
-        x = tuple(
-            a + dt / 6.0 * (b1 + 2.0 * (b2 + b3) + b4)
-            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)
-        )
-    return _split(log)
+        if big > 1 and i + big <= n:
+            s0 = ctrl.last_s
+            xb = rk4(t, x, k1, big * dt)
+            s1 = ctrl.last_s  # s at the last stage: the reaching law's sgn(s) is a discontinuity too
+            if (
+                (xb[3] > 0.0) == (x[3] > 0.0)
+                and (xb[4] > 0.0) == (x[4] > 0.0)
+                and (xb[5] > 0.0) == (x[5] > 0.0)
+                and (s1[0] > 0.0) == (s0[0] > 0.0)
+                and (s1[1] > 0.0) == (s0[1] > 0.0)
+                and (s1[2] > 0.0) == (s0[2] > 0.0)
+            ):
+                x = xb
+                i += big
+                continue
+        x = rk4(t, x, k1, dt)
+        i += 1
+    return _split(log[:rows])
 
 
 def _sampled(
