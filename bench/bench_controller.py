@@ -20,9 +20,11 @@ N = 20000
 
 
 def bench(name: str, setup) -> tuple[float, float]:
-    ctrl = __import__("ndoarm.control", fromlist=["make_controller"]).make_controller(
-        setup.controller, setup.arm, name
-    )
+    from ndoarm.control import make_controller
+    from ndoarm.offline.simulate import reply_lsb
+
+    # as the daemon builds it: the replies' quantization cells on (docs/controller.md 8h)
+    ctrl = make_controller(setup.controller, setup.arm, name, reply_lsb=reply_lsb(setup))
     traj = Sinusoid()
     refs = [traj.at(i * 1e-3) for i in range(N)]
     states = [

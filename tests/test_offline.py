@@ -142,6 +142,22 @@ def test_the_2khz_plant_keeps_every_mse_within_1pct_of_the_10khz_reference(scena
         assert np.all(np.abs(m_fast / m_slow - 1.0) < 0.01), (name, m_fast, m_slow)
 
 
+def test_the_continuous_mode_coarse_steps_keep_every_mse_within_1_percent():
+    """The continuous mode's stepping (issue 15, docs/controller.md 3.2): 2 x 1e-4 s away from velocity
+    reversals, sticking and (for sgn reaching laws) sliding-variable sign changes; eq. 31's MSE of every
+    controller within 1 % of the fixed 1e-4 s RK4 reference."""
+    s = load_setup("paper-sim", "continuous")
+    assert s.scenario.continuous_coarsen == 2
+    ref = replace(s, scenario=replace(s.scenario, continuous_coarsen=1))
+    for name in ALL:
+        fast, slow = simulate(s, name, "continuous"), simulate(ref, name, "continuous")
+        m_fast, m_slow = metrics(fast)["mse"], metrics(slow)["mse"]
+        assert all(abs(a / b - 1.0) < 0.01 for a, b in zip(m_fast, m_slow, strict=True)), (name, m_fast)
+        assert len(slow.t) == 100001
+        if name in ("ndo-bgftsmc", "bgftsmc"):
+            assert len(fast.t) < 0.6 * len(slow.t)  # it does take the coarse steps
+
+
 def test_simulate_says_why_it_exits_1(tmp_path, capsys):
     wild = tmp_path / "wild.yaml"  # a PD so stiff that the 1 kHz sampled loop diverges
     wild.write_text(

@@ -15,6 +15,7 @@ class NdoLsmc(Controller):
     """Ablation: linear SMC with the NDO and a sgn reaching law (controller.md 2.4)."""
 
     name = "ndo-lsmc"
+    sgn_reaching = True
 
     def __init__(
         self, cfg: ControllerConfig, nominal: ArmParams, reply_lsb: tuple[Vec3, Vec3] | None = None
@@ -43,6 +44,7 @@ class NdoNftsmc(Controller):
     """Ablation: nonsingular fast terminal SMC with the NDO and a sgn reaching law (controller.md 2.4)."""
 
     name = "ndo-nftsmc"
+    sgn_reaching = True
 
     def __init__(
         self, cfg: ControllerConfig, nominal: ArmParams, reply_lsb: tuple[Vec3, Vec3] | None = None

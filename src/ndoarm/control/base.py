@@ -54,6 +54,7 @@ class Controller(ABC):
     name: str = ""
 
     with_observer: bool = True
+    sgn_reaching: bool = False  # the reaching law has sgn(s) (discontinuous at s = 0): offline stepping
 
     def __init__(
         self, cfg: ControllerConfig, nominal: ArmParams, reply_lsb: tuple[Vec3, Vec3] | None = None

@@ -117,13 +117,13 @@ def sweep_figure(rows: list[dict], path: Path) -> Path:
     for i, (m, label) in enumerate(SWEEP_PLOTS):
         for j, (f, flabel) in enumerate(SWEEP_FACTORS):
             ax = axes[i][j]
-            for key in keys:
+            for n, key in enumerate(keys):
                 mine = [r for r in rows if f"{r['scenario']}/{r['controller']}" == key]
                 xs = sorted({r[f] for r in mine})
                 if len(xs) < 2:
                     continue
                 ys = [max(r[m] for r in mine if r[f] == x) for x in xs]
-                ax.plot(xs, ys, marker="o", label=key)
+                ax.plot(xs, ys, marker="o", label=key, color=f"C{n % 10}")
             ax.set_yscale("log")
             ax.set_xlabel(flabel)
             ax.set_ylabel(f"worst {label}")

@@ -55,6 +55,8 @@ def _true_disturbance(nom_k: Any, q: Vec3, qd: Vec3, qdd: Vec3, tau: Vec3) -> Ve
 
 
 VARIANTS = ("run", "clean_step", "hold")
+STICK_V = 0.01  # rad/s, CHOSEN: continuous mode takes fine steps while a joint is this close to sticking
+FINE_AFTER = 8  # CHOSEN: fine steps after a coarse step was refused (doubled while refusals repeat)
 
 
 def variant_setup(setup: SimSetup, variant: str) -> SimSetup:
@@ -115,10 +117,16 @@ def _continuous(
     z0 = obs.z if obs is not None else (0.0, 0.0, 0.0)
     log = np.empty((n + 1, 25))
 
+    last: list[Any] = [None, None]  # the reference at the last time asked (RK4 asks each one twice)
+
     def rhs(t: float, x: Sequence[float]) -> tuple[tuple[float, ...], tuple[Vec3, Vec3, RefSample, Vec3]]:
         q = (x[0], x[1], x[2])
         qd = (x[3], x[4], x[5])
-        ref = traj.at(t)
+        if last[0] == t:
+            ref = last[1]
+        else:
+            ref = last[1] = traj.at(t)
+            last[0] = t
         tau, zd, dhat = ctrl.continuous(ArmState(q, qd), ref, (x[6], x[7], x[8]))
         d = tau_d(t)
         qdd = forward_dynamics(arm, k_true, q, qd, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]))
@@ -135,12 +143,14 @@ def _continuous(
         )
 
     # CHOSEN (docs/controller.md 3.2): steps of `coarsen` x dt, each redone as one step of dt when a
-    # joint velocity or a sliding variable changes sign over it (the Coulomb friction and the reaching
-    # law's sgn(s) are discontinuities RK4 cannot step across accurately);
+    # joint velocity or a sliding variable changes sign over it, or a joint is near sticking (the
+    # Coulomb friction and the reaching law's sgn(s) are discontinuities RK4 cannot step across);
     # coarsen = 1 is the fixed-step RK4 reference
     big = sc.continuous_coarsen
     x = (*sc.q0, 0.0, 0.0, 0.0, *z0)
-    i = rows = 0
+    i = rows = fine_until = 0
+    backoff = FINE_AFTER
+    sgn_law = ctrl.sgn_reaching  # the reaching law switches on sgn(s): a discontinuity at s = 0
     while True:
         t = i * dt
         k1, (tau, dhat, ref, qdd) = rhs(t, x)
@@ -150,21 +160,31 @@ def _continuous(
         rows += 1
         if i >= n:
             break
-        if big > 1 and i + big <= n:
+        if big > 1 and i >= fine_until and i + big <= n and min(abs(v) for v in qd) > STICK_V:
             s0 = ctrl.last_s
             xb = rk4(t, x, k1, big * dt)
             s1 = ctrl.last_s  # s at the last stage: the reaching law's sgn(s) is a discontinuity too
             if (
-                (xb[3] > 0.0) == (x[3] > 0.0)
+                min(abs(xb[3]), abs(xb[4]), abs(xb[5])) > STICK_V
+                and (xb[3] > 0.0) == (x[3] > 0.0)
                 and (xb[4] > 0.0) == (x[4] > 0.0)
                 and (xb[5] > 0.0) == (x[5] > 0.0)
-                and (s1[0] > 0.0) == (s0[0] > 0.0)
-                and (s1[1] > 0.0) == (s0[1] > 0.0)
-                and (s1[2] > 0.0) == (s0[2] > 0.0)
+                and (
+                    not sgn_law
+                    or (
+                        (s1[0] > 0.0) == (s0[0] > 0.0)
+                        and (s1[1] > 0.0) == (s0[1] > 0.0)
+                        and (s1[2] > 0.0) == (s0[2] > 0.0)
+                    )
+                )
             ):
                 x = xb
                 i += big
+                backoff = FINE_AFTER
                 continue
+            # a discontinuity nearby: no retry for a while, longer each time (a chattering sgn(s))
+            fine_until = i + backoff
+            backoff = min(2 * backoff, 512)
         x = rk4(t, x, k1, dt)
         i += 1
     return _split(log[:rows])
