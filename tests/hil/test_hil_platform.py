@@ -27,6 +27,11 @@ def _print(*a: object) -> None:
     print(*a, flush=True)
 
 
+def _events(proc, name: str) -> list[dict]:
+    lines = (json.loads(x) for x in proc.text().splitlines() if x.startswith("{"))
+    return [e for e in lines if e.get("event") == name]
+
+
 def _run(hil, controller: str, contact: bool) -> dict:
     top = f"controller: {{name: {controller}" + (", contact: {enabled: true}}\n" if contact else "}\n")
     cfg = hil.config(f"  inject_id: {INJECT_ID}\n", top=top)
@@ -46,6 +51,10 @@ def _run(hil, controller: str, contact: bool) -> dict:
         )
         st = hil.wait_state("FAULT", RUN_TIMEOUT)
         out["fault"], out["fault_t"] = st["fault"], st["fault_k"] * 1e-3
+        # when the arm took the contact (its clock runs one period ahead of the daemon's)
+        t_inj = next(e["t"] for e in _events(sim, "simarm_inject") if e["op"] == OP_CONTACT)
+        out["cycles"] = st["fault_k"] - (round(t_inj / 1e-3) - 1)
+        out["t_inject"] = t_inj - 1e-3
     else:
         hil.wait_state("HOLD", RUN_TIMEOUT)
     hil.ctl("record", "stop")
@@ -87,5 +96,7 @@ def test_the_platform_experiment_over_the_bus(hil):
     assert all(r < o for r, o in zip(b["mse_after_1s"], lsmc["mse_after_1s"], strict=True)), got
     assert all(x <= 1e-7 for x in b["mse_after_1s"]), b
     assert b["fault"].startswith("contact: joint 1 (shoulder)"), b["fault"]
-    assert b["fault_t"] >= b["t_track"] + CONTACT_AT - 0.005, b  # no false contact before it
-    _print(f"HIL: the contact FAULT {1e3 * (b['fault_t'] - b['t_track'] - CONTACT_AT):.0f} ms after it")
+    assert b["t_inject"] >= b["t_track"] + CONTACT_AT - 0.005, b  # mid-motion, as meant
+    assert b["fault_t"] >= b["t_inject"], b  # no false contact before it
+    _print(f"HIL: the contact FAULT {b['cycles']} cycles after the arm took it")
+    assert b["cycles"] <= 20, b

@@ -13,10 +13,17 @@ State6 = tuple[float, float, float, float, float, float]
 
 
 def rk4_hold(
-    p: ArmParams, x: State6, tau: Vec3, dt: float, n: int, extra: Callable[[Vec3, Vec3], Vec3] | None = None
+    p: ArmParams,
+    x: State6,
+    tau: Vec3,
+    dt: float,
+    n: int,
+    extra: Callable[[Vec3, Vec3], Vec3] | None = None,
+    a0: Vec3 | None = None,
 ) -> State6:
     """Advance (q, qd) by n RK4 steps of dt with tau held constant (plus ``extra(q, qd)``, a state-dependent
-    joint torque evaluated at every stage: the simulated arm's mechanical stops)."""
+    joint torque evaluated at every stage: the simulated arm's mechanical stops). ``a0``: the acceleration
+    at x under tau, when the caller has it already (the first stage of the first step)."""
     k = consts(p)
     q1, q2, q3, v1, v2, v3 = x
     h = 0.5 * dt
@@ -29,8 +36,11 @@ def rk4_hold(
             e = extra_f(q, v)
             return forward_dynamics(p, k, q, v, (tau[0] + e[0], tau[1] + e[1], tau[2] + e[2]))
 
-    for _ in range(n):
-        a1, a2, a3 = fd(p, k, (q1, q2, q3), (v1, v2, v3), tau)
+    for step in range(n):
+        if step == 0 and a0 is not None and extra is None:
+            a1, a2, a3 = a0
+        else:
+            a1, a2, a3 = fd(p, k, (q1, q2, q3), (v1, v2, v3), tau)
         w1, w2, w3 = v1 + h * a1, v2 + h * a2, v3 + h * a3
         b1, b2, b3 = fd(p, k, (q1 + h * v1, q2 + h * v2, q3 + h * v3), (w1, w2, w3), tau)
         u1, u2, u3 = v1 + h * b1, v2 + h * b2, v3 + h * b3

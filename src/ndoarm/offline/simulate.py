@@ -234,7 +234,7 @@ def _sampled(
         if i == n:
             break
         y = measure(x)
-        x = rk4_hold(arm, x, tau_in, h, sub)
+        x = rk4_hold(arm, x, tau_in, h, sub, a0=qdd)  # its first stage is the qdd just logged
     return _split(log)
 
 
