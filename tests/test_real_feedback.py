@@ -4,6 +4,7 @@ feed-forward and the contact detector."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -153,3 +154,42 @@ def test_observer_and_contact_config_errors_name_the_key():
         parse_controller({"friction_ff": {"coulomb": [-1, 0, 0]}})
     with pytest.raises(ConfigError, match=r"controller\.delay_compensation"):
         parse_controller({"delay_compensation": "yes"})
+
+
+def test_a_cycle_without_a_fresh_reply_does_not_corrupt_the_estimate(platform_arm):
+    """The daemon sends zero torque on a cycle whose replies are not all fresh, without a controller
+    step. The next reply is then two periods after the last one the observer saw; closing that interval
+    as one period (and with the torque the controller last computed, not the zero that was sent) made
+    D_hat jump. ``skip`` starts a new interval instead (its estimate kept) and records the zero torque."""
+    from ndoarm.offline.scenario import load_setup
+
+    s = load_setup("platform", "sampled")
+    k_arm = _frictionless(platform_arm)  # at rest, friction would change D itself when the arm sags
+
+    def run(gap: bool, use_skip: bool) -> tuple[float, float]:
+        ctrl = make_controller(replace(s.controller, friction_ff=FrictionFfConfig()), k_arm)
+        ref = RefSample((0.3, 0.5, -0.4), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        x = (0.3, 0.5, -0.4, 0.0, 0.0, 0.0)
+        y = ArmState(x[0:3], x[3:6])
+        ctrl.reset(y)
+        dh = []
+        for k in range(400):
+            if gap and k == 300:  # this cycle's reply is stale: zero torque, no step
+                if use_skip:
+                    ctrl.skip(ref)
+                tau = (0.0, 0.0, 0.0)
+            else:
+                tau = ctrl.step(y, ref)
+                dh.append(ctrl.last_dhat[1])
+            y = ArmState(x[0:3], x[3:6])
+            x = rk4_hold(k_arm, x, tau, T / 2, 2)
+        late = dh[290:]
+        return max(abs(b - a) for a, b in itertools.pairwise(late)), dh[-1]
+
+    smooth, end = run(gap=False, use_skip=False)
+    jumped, _ = run(gap=True, use_skip=False)  # what the daemon did: the estimate jumps
+    print(f"D_hat step at a stale cycle: {jumped:.4f} N m without skip")
+    skipped, end_skip = run(gap=True, use_skip=True)
+    print(f"with skip: {skipped:.4f} N m; without a gap: {smooth:.2g}")
+    assert jumped > 0.005 and skipped < jumped / 10, (jumped, skipped, smooth)
+    assert end_skip == pytest.approx(end, abs=0.005)

@@ -103,6 +103,29 @@ class Controller(ABC):
         self.last_q: Vec3 = _ZERO  # and the position estimate
         self.last_contact: Contact | None = None
 
+    def skip(self, ref: RefSample) -> None:
+        """A cycle without a step: its replies were not all fresh and zero torque was sent. The next reply
+        is then two periods after the last one the observer closed an interval on; it starts a new
+        interval instead (D_hat kept), the quantization prior is carried on to the next reply, and the
+        torque history records the zero that was sent (u = 0 - F_hat, 8i)."""
+        obs = self.observer
+        dhat = _ZERO
+        if obs is not None:
+            dhat = obs.estimate(self.last_qd)
+            obs.primed = False
+        f = self.ff
+        ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
+        u0 = (-ff[0], -ff[1], -ff[2])
+        if self._prior is not None and self._qprior is not None:
+            # the prior was for the reply skipped; carry it on to the next one (8g) under the torque
+            # that acted in between (the one this controller last computed, or the zero of a gap)
+            acting = self._tau1 if self.feedback_delay else u0
+            q, qd = self._qprior, self._prior
+            t = terms(self.k, q[1], q[2])
+            self._qprior, self._prior = predict(t, coriolis_times(t, qd, qd), q, qd, acting, dhat, self.dt)
+        self._tau2 = self._tau1
+        self._tau1 = u0
+
     def carry_from(self, old: Controller) -> None:
         """Take over the sample history of the controller this one replaces (a bumpless gains change)."""
         self._tau1, self._tau2, self._prior, self._qprior = old._tau1, old._tau2, old._prior, old._qprior

@@ -176,6 +176,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
             why = f"bus_error: the bus went {self.bus.state} ({self.cfg.bus.channel})"
         if why is None and not fb.all_fresh:
             sf.counters.stale_cycles += 1  # a reply missing or old: no torque from it, zero this cycle
+            self.controller.skip(ref)  # the observer starts a new interval, the zero is remembered
             return self._torque_frames(ZERO3)
         if why is None:
             tau = self.controller.step(ArmState(q, qd), ref)
@@ -194,8 +195,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         return self._torque_frames(tau)
 
     def _torque_frames(self, tau: Vec3) -> list[tuple[int, bytes]]:
-        self.tau = tau
-        enc = self.codec.encode_torque
+        self.tau, enc = tau, self.codec.encode_torque
         return [enc(0, tau[0]), enc(1, tau[1]), enc(2, tau[2])]
 
     def _idle_frames(self) -> list[tuple[int, bytes]]:
