@@ -87,3 +87,28 @@ def test_speeds_must_be_positive_numbers(capsys):
     with pytest.raises(SystemExit):
         ndoctl(["identify", "friction", "--speeds", "0.1,-2"])
     assert "expected positive speeds" in capsys.readouterr().err
+
+
+def test_a_fault_during_a_sweep_ends_the_identification_at_once(tmp_path, capsys):
+    import threading
+    import time
+
+    from ndoarm.client import Arm
+
+    d = Ndod(tmp_path)
+    try:
+        assert ndoctl(d.ctl("enable")) == 0
+        argv = ["identify", "friction", "--config", str(d.cfg), "--joint", "0", "--speeds", "0.1"]
+        got: list[int] = []
+        th = threading.Thread(target=lambda: got.append(ndoctl(d.ctl(*argv, "--out", str(tmp_path / "f")))))
+        th.start()
+        with Arm(d.sock) as arm:
+            t_end = time.monotonic() + 30
+            while arm.status()["state"] != "RUNNING" and time.monotonic() < t_end:
+                time.sleep(0.02)
+            arm.estop()
+        th.join(30)
+        assert got == [1]
+        assert "ended in FAULT: estop" in capsys.readouterr().err
+    finally:
+        d.stop()

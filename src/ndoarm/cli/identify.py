@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,20 @@ class _Rows:
         return np.concatenate(self.batches) if self.batches else np.empty((0, 1))
 
 
+def _until_done(arm: Any, timeout: float, what: str) -> None:
+    """Wait for the sweep to end in HOLD; a FAULT (or any other state) ends the identification at once."""
+    t_end = time.monotonic() + timeout
+    while True:
+        st = arm.status()
+        if st["state"] == "HOLD":
+            return
+        if st["state"] not in ("RUNNING", "STOPPING"):
+            raise RuntimeError(f"the sweep of {what} ended in {st['state']}: {st['fault'] or 'stopped'}")
+        if time.monotonic() > t_end:
+            raise RuntimeError(f"the sweep of {what} took more than {timeout:g} s")
+        time.sleep(0.05)
+
+
 def identify_friction(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str, Any]:
     from ndoarm.identify.friction import cruise_torque, fit, sweep
     from ndoarm.telemetry import COLUMNS
@@ -77,7 +92,7 @@ def identify_friction(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str,
             arm.load(name, sw.t, sw.q, sw.qd, sw.qdd, replace=True)
             rows = _Rows(arm)
             arm.start(name)
-            arm.wait_state("HOLD", timeout=args.sweep_timeout)
+            _until_done(arm, args.sweep_timeout, f"joint {j} at {v:g} rad/s")
             data = rows.done()
             arm.unload(name)
             q = data[:, [col["q1"], col["q2"], col["q3"]]]
