@@ -217,6 +217,14 @@ def vec3(
     return (a, b, c)
 
 
+def flag(d: Mapping[str, Any], key: str, path: str, default: bool) -> bool:
+    """A true / false key; ConfigError naming ``path.key`` otherwise."""
+    v = d.get(key, default)
+    if not isinstance(v, bool):
+        raise ConfigError(f"{path}.{key}", f"expected true or false, got {v!r}")
+    return v
+
+
 def choice(d: Mapping[str, Any], key: str, path: str, options: tuple[str, ...], default: str | None) -> str:
     p = f"{path}.{key}"
     v = d.get(key, default)

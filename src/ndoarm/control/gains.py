@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ndoarm.config import ConfigError, check_keys, choice, number, section, vec3
+from ndoarm.config import ConfigError, check_keys, choice, flag, number, section, vec3
 from ndoarm.control.model import Vec3
 
 # --- controller ---------------------------------------------------------------------------------------
@@ -133,13 +133,6 @@ class ControllerConfig:
         if w is None:
             return (self.rate_hz / 5.0,) * 3
         return w
-
-
-def flag(d: Any, key: str, path: str, default: bool) -> bool:
-    v = d.get(key, default)
-    if not isinstance(v, bool):
-        raise ConfigError(f"{path}.{key}", f"expected true or false, got {v!r}")
-    return v
 
 
 def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> ControllerConfig:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ndoarm.config import ConfigError, check_keys, choice, number, section
+from ndoarm.config import ConfigError, check_keys, choice, flag, number, section
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -65,9 +65,7 @@ def parse_timing(d: Any, path: str = "timing") -> TimingConfig:
     for key in ("mlockall", "gc_freeze", "required"):
         if key in r and not isinstance(r[key], bool):
             raise ConfigError(f"{rp}.{key}", f"expected true or false, got {r[key]!r}")
-    thr = d.get("throttle", False)
-    if not isinstance(thr, bool):
-        raise ConfigError(f"{path}.throttle", f"expected true or false, got {thr!r}")
+    thr = flag(d, "throttle", path, False)
     return TimingConfig(
         pacing=choice(d, "pacing", path, PACINGS, "clock"),
         spin_s=number(d, "spin_s", path, 0.0, lo=0.0, hi=0.001),

@@ -11,6 +11,7 @@ from ndoarm.config import (
     check_keys,
     choice,
     deep_merge,
+    flag,
     load_yaml,
     number,
     resolve_config,
@@ -94,12 +95,8 @@ def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
     sp = f"{path}.disturbance_step"
     st = section(d.get("disturbance_step"), sp, required=False)
     check_keys(st, sp, {"time", "torque"})
-    quant = d.get("quantize", True)
-    if not isinstance(quant, bool):
-        raise ConfigError(f"{path}.quantize", f"expected true or false, got {quant!r}")
-    use_lim = d.get("use_motor_torque_limits", False)
-    if not isinstance(use_lim, bool):
-        raise ConfigError(f"{path}.use_motor_torque_limits", f"expected true or false, got {use_lim!r}")
+    quant = flag(d, "quantize", path, True)
+    use_lim = flag(d, "use_motor_torque_limits", path, False)
     dt = number(d, "continuous_dt", path, 1e-4, lo=0.0, lo_open=True, hi=1e-4)
     cp = f"{path}.clean_step"
     cs = section(d.get("clean_step"), cp, required=False)

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ndoarm.config import ConfigError, as_number, check_keys, choice, number, section, vec3
+from ndoarm.config import ConfigError, as_number, check_keys, choice, flag, number, section, vec3
 from ndoarm.control.model import Vec3
 
 PACES = ("realtime", "lockstep")
@@ -86,9 +86,7 @@ def parse_bus(d: Any, path: str = "bus") -> BusConfig:
         raise ConfigError(f"{path}.interface", f"expected a python-can interface name, got {iface!r}")
     if not isinstance(chan, str | int) or chan == "":
         raise ConfigError(f"{path}.channel", f"expected a channel name, got {chan!r}")
-    fast = d.get("fast_path", True)
-    if not isinstance(fast, bool):
-        raise ConfigError(f"{path}.fast_path", f"expected true or false, got {fast!r}")
+    fast = flag(d, "fast_path", path, True)
     rate = number(d, "bitrate", path, 1_000_000.0, lo=10_000.0, hi=1_000_000.0)
     return BusConfig(iface, str(chan), rate, fast)
 
