@@ -100,7 +100,6 @@ class Controller(ABC):
         self.last_s = _ZERO
         self.last_dhat = _ZERO  # the estimate of D (eq. 3), feed-forward included
         self.last_qd: Vec3 = _ZERO  # the velocity estimate (8h)
-        self.last_q: Vec3 = _ZERO  # and the position estimate
         self.last_contact: Contact | None = None
 
     def skip(self, ref: RefSample) -> None:
@@ -159,7 +158,6 @@ class Controller(ABC):
         else:
             dhat = _ZERO
         self.last_qd = qd
-        self.last_q = q
         if self.predicts:  # eq. 8g: the state at the instant this command starts to act
             qp, qdp = predict(t, cqd, q, qd, self._tau1, dhat, self.dt)
             self._qprior, self._prior = qp, qdp

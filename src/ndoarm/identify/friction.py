@@ -61,19 +61,19 @@ def sweep(joint: int, speed: float, hold: tuple[float, float, float], lo: float,
             f"joint {joint}: a band of {hi - lo:.3g} rad is too short for {speed:g} rad/s "
             f"(needs {2 * d_ramp + 2 * SETTLE_S * speed:.3g} rad)"
         )
-    segs: list[tuple[float, float, float, float]] = []  # (duration, v0, v1, kind: 0 ramp, 1 cruise)
+    segs: list[tuple[float, float, float]] = []  # (duration, v0, v1): a ramp unless v0 == v1
     windows = []
     t0 = 0.0
     for sgn in (1.0, -1.0):
         v = sgn * speed
-        segs += [(Tr, 0.0, v, 0.0), (cruise, v, v, 1.0), (Tr, v, 0.0, 0.0), (REST_S, 0.0, 0.0, 0.0)]
+        segs += [(Tr, 0.0, v), (cruise, v, v), (Tr, v, 0.0), (REST_S, 0.0, 0.0)]
         windows.append((t0 + Tr, t0 + Tr + cruise, v))
         t0 += 2.0 * Tr + cruise + REST_S
     ts_all, x_all, v_all, a_all = [], [], [], []
     t, x = 0.0, lo
-    for dur, v0, v1, kind in segs:
+    for dur, v0, v1 in segs:
         ts = np.arange(0.0, dur, SAMPLE_S)
-        if kind == 1.0 or v0 == v1:
+        if v0 == v1:
             xs, vs, acc = v0 * ts, np.full_like(ts, v0), np.zeros_like(ts)
         else:
             xs, vs, acc = _ramp(v0, v1, dur, ts)

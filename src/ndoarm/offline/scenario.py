@@ -58,10 +58,6 @@ class SimSetup:
     def plant(self) -> ArmParams:
         return self.plant_override or self.arm
 
-    @property
-    def controller_arm(self) -> ArmParams:
-        return self.arm
-
 
 def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
     d = section(d, path)

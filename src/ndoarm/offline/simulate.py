@@ -91,15 +91,15 @@ def simulate(
     with_step = with_step or variant == "clean_step"
     cfg = replace(setup.controller, torque_limit=_torque_limit(setup))
     lsb = reply_lsb(setup) if setup.scenario.quantize else None
-    ctrl = make_controller(cfg, setup.controller_arm, controller, reply_lsb=lsb)
+    ctrl = make_controller(cfg, setup.arm, controller, reply_lsb=lsb)
     wall = time.perf_counter()
     contacts: list[tuple[float, int, float]] = []
     run = _continuous if mode == "continuous" else _sampled
     out = run(setup, ctrl, _disturbance(setup, with_step), contacts)
     wall = time.perf_counter() - wall
-    tr = Trace(controller, mode, *out, has_observer=ctrl.observer is not None, wall_s=wall)
-    tr.contacts = contacts
-    return tr
+    return Trace(
+        controller, mode, *out, has_observer=ctrl.observer is not None, wall_s=wall, contacts=contacts
+    )
 
 
 def _continuous(
