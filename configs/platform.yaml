@@ -37,6 +37,8 @@ controller:
     threshold: [0.03, 0.1, 0.02]     # N m, CHOSEN: ~45 % of a contact of 20 % of the peak torque
     cycles: 3
     baseline_s: 0.25
+    noise_k: 5                       # CHOSEN (8j): the threshold's floor, in rms of the residual's own noise
+    noise_s: 5.0
     reaction: fault                  # or stop: hold the measured pose
   friction_ff:                       # eq. 8i: as `ndoctl identify friction` finds it (docs/controller.md 5.6)
     coulomb: [0.20, 0.20, 0.10]

@@ -111,6 +111,19 @@ def test_no_false_contact_in_60_s_of_the_paper_trajectory_on_the_platform():
     assert simulate(s, "ndo-bgftsmc", "sampled").contacts == []
 
 
+def test_no_false_contact_in_60_s_with_a_0_3_kg_payload_the_model_does_not_know():
+    """Issue 12's acceptance: the payload triples the shoulder's inertia and adds ~1 N m of gravity the
+    model lacks; the observer's error then moves 0.1-0.2 N m at 2 Hz (more than the thresholds set for
+    the unloaded arm). Before the noise floor (8j) this gave 57 false contacts."""
+    s = _contact_setup("platform", (0.03, 0.1, 0.02))
+    s = replace(
+        s,
+        plant_override=replace(s.arm, payload_mass=s.arm.payload_mass + 0.3),
+        scenario=replace(s.scenario, duration=60.0),
+    )
+    assert simulate(s, "ndo-bgftsmc", "sampled").contacts == []
+
+
 def test_continuous_mode_still_runs_the_papers_observer():
     s = load_setup("paper-sim", "continuous")
     assert s.controller.observer.kind == "paper" and not s.controller.friction_ff.active

@@ -125,6 +125,27 @@ def test_contact_is_reported_after_its_cycles_beyond_the_threshold_and_names_the
     assert got[2].residual == pytest.approx(0.25, abs=1e-6)
 
 
+def test_a_residual_noisier_than_the_threshold_raises_it_instead_of_reporting_contacts():
+    det = _detector()
+    noise = [(0.06 * (-1) ** k, 0.0, 0.0) for k in range(3000)]  # rms 0.06 N m, beyond 0.1 at times
+    assert all(
+        det.update((0.5 + n[0] + 0.05 * (k % 3 == 0), 0.5, 0.5), MOVING, MOVING) is None
+        for k, n in enumerate(noise)
+    )
+    got = [det.update((1.5, 0.5, 0.5), MOVING, MOVING) for _ in range(3)]  # 1 N m: a contact
+    assert got[2] is not None and got[2].joint == 0 and got[2].threshold > 0.1
+
+
+def test_the_noise_floor_can_be_turned_off():
+    for k, want in ((0.0, True), (5.0, False)):
+        det = _detector(noise_k=k)
+        for _ in range(1000):
+            det.update((0.5, 0.5, 0.5), MOVING, MOVING)
+        noisy = [det.update((0.5 + 0.03 * (-1) ** n, 0.5, 0.5), MOVING, MOVING) for n in range(3000)]
+        hits = [det.update((0.5 + 0.12 * (-1) ** n, 0.5, 0.5), MOVING, MOVING) for n in range(10)]
+        assert not any(noisy) and any(h is not None for h in hits) is want, k
+
+
 def test_slow_model_error_and_a_stuck_joint_are_not_contacts():
     det = _detector()
     for k in range(3000):  # a 1 N m/s drift of the residual is model error

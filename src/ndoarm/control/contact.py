@@ -8,9 +8,15 @@ contact is |r - b| beyond the joint's threshold for ``cycles`` consecutive cycle
 Coulomb term is unknown within +-F_c (sticking, and the observer re-converging after the flip), so the
 threshold widens there by 2 F_c (1 - tanh(v / stick_band)), v the smaller of |qd| and |qd_ref|.
 The baseline stops following while the residual is beyond the threshold,
-so a contact is not learned as model error, and while the joint is near sticking (the threshold widened
-to more than twice its value) for at most FREEZE_S, so a contact made at a reversal is found once the
+so a contact is not learned as model error, and while the joint is near sticking (the widening more than
+the configured threshold) for at most FREEZE_S, so a contact made at a reversal is found once the
 joint moves again.
+The threshold is also never below ``noise_k`` times the rms of the deviation r - b itself, learned
+(time constant ``noise_s``) where the threshold is not widened, from half-way through the arming time
+(the approach from the start pose is not noise): a residual noisier than the configured threshold
+assumed raises it instead of reporting its noise. An unknown tip payload of 0.3 kg on the platform
+triples the shoulder's inertia and the estimate's error moves 0.1-0.2 N m at 2 Hz, twice the
+shoulder's threshold; on the unloaded arm the floor stays below the configured thresholds.
 After a reset (enable, a reported contact) the detector learns
 its baseline for ``arm_s`` before it may report: the observer converges and the baseline settles.
 """
@@ -42,6 +48,7 @@ class ContactDetector:
         g = min(1.0, period / cfg.baseline_s)
         self._alpha = 1.0 - (1.0 - g) ** 2  # critically damped double exponential smoothing (Brown)
         self._beta = g * g
+        self._gv = min(1.0, period / cfg.noise_s)
         self._arm_n = max(1, round(cfg.arm_s / period))
         self._freeze_n = round(FREEZE_S / period)
         self.reset()
@@ -51,6 +58,8 @@ class ContactDetector:
         self.trend = [0.0, 0.0, 0.0]
         self.count = [0, 0, 0]
         self.stuck = [0, 0, 0]  # cycles the baseline has been held near sticking
+        self.var = [0.0, 0.0, 0.0]  # mean square of r - b where the threshold is not widened
+        self.nvar = [0, 0, 0]  # the samples it has learned from (a plain mean until 1/n < T/noise_s)
         self.last: Vec3 = (0.0, 0.0, 0.0)  # r - baseline, telemetry
         self.k = 0
 
@@ -71,23 +80,32 @@ class ContactDetector:
             dev = r[i] - pred
             out[i] = dev
             v = min(abs(qd[i]), abs(qd_ref[i]))
-            thr = cfg.threshold[i] + 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band))
+            floor = cfg.threshold[i]
+            widen = 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band))
+            thr = max(floor, cfg.noise_k * math.sqrt(self.var[i])) + widen
             if armed and abs(dev) > thr:
                 count[i] += 1
                 level[i] = pred  # frozen: a contact is not model error
                 if count[i] >= cfg.cycles and hit is None:
                     hit = Contact(i, dev, thr)
-            elif thr > 2.0 * cfg.threshold[i] and self.stuck[i] < self._freeze_n:
+            elif widen > floor and self.stuck[i] < self._freeze_n:
                 count[i] = 0
                 self.stuck[i] += 1
                 level[i] = pred  # near sticking: not learned either, so a contact then is found after
             else:
-                if thr <= 2.0 * cfg.threshold[i]:
+                if widen <= floor:
                     self.stuck[i] = 0
                 count[i] = 0
                 level[i] = pred + self._alpha * dev
+                if widen < 0.1 * floor and 2 * self.k > self._arm_n:
+                    self._learn_noise(i, dev)
                 trend[i] += self._beta * dev / T
         self.last = (out[0], out[1], out[2])
         if hit is not None:
             self.reset()
         return hit
+
+    def _learn_noise(self, i: int, dev: float) -> None:
+        self.nvar[i] += 1
+        g = max(self._gv, 1.0 / self.nvar[i])
+        self.var[i] += g * (dev * dev - self.var[i])

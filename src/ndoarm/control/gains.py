@@ -55,6 +55,8 @@ class ContactConfig:  # eq. 8j, CHOSEN
     reaction: str = "fault"  # "fault": zero torque; "stop": hold the measured pose
     arm_s: float = 1.0  # the baseline is learned this long after a reset before a contact may be reported
     stick_band: float = 0.1  # rad/s: below it the threshold widens towards 2 F_c more (sticking)
+    noise_k: float = 5.0  # the threshold is at least this many rms of the residual's own deviation
+    noise_s: float = 5.0  # s, the time constant of that rms
 
 
 @dataclass(frozen=True, slots=True)
@@ -270,7 +272,21 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
 
     pk = f"{path}.contact"
     co = section(d.get("contact"), pk, required=False)
-    check_keys(co, pk, {"enabled", "threshold", "cycles", "baseline_s", "reaction", "arm_s", "stick_band"})
+    check_keys(
+        co,
+        pk,
+        {
+            "enabled",
+            "threshold",
+            "cycles",
+            "baseline_s",
+            "reaction",
+            "arm_s",
+            "stick_band",
+            "noise_k",
+            "noise_s",
+        },
+    )
     cdf = df.contact
     cycles = co.get("cycles", cdf.cycles)
     if isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 1000:
@@ -283,6 +299,8 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
         reaction=choice(co, "reaction", pk, CONTACT_REACTIONS, cdf.reaction),
         arm_s=number(co, "arm_s", pk, cdf.arm_s, lo=0.0, hi=60.0),
         stick_band=number(co, "stick_band", pk, cdf.stick_band, lo=0.0, lo_open=True),
+        noise_k=number(co, "noise_k", pk, cdf.noise_k, lo=0.0, hi=100.0),
+        noise_s=number(co, "noise_s", pk, cdf.noise_s, lo=0.0, lo_open=True, hi=600.0),
     )
 
     return ControllerConfig(
