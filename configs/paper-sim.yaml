@@ -37,6 +37,7 @@ controller:
   friction_ff:                      # eq. 8i: as `ndoctl identify friction` finds it on this arm
     coulomb: [30.0, 22.0, 15.0]
     viscous: [10.0, 8.0, 5.0]
+    adapt: 1.0                      # CHOSEN (8k): correct the Coulomb mismatch found at each reversal
   gftsm: {alpha: 7, beta: 2, p: 9, o: 5, eps: 1.0e-3}       # CHOSEN (eps: decision 3)
   reaching: {mu1: 0.5, mu2: 0.5, k1: [30, 30, 10], k2: [8, 6, 4], z: 0.5}   # RETUNED for 1 kHz (CHOSEN)
   impfal: {b: 0.5, c: 0.02, d: 1.0, f1: 1.0, f2: 1.0}      # CHOSEN

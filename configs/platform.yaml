@@ -43,6 +43,7 @@ controller:
   friction_ff:                       # eq. 8i: as `ndoctl identify friction` finds it (docs/controller.md 5.6)
     coulomb: [0.20, 0.20, 0.10]
     viscous: [0.05, 0.05, 0.03]
+    adapt: 1.0                      # CHOSEN (8k): correct the Coulomb mismatch found at each reversal
   gftsm: {alpha: 7, beta: 2, p: 9, o: 5, eps: 1.0e-3}
   reaching: {mu1: 0.5, mu2: 0.5, k1: [0.3, 0.3, 0.1], k2: [0.6, 0.6, 0.3], z: 0.5}  # RETUNED (CHOSEN)
   impfal: {b: 0.5, c: 0.02, d: 1.0, f1: 1.0, f2: 1.0}

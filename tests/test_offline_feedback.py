@@ -11,7 +11,8 @@ import pytest
 from ndoarm.control.controllers import PAPER_COMPARISON
 from ndoarm.control.gains import ContactConfig
 from ndoarm.offline.compare import run_comparison
-from ndoarm.offline.response import mse_after
+from ndoarm.offline.metrics import metrics
+from ndoarm.offline.response import dhat_noise_rms, mse_after
 from ndoarm.offline.scenario import load_setup
 from ndoarm.offline.simulate import simulate
 
@@ -68,8 +69,12 @@ def test_platform_clean_step_and_hold_meet_their_targets(tmp_path_factory):
         assert h["sign_changes_per_s"] <= 50 and h["peak_to_peak"] <= 0.1, (j, h)
 
 
-def test_robust_to_friction_mis_identification_and_model_error_on_the_platform():
-    s = load_setup("platform", "sampled")
+@pytest.mark.parametrize("name", ["paper-sim", "platform"])
+def test_robust_to_friction_mis_identification_and_model_error(name):
+    """Issue 12: feed-forward 20 % off or hbar 0.9..1.1: stable, and MSE after 1 s, torque TV (paper-sim)
+    and D_hat noise within 2x of their targets. Before the Coulomb adaptation (8k) paper-sim's +20 %
+    gave 1.7e-7 / 1.6e-8 / 2.4e-7."""
+    s = load_setup(name, "sampled")
     f = s.controller.friction_ff
     cases = [
         replace(f, coulomb=tuple(k * x for x in f.coulomb), viscous=tuple(k * x for x in f.viscous))
@@ -79,7 +84,11 @@ def test_robust_to_friction_mis_identification_and_model_error_on_the_platform()
         replace(s.controller, hbar=h) for h in (0.9, 1.1)
     ]:
         tr = simulate(replace(s, controller=c), "ndo-bgftsmc", "sampled")
-        assert all(m <= 2e-7 for m in mse_after(tr)), (c.hbar, c.friction_ff)
+        case = (c.hbar, c.friction_ff)
+        assert all(m <= 2e-7 for m in mse_after(tr)), (case, mse_after(tr))
+        assert all(x <= 1.0 for x in dhat_noise_rms(tr)), case
+        if name == "paper-sim":
+            assert all(x <= 2000.0 for x in metrics(tr)["torque_tv"]), case
 
 
 def _contact_setup(name, thresholds):

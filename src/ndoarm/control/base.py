@@ -18,9 +18,12 @@ call costs about as much as a whole step here (bench/bench_controller.py).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
+from dataclasses import replace
 from typing import NamedTuple
 
+from ndoarm.control.adapt import Adaptation, CoulombAdapter
 from ndoarm.control.contact import Contact, ContactDetector
 from ndoarm.control.feedback import friction_model, in_cell, predict
 from ndoarm.control.gains import ControllerConfig
@@ -33,6 +36,11 @@ _ZERO: Vec3 = (0.0, 0.0, 0.0)
 
 def _scale(k: float, a: Vec3) -> Vec3:
     return (k * a[0], k * a[1], k * a[2])
+
+
+def bump(a: Vec3, j: int, d: float) -> Vec3:
+    """a with d added to its joint j."""
+    return (a[0] + d, a[1], a[2]) if j == 0 else (a[0], a[1] + d, a[2]) if j == 1 else (a[0], a[1], a[2] + d)
 
 
 def _add(a: Vec3, b: Vec3) -> Vec3:
@@ -85,6 +93,8 @@ class Controller(ABC):
             self.cell = _scale(ob.velocity_cell, reply_lsb[1])
         f = cfg.friction_ff
         self.ff = f if f.active else None  # eq. 8i
+        adapts = self.ff is not None and f.adapt > 0.0 and self.observer is not None
+        self.adapter = CoulombAdapter(f, cfg.period) if adapts else None  # eq. 8k
         self.contact = ContactDetector(cfg.contact, f.coulomb, cfg.period) if cfg.contact.enabled else None
         self.reset()
 
@@ -93,6 +103,9 @@ class Controller(ABC):
             self.observer.reset(state.qd if state is not None else _ZERO)
         if self.contact is not None:
             self.contact.reset()
+        if self.adapter is not None:
+            self.adapter.reset()  # what it learned stays
+        self.last_adaptations: list[Adaptation] = []
         # u: the torques the observer and the prediction are fed (what was sent, minus the feed-forward)
         self._tau1 = self._tau2 = _ZERO  # u of the previous step, and of the one before
         self._prior: Vec3 | None = None  # the model's velocity for the next reply (8h)
@@ -129,6 +142,9 @@ class Controller(ABC):
         """Take over the sample history of the controller this one replaces (a bumpless gains change)."""
         self._tau1, self._tau2, self._prior, self._qprior = old._tau1, old._tau2, old._prior, old._qprior
         self.last_dhat, self.last_s = old.last_dhat, old.last_s
+        if self.adapter and old.adapter and self.cfg.friction_ff == old.cfg.friction_ff and self.ff:
+            self.adapter.coulomb = list(old.adapter.coulomb)  # the same friction, as learned (8k)
+            self.ff = replace(self.ff, coulomb=tuple(old.adapter.coulomb))
 
     def saturate(self, tau: Vec3) -> Vec3:
         lim = self.tau_limit
@@ -180,7 +196,33 @@ class Controller(ABC):
         if self.contact is not None:  # eq. 8j
             fr = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, qd)
             self.last_contact = self.contact.update(_add(d, fr), qd, ref.qd)
+        if self.adapter is not None:  # eq. 8k
+            if self.last_contact is not None:
+                self.adapter.reset()  # a contact is not friction
+            self.last_adaptations = self.adapter.update(ref.qd, qd, dhat)
+            for a in self.last_adaptations:
+                self._adapted(a, ref.qd[a.joint])
         return tau
+
+    def friction_summary(self) -> dict[str, object]:
+        """The feed-forward's Coulomb coefficients as they stand (8i, 8k) and the adaptations made."""
+        f = self.ff
+        a = self.adapter
+        return {
+            "coulomb": None if f is None else list(f.coulomb),
+            "adaptations": 0 if a is None else a.count,
+        }
+
+    def _adapted(self, a: Adaptation, v: float) -> None:
+        """Take the adapted Coulomb coefficient (8k) bumplessly: the observer's D' and the torque history
+        u = tau - F_hat move by the feed-forward's change at the present velocity."""
+        f = self.ff
+        assert f is not None and self.observer is not None
+        self.ff = replace(f, coulomb=bump(f.coulomb, a.joint, a.new - a.old))
+        d = (a.new - a.old) * math.tanh(v / f.band)
+        self.observer.shift(a.joint, d)
+        j = a.joint
+        self._tau1, self._tau2 = bump(self._tau1, j, -d), bump(self._tau2, j, -d)
 
     def continuous(self, state: ArmState, ref: RefSample, z: Vec3) -> tuple[Vec3, Vec3, Vec3]:
         """The continuous-time controller for an ODE right-hand side (offline ``continuous`` mode):

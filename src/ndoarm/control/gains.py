@@ -40,6 +40,8 @@ class FrictionFfConfig:  # eq. 8i; coefficients identified (ndoctl identify fric
     coulomb: Vec3 = (0.0, 0.0, 0.0)  # N m
     viscous: Vec3 = (0.0, 0.0, 0.0)  # N m s/rad
     band: float = 0.01  # rad/s, CHOSEN: the tanh width of the Coulomb term's sign
+    adapt: float = 0.0  # eq. 8k: the share of the Coulomb mismatch corrected at a reversal; 0: off
+    adapt_speed: float = 0.05  # rad/s, CHOSEN: D' is compared below and above this reference speed
 
     @property
     def active(self) -> bool:
@@ -262,12 +264,14 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
 
     pf = f"{path}.friction_ff"
     ff = section(d.get("friction_ff"), pf, required=False)
-    check_keys(ff, pf, {"coulomb", "viscous", "band"})
+    check_keys(ff, pf, {"coulomb", "viscous", "band", "adapt", "adapt_speed"})
     fdf = df.friction_ff
     friction_ff = FrictionFfConfig(
         coulomb=vec3(ff, "coulomb", pf, fdf.coulomb, lo=0.0),
         viscous=vec3(ff, "viscous", pf, fdf.viscous, lo=0.0),
         band=number(ff, "band", pf, fdf.band, lo=0.0, lo_open=True),
+        adapt=number(ff, "adapt", pf, fdf.adapt, lo=0.0, hi=1.0),
+        adapt_speed=number(ff, "adapt_speed", pf, fdf.adapt_speed, lo=0.0, lo_open=True, hi=10.0),
     )
 
     pk = f"{path}.contact"

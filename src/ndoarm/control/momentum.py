@@ -56,6 +56,13 @@ class MomentumObserver:
         self.h: Vec3 = (0.0, 0.0, 0.0)
         self.primed = False
 
+    def shift(self, joint: int, delta: float) -> None:
+        """Move the estimate of one joint by delta (both stages), e.g. with the feed-forward (8k)."""
+        d1, d2 = list(self.d1), list(self.d2)
+        d1[joint] += delta
+        d2[joint] += delta
+        self.d1, self.d2 = (d1[0], d1[1], d1[2]), (d2[0], d2[1], d2[2])
+
     def estimate(self, qd: Vec3 | None = None) -> Vec3:
         return self.d2 if self.second else self.d1
 

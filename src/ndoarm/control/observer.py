@@ -66,6 +66,11 @@ class NDO:
     def z(self) -> Vec3:
         return (self.z1, self.z2, self.z3)
 
+    def shift(self, joint: int, delta: float) -> None:
+        """Move the estimate of one joint by delta (Z; docs/controller.md 8k)."""
+        name = ("z1", "z2", "z3")[joint]
+        setattr(self, name, getattr(self, name) + delta)
+
     def estimate(self, qd: Vec3) -> Vec3:
         """D_hat = Z + p(qd) (eq. 8)."""
         p = self.p(qd)

@@ -178,6 +178,7 @@ class RequestApi:
             "rejected_frames": dict(c.rejected),
             "motor_fault_replies": list(c.motor_faults),
             "faults": self.safety.counters.faults,
+            "friction_ff": self.controller.friction_summary(),
             "feedback": {
                 "stale_cycles": self.safety.counters.stale_cycles,
                 "stale_replies": fc.stale_replies,

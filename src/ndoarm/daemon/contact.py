@@ -1,6 +1,7 @@
 """The daemon's reaction to a contact the controller's detector reports (docs/controller.md 8j,
 docs/safety.md "Contact"): ``fault`` (zero torque, then exit motor mode) or ``stop`` (hold the measured
-pose), logged with the joint, the residual and the threshold."""
+pose), logged with the joint, the residual and the threshold. Also the log of the Coulomb adaptations
+the controller makes at reversals (8k): rare (a joint's reversal at most), each one line."""
 
 from __future__ import annotations
 
@@ -43,3 +44,16 @@ def on_contact(d: Any) -> str | None:
         d._set_state(State.HOLD, f"contact on joint {c.joint} ({name}): holding the measured pose")
     d.controller.contact.reset()
     return None
+
+
+def log_adaptations(d: Any) -> None:
+    for a in d.controller.last_adaptations:
+        d.log.info(
+            "friction_adapted",
+            joint=a.joint,
+            joint_name=d.cfg.joints[a.joint].name,
+            coulomb_nm=round(a.new, 4),
+            was_nm=round(a.old, 4),
+            jump_nm=round(a.jump, 4),
+            k=d.k,
+        )

@@ -1,0 +1,98 @@
+"""Coulomb adaptation at velocity reversals (docs/controller.md 8k), beyond the paper. Pure.
+
+The observer fed u = tau - F_hat(qd_d) (8i) estimates D' = F_hat - F + tau_ext + model error. Across a
+reversal of the reference the Coulomb terms of F_hat and of the true friction F both flip, and nothing
+else that D' holds moves much in the ~0.1 s it takes: an external torque and the model error at the
+(nearly still) configuration cancel in the difference. With D'_b taken as |qd_d| falls below
+``adapt_speed`` and D'_a once the reference has reversed and the estimated velocity is AFTER times that
+speed the new way:
+
+  D'_a - D'_b = (F_hat_c - F_c) (s_a - s_b) = 2 s_a (F_hat_c - F_c)
+  F_hat_c <- F_hat_c - kappa s_a (D'_a - D'_b) / 2                         (8k)
+
+kept within [ADAPT_MIN, ADAPT_MAX] x the configured coefficient. kappa = ``adapt`` (1: the whole
+mismatch at once). The caller moves the observer's estimate with the feed-forward, by the change of
+F_hat at the present velocity, so the sum tau = law - D' + F_hat does not jump (bumpless). The viscous
+coefficient is not adapted: its error is a smooth disturbance the observer follows.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from ndoarm.control.gains import FrictionFfConfig
+from ndoarm.control.model import Vec3
+
+ADAPT_MIN = 0.5  # CHOSEN: the adapted Coulomb coefficient stays within these multiples of the
+ADAPT_MAX = 2.0  # configured (identified) one: a mis-adaptation cannot remove or triple the feed-forward
+WINDOW_S = 1.0  # CHOSEN: a reversal whose samples are further apart than this is not used
+AFTER = 4.0  # CHOSEN: D'_a once the joint moves the new way at AFTER x adapt_speed: past sticking, where
+# the contact detector's threshold is no longer widened (8j), so a contact made at the reversal is
+# reported (and the adaptation dropped) before it could be learned as friction
+
+
+class Adaptation(NamedTuple):
+    joint: int
+    jump: float  # N m, D'_a - D'_b
+    old: float  # N m, the Coulomb coefficient before
+    new: float  # and after
+
+
+class CoulombAdapter:
+    def __init__(self, cfg: FrictionFfConfig, period: float) -> None:
+        self.cfg = cfg
+        self.kappa = cfg.adapt
+        self.speed = cfg.adapt_speed
+        self._window_n = round(WINDOW_S / period)
+        self.coulomb = list(cfg.coulomb)
+        self.count = 0  # adaptations made
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget a reversal in progress (enable, a gap in the feedback); keep what was learned."""
+        # 0: moving; 1: the reference slowing towards a reversal; 2: the reference reversed (a joint held
+        # or blocked does not follow and tells nothing: the window runs out)
+        self._phase = [0, 0, 0]
+        self._before = [0.0, 0.0, 0.0]
+        self._sign = [0.0, 0.0, 0.0]
+        self._n = [0, 0, 0]  # cycles since D'_b
+
+    def update(self, qd_ref: Vec3, qd: Vec3, dprime: Vec3) -> list[Adaptation]:
+        """One cycle: the reference and estimated velocity and the observer's D'. Returns the
+        adaptations made this cycle (none, usually)."""
+        out: list[Adaptation] = []
+        v0 = self.speed
+        for i in range(3):
+            v = qd_ref[i]
+            phase = self._phase[i]
+            if phase == 0:
+                if 0.0 < abs(v) < v0:  # slowing down: D'_b
+                    self._phase[i], self._before[i], self._sign[i], self._n[i] = 1, dprime[i], _sgn(v), 0
+                continue
+            self._n[i] += 1
+            if self._n[i] > self._window_n:
+                self._phase[i] = 0  # stopped, or slow for too long: not a reversal
+            elif phase == 1 and abs(v) >= v0:
+                if _sgn(v) == self._sign[i]:
+                    self._phase[i] = 0  # sped up again the same way
+                else:
+                    self._phase[i], self._sign[i] = 2, _sgn(v)
+            elif phase == 2 and _sgn(qd[i]) == self._sign[i] and abs(qd[i]) >= AFTER * v0:
+                self._phase[i] = 0  # the joint moves clearly the new way: D'_a
+                out.append(self._adapt(i, dprime[i]))
+        return out
+
+    def _adapt(self, i: int, d: float) -> Adaptation:
+        s = self._sign[i]
+        jump = d - self._before[i]
+        old = self.coulomb[i]
+        c = self.cfg.coulomb[i]
+        new = min(max(old - self.kappa * s * jump / 2.0, ADAPT_MIN * c), ADAPT_MAX * c)
+        self.coulomb[i] = new
+        self.count += 1
+        return Adaptation(i, jump, old, new)
+
+
+def _sgn(x: float) -> float:
+    return math.copysign(1.0, x)
