@@ -10,6 +10,7 @@ import pytest
 
 from ndoarm.config import ConfigError, load_yaml
 from ndoarm.control.adapt import ADAPT_MAX, Adaptation, CoulombAdapter
+from ndoarm.control.base import take_adaptation
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.gains import FrictionFfConfig, parse_controller
 from ndoarm.control.params import parse_arm
@@ -65,7 +66,7 @@ def test_the_adaptation_is_bumpless():
         ctl.step(s, ref)
     moved = copy.deepcopy(ctl)
     moved.adapter.coulomb[1] = 0.15
-    moved._adapted(Adaptation(1, 0.1, 0.2, 0.15), ref.qd[1])
+    take_adaptation(moved, Adaptation(1, 0.1, 0.2, 0.15), ref.qd[1])
     assert moved.ff.coulomb == pytest.approx((0.2, 0.15, 0.1))
     for _ in range(5):
         assert moved.step(s, ref) == pytest.approx(ctl.step(s, ref), abs=1e-12)

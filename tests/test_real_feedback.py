@@ -107,6 +107,22 @@ def test_predicted_controller_differs_from_the_law_at_the_reply(paper_cfg, paper
     assert on.step(s, ref) != pytest.approx(off.step(s, ref))
 
 
+def test_prior_bandwidth_filters_only_the_d_hat_the_prior_is_made_with(paper_cfg, paper_arm):
+    """5.5: the law's state is predicted with D_hat itself either way; only the next reply's prior
+    (8h) takes the filtered D_hat, which lags D_hat when it moves (cells off here, so the estimate does
+    not depend on the prior and the two controllers' laws must agree)."""
+    ob = replace(paper_cfg.observer, kind="momentum", prior_bandwidth=30.0)
+    slow = make_controller(replace(paper_cfg, observer=ob), paper_arm)
+    plain = make_controller(replace(paper_cfg, observer=replace(ob, prior_bandwidth=0.0)), paper_arm)
+    ref = RefSample(Q, QD, (0.0, 0.0, 0.0))
+    for k in range(30):
+        s = ArmState(Q, (QD[0] + 0.01 * k, QD[1], QD[2]))  # accelerating: D_hat moves
+        slow_tau, plain_tau = slow.step(s, ref), plain.step(s, ref)
+    assert slow.last_dhat == pytest.approx(plain.last_dhat)  # the same estimate ...
+    assert slow_tau == pytest.approx(plain_tau)  # ... and the same law
+    assert slow._prior[0] != pytest.approx(plain._prior[0], abs=1e-7)  # a prior made with a lagging D_hat
+
+
 def _detector(**kw):
     cfg = replace(ContactConfig(enabled=True, threshold=(0.1, 0.1, 0.1), cycles=3, arm_s=0.1), **kw)
     return ContactDetector(cfg, (0.2, 0.2, 0.2), T)

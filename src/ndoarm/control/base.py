@@ -43,6 +43,10 @@ def bump(a: Vec3, j: int, d: float) -> Vec3:
     return (a[0] + d, a[1], a[2]) if j == 0 else (a[0], a[1] + d, a[2]) if j == 1 else (a[0], a[1], a[2] + d)
 
 
+def _towards(a: Vec3, b: Vec3, g: float) -> Vec3:
+    return (a[0] + g * (b[0] - a[0]), a[1] + g * (b[1] - a[1]), a[2] + g * (b[2] - a[2]))
+
+
 def _add(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
@@ -91,6 +95,8 @@ class Controller(ABC):
             self.qcell = _scale(ob.position_cell, reply_lsb[0])
         if reply_lsb is not None and ob.velocity_cell > 0.0:
             self.cell = _scale(ob.velocity_cell, reply_lsb[1])
+        # the prior's D_hat filter (8h, 5.5): its gain per sample, or 0 for D_hat itself
+        self._prior_g = 1.0 - math.exp(-ob.prior_bandwidth * cfg.period) if ob.prior_bandwidth else 0.0
         f = cfg.friction_ff
         self.ff = f if f.active else None  # eq. 8i
         adapts = self.ff is not None and f.adapt > 0.0 and self.observer is not None
@@ -110,6 +116,7 @@ class Controller(ABC):
         self._tau1 = self._tau2 = _ZERO  # u of the previous step, and of the one before
         self._prior: Vec3 | None = None  # the model's velocity for the next reply (8h)
         self._qprior: Vec3 | None = None  # and its position
+        self._dprior: Vec3 | None = None  # the filtered D_hat the prior is made with (prior_bandwidth)
         self.last_s = _ZERO
         self.last_dhat = _ZERO  # the estimate of D (eq. 3), feed-forward included
         self.last_qd: Vec3 = _ZERO  # the velocity estimate (8h)
@@ -134,7 +141,8 @@ class Controller(ABC):
             acting = self._tau1 if self.feedback_delay else u0
             q, qd = self._qprior, self._prior
             t = terms(self.k, q[1], q[2])
-            self._qprior, self._prior = predict(t, coriolis_times(t, qd, qd), q, qd, acting, dhat, self.dt)
+            dp = self._dprior or dhat
+            self._qprior, self._prior = predict(t, coriolis_times(t, qd, qd), q, qd, acting, dp, self.dt)
         self._tau2 = self._tau1
         self._tau1 = u0
 
@@ -174,9 +182,15 @@ class Controller(ABC):
         else:
             dhat = _ZERO
         self.last_qd = qd
+        # 5.5: the prior (8h) takes D_hat itself, or through a first-order filter (prior_bandwidth), so
+        # the estimate inside a cell, which follows the prior, does not confirm the observer's own fast
+        # error back to it
+        dp = self._dprior = dhat if not self._prior_g else _towards(self._dprior or dhat, dhat, self._prior_g)
         if self.predicts:  # eq. 8g: the state at the instant this command starts to act
             qp, qdp = predict(t, cqd, q, qd, self._tau1, dhat, self.dt)
             self._qprior, self._prior = qp, qdp
+            if dp is not dhat:
+                self._qprior, self._prior = predict(t, cqd, q, qd, self._tau1, dp, self.dt)
             t = terms(self.k, qp[1], qp[2])
             cqd = coriolis_times(t, qdp, qdp)
             law_state = ArmState(qp, qdp)
@@ -188,7 +202,7 @@ class Controller(ABC):
         u = (tau[0] - ff[0], tau[1] - ff[1], tau[2] - ff[2])
         if (self.cell or self.qcell) and not self.predicts:  # the next reply's prior (8h)
             acting = u if self.feedback_delay == 0 else self._tau1
-            self._qprior, self._prior = predict(t, cqd, q, qd, acting, dhat, self.dt)
+            self._qprior, self._prior = predict(t, cqd, q, qd, acting, dp, self.dt)
         self._tau2 = self._tau1
         self._tau1 = u
         d = (dhat[0] - ff[0], dhat[1] - ff[1], dhat[2] - ff[2])
@@ -201,28 +215,8 @@ class Controller(ABC):
                 self.adapter.reset()  # a contact is not friction
             self.last_adaptations = self.adapter.update(ref.qd, qd, dhat)
             for a in self.last_adaptations:
-                self._adapted(a, ref.qd[a.joint])
+                take_adaptation(self, a, ref.qd[a.joint])
         return tau
-
-    def friction_summary(self) -> dict[str, object]:
-        """The feed-forward's Coulomb coefficients as they stand (8i, 8k) and the adaptations made."""
-        f = self.ff
-        a = self.adapter
-        return {
-            "coulomb": None if f is None else list(f.coulomb),
-            "adaptations": 0 if a is None else a.count,
-        }
-
-    def _adapted(self, a: Adaptation, v: float) -> None:
-        """Take the adapted Coulomb coefficient (8k) bumplessly: the observer's D' and the torque history
-        u = tau - F_hat move by the feed-forward's change at the present velocity."""
-        f = self.ff
-        assert f is not None and self.observer is not None
-        self.ff = replace(f, coulomb=bump(f.coulomb, a.joint, a.new - a.old))
-        d = (a.new - a.old) * math.tanh(v / f.band)
-        self.observer.shift(a.joint, d)
-        j = a.joint
-        self._tau1, self._tau2 = bump(self._tau1, j, -d), bump(self._tau2, j, -d)
 
     def continuous(self, state: ArmState, ref: RefSample, z: Vec3) -> tuple[Vec3, Vec3, Vec3]:
         """The continuous-time controller for an ODE right-hand side (offline ``continuous`` mode):
@@ -262,3 +256,22 @@ class Controller(ABC):
             m[1] + cqd[1] + t.G2 - dhat[1] + sw[1],
             m[2] + cqd[2] + t.G3 - dhat[2] + sw[2],
         )
+
+
+def take_adaptation(c: Controller, a: Adaptation, v: float) -> None:
+    """Take an adapted Coulomb coefficient (8k) bumplessly: the observer's D' and the torque history
+    u = tau - F_hat move by the feed-forward's change at the present velocity v."""
+    f = c.ff
+    assert f is not None and c.observer is not None
+    c.ff = replace(f, coulomb=bump(f.coulomb, a.joint, a.new - a.old))
+    d = (a.new - a.old) * math.tanh(v / f.band)
+    c.observer.shift(a.joint, d)
+    c._tau1, c._tau2 = bump(c._tau1, a.joint, -d), bump(c._tau2, a.joint, -d)
+
+
+def friction_summary(c: Controller) -> dict[str, object]:
+    """The feed-forward's Coulomb coefficients as they stand (8i, 8k) and the adaptations made."""
+    return {
+        "coulomb": None if c.ff is None else list(c.ff.coulomb),
+        "adaptations": 0 if c.adapter is None else c.adapter.count,
+    }

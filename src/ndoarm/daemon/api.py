@@ -9,6 +9,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from ndoarm.control.base import friction_summary
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.requests import Request
 from ndoarm.daemon.safety import State
@@ -178,7 +179,7 @@ class RequestApi:
             "rejected_frames": dict(c.rejected),
             "motor_fault_replies": list(c.motor_faults),
             "faults": self.safety.counters.faults,
-            "friction_ff": self.controller.friction_summary(),
+            "friction_ff": friction_summary(self.controller),
             "feedback": {
                 "stale_cycles": self.safety.counters.stale_cycles,
                 "stale_replies": fc.stale_replies,

@@ -16,8 +16,10 @@ CONTACT_STATES = (State.RUNNING, State.STOPPING, State.STREAMING, State.HOLD)
 
 
 def on_contact(d: Any) -> str | None:
-    """After the controller's step: if it reported a contact in a state where that means one, log it and
-    react; return the FAULT reason for ``fault``, else None."""
+    """After the controller's step: log its Coulomb adaptations (8k); if it reported a contact in a state
+    where that means one, log it and react; return the FAULT reason for ``fault``, else None."""
+    if d.controller.last_adaptations:
+        log_adaptations(d)
     c: Contact | None = d.controller.last_contact
     if c is None or d.state not in CONTACT_STATES:
         return None

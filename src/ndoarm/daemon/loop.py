@@ -27,7 +27,7 @@ from ndoarm.control.model import Vec3
 from ndoarm.daemon.api import RequestApi
 from ndoarm.daemon.calibrate import HomingRequests
 from ndoarm.daemon.config import DaemonConfig
-from ndoarm.daemon.contact import log_adaptations, on_contact
+from ndoarm.daemon.contact import on_contact
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.homing import HomingError
 from ndoarm.daemon.motion import ZERO3, Motion
@@ -180,8 +180,6 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
             return self._torque_frames(ZERO3)
         if why is None:
             tau = self.controller.step(ArmState(q, qd), ref)
-            if self.controller.last_adaptations:
-                log_adaptations(self)
             why = on_contact(self) or sf.check_command(q, ref.q, tau, self.state in TRACKING)
             if why is None:
                 tau = sf.clamp(tau)
