@@ -159,9 +159,11 @@ def test_every_verb_human_and_json(ndod, capsys, tmp_path):
 
     rc, out, _ = run(capsys, ndod.ctl("stats"))
     assert rc == 0 and "compute" in out and "rejected frames" in out
+    assert "friction feed-forward: Coulomb" in out  # as adapted at reversals (docs/controller.md 8k)
     rc, out, _ = run(capsys, ndod.ctl("stats", "--json"))
     s = json.loads(out)["result"]
     assert s["cycles"] > 1000 and s["faults"] == 0
+    assert len(s["friction_ff"]["coulomb"]) == 3 and s["friction_ff"]["adaptations"] >= 0
 
     rc, out, _ = run(capsys, ndod.ctl("estop"))
     assert rc == 0 and out.startswith("state FAULT")

@@ -74,6 +74,10 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
         rej = {k: v for k, v in res["rejected_frames"].items() if v}
         _out(f"rejected frames: {rej or 'none'}   motor fault replies: {res['motor_fault_replies']}")
         _out(f"faults: {res['faults']}   bus: {res['bus']}")
+        ff = res.get("friction_ff") or {}
+        if ff.get("coulomb") is not None:
+            c = " / ".join(f"{x:.4g}" for x in ff["coulomb"])
+            _out(f"friction feed-forward: Coulomb {c} N m, {ff['adaptations']} adaptations at reversals")
     elif verb == "load":
         stop = res.get("stop_appended_s") or 0.0
         note = f" (it ended moving: {stop:.3f} s of stop to rest appended)" if stop else ""
