@@ -111,9 +111,10 @@ def test_prior_bandwidth_filters_only_the_d_hat_the_prior_is_made_with(paper_cfg
     """5.5: the law's state is predicted with D_hat itself either way; only the next reply's prior
     (8h) takes the filtered D_hat, which lags D_hat when it moves (cells off here, so the estimate does
     not depend on the prior and the two controllers' laws must agree)."""
-    ob = replace(paper_cfg.observer, kind="momentum", prior_bandwidth=30.0)
+    ob = replace(paper_cfg.observer, kind="momentum", prior_bandwidth=(30.0, 30.0, 30.0))
     slow = make_controller(replace(paper_cfg, observer=ob), paper_arm)
-    plain = make_controller(replace(paper_cfg, observer=replace(ob, prior_bandwidth=0.0)), paper_arm)
+    off = replace(ob, prior_bandwidth=(0.0, 0.0, 0.0))
+    plain = make_controller(replace(paper_cfg, observer=off), paper_arm)
     ref = RefSample(Q, QD, (0.0, 0.0, 0.0))
     for k in range(30):
         s = ArmState(Q, (QD[0] + 0.01 * k, QD[1], QD[2]))  # accelerating: D_hat moves

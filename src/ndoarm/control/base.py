@@ -43,8 +43,8 @@ def bump(a: Vec3, j: int, d: float) -> Vec3:
     return (a[0] + d, a[1], a[2]) if j == 0 else (a[0], a[1] + d, a[2]) if j == 1 else (a[0], a[1], a[2] + d)
 
 
-def _towards(a: Vec3, b: Vec3, g: float) -> Vec3:
-    return (a[0] + g * (b[0] - a[0]), a[1] + g * (b[1] - a[1]), a[2] + g * (b[2] - a[2]))
+def _towards(a: Vec3, b: Vec3, g: Vec3) -> Vec3:
+    return (a[0] + g[0] * (b[0] - a[0]), a[1] + g[1] * (b[1] - a[1]), a[2] + g[2] * (b[2] - a[2]))
 
 
 def _add(a: Vec3, b: Vec3) -> Vec3:
@@ -96,7 +96,8 @@ class Controller(ABC):
         if reply_lsb is not None and ob.velocity_cell > 0.0:
             self.cell = _scale(ob.velocity_cell, reply_lsb[1])
         # the prior's D_hat filter (8h, 5.5): its gain per sample, or 0 for D_hat itself
-        self._prior_g = 1.0 - math.exp(-ob.prior_bandwidth * cfg.period) if ob.prior_bandwidth else 0.0
+        g = tuple(1.0 - math.exp(-w * cfg.period) if w else 1.0 for w in ob.prior_bandwidth)
+        self._prior_g: Vec3 | None = (g[0], g[1], g[2]) if any(ob.prior_bandwidth) else None
         f = cfg.friction_ff
         self.ff = f if f.active else None  # eq. 8i
         adapts = self.ff is not None and f.adapt > 0.0 and self.observer is not None

@@ -33,8 +33,9 @@ class ObserverConfig:
     # CHOSEN: half-width, in reply LSBs, of the velocity cell the estimate is kept in (8h); 0 = off
     velocity_cell: float = 0.5
     position_cell: float = 0.5  # CHOSEN: the same for the position (8h); 0 = off
-    # rad/s: the prior (8h) takes D_hat through a first-order filter this wide; 0 = D_hat itself (5.5)
-    prior_bandwidth: float = 0.0
+    # rad/s per joint: the prior (8h) takes D_hat through a first-order filter this wide; 0 = D_hat
+    # itself (5.5)
+    prior_bandwidth: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,9 +201,7 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
         position_cell=number(
             ob, "position_cell", f"{path}.observer", df.observer.position_cell, lo=0.0, hi=4.0
         ),
-        prior_bandwidth=number(
-            ob, "prior_bandwidth", f"{path}.observer", df.observer.prior_bandwidth, lo=0.0, hi=1e4
-        ),
+        prior_bandwidth=vec3(ob, "prior_bandwidth", f"{path}.observer", df.observer.prior_bandwidth, lo=0.0),
     )
 
     pg = f"{path}.gftsm"
