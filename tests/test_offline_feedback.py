@@ -12,7 +12,7 @@ from ndoarm.control.controllers import PAPER_COMPARISON
 from ndoarm.control.gains import ContactConfig
 from ndoarm.offline.compare import run_comparison
 from ndoarm.offline.metrics import metrics
-from ndoarm.offline.response import dhat_noise_rms, mse_after
+from ndoarm.offline.response import clean_step, dhat_noise_rms, hold_chatter, mse_after
 from ndoarm.offline.scenario import load_setup
 from ndoarm.offline.simulate import simulate
 
@@ -69,11 +69,15 @@ def test_platform_clean_step_and_hold_meet_their_targets(tmp_path_factory):
         assert h["sign_changes_per_s"] <= 50 and h["peak_to_peak"] <= 0.1, (j, h)
 
 
+def _step(sc):
+    return sc.clean_step_time, sc.clean_step_torque
+
+
 @pytest.mark.parametrize("name", ["paper-sim", "platform"])
 def test_robust_to_friction_mis_identification_and_model_error(name):
     """Issue 12: feed-forward 20 % off or hbar 0.9..1.1: stable, and MSE after 1 s, torque TV (paper-sim)
     and D_hat noise within 2x of their targets. Before the Coulomb adaptation (8k) paper-sim's +20 %
-    gave 1.7e-7 / 1.6e-8 / 2.4e-7."""
+    gave 1.7e-7 / 1.6e-8 / 2.4e-7. On the platform also the clean step and the hold, within 2x."""
     s = load_setup(name, "sampled")
     f = s.controller.friction_ff
     cases = [
@@ -89,6 +93,13 @@ def test_robust_to_friction_mis_identification_and_model_error(name):
         assert all(x <= 1.0 for x in dhat_noise_rms(tr)), case
         if name == "paper-sim":
             assert all(x <= 2000.0 for x in metrics(tr)["torque_tv"]), case
+            continue  # its clean step misses even at the nominal model (docs/controller.md 5.5)
+        sc = s.scenario
+        setup = replace(s, controller=c)
+        step = clean_step(simulate(setup, "ndo-bgftsmc", "sampled", variant="clean_step"), *_step(sc))
+        assert all(x["settling_s"] <= 0.08 and x["overshoot_pct"] <= 10.0 for x in step), (case, step)
+        hold = hold_chatter(simulate(setup, "ndo-bgftsmc", "sampled", variant="hold"))
+        assert all(h["sign_changes_per_s"] <= 100 and h["peak_to_peak"] <= 0.2 for h in hold), (case, hold)
 
 
 def _contact_setup(name, thresholds):
