@@ -50,7 +50,7 @@ class CoulombAdapter:
         self.reset()
 
     def reset(self) -> None:
-        """Forget a reversal in progress (enable, a gap in the feedback); keep what was learned."""
+        """Forget a reversal in progress (enable, a reported contact); keep what was learned."""
         # 0: moving; 1: the reference slowing towards a reversal; 2: the reference reversed (a joint held
         # or blocked does not follow and tells nothing: the window runs out)
         self._phase = [0, 0, 0]

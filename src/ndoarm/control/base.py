@@ -95,7 +95,8 @@ class Controller(ABC):
             self.qcell = _scale(ob.position_cell, reply_lsb[0])
         if reply_lsb is not None and ob.velocity_cell > 0.0:
             self.cell = _scale(ob.velocity_cell, reply_lsb[1])
-        # the prior's D_hat filter (8h, 5.5): its gain per sample, or 0 for D_hat itself
+        # the prior's D_hat filter (8h, 5.5): its gain per sample per joint (1, D_hat itself, where
+        # prior_bandwidth is 0), or None where it is 0 on every joint
         g = tuple(1.0 - math.exp(-w * cfg.period) if w else 1.0 for w in ob.prior_bandwidth)
         self._prior_g: Vec3 | None = (g[0], g[1], g[2]) if any(ob.prior_bandwidth) else None
         f = cfg.friction_ff
