@@ -18,11 +18,11 @@ coefficient is not adapted: its error is a smooth disturbance the observer follo
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 from ndoarm.control.gains import FrictionFfConfig
 from ndoarm.control.model import Vec3
+from ndoarm.control.switching import sgn  # every call has a nonzero argument (the speed checks)
 
 ADAPT_MIN = 0.5  # CHOSEN: the adapted Coulomb coefficient stays within these multiples of the
 ADAPT_MAX = 2.0  # configured (identified) one: a mis-adaptation cannot remove or triple the feed-forward
@@ -68,17 +68,17 @@ class CoulombAdapter:
             phase = self._phase[i]
             if phase == 0:
                 if 0.0 < abs(v) < v0:  # slowing down: D'_b
-                    self._phase[i], self._before[i], self._sign[i], self._n[i] = 1, dprime[i], _sgn(v), 0
+                    self._phase[i], self._before[i], self._sign[i], self._n[i] = 1, dprime[i], sgn(v), 0
                 continue
             self._n[i] += 1
             if self._n[i] > self._window_n:
                 self._phase[i] = 0  # stopped, or slow for too long: not a reversal
             elif phase == 1 and abs(v) >= v0:
-                if _sgn(v) == self._sign[i]:
+                if sgn(v) == self._sign[i]:
                     self._phase[i] = 0  # sped up again the same way
                 else:
-                    self._phase[i], self._sign[i] = 2, _sgn(v)
-            elif phase == 2 and _sgn(qd[i]) == self._sign[i] and abs(qd[i]) >= AFTER * v0:
+                    self._phase[i], self._sign[i] = 2, sgn(v)
+            elif phase == 2 and sgn(qd[i]) == self._sign[i] and abs(qd[i]) >= AFTER * v0:
                 self._phase[i] = 0  # the joint moves clearly the new way: D'_a
                 out.append(self._adapt(i, dprime[i]))
         return out
@@ -92,7 +92,3 @@ class CoulombAdapter:
         self.coulomb[i] = new
         self.count += 1
         return Adaptation(i, jump, old, new)
-
-
-def _sgn(x: float) -> float:
-    return math.copysign(1.0, x)

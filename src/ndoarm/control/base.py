@@ -27,7 +27,7 @@ from ndoarm.control.adapt import Adaptation, CoulombAdapter
 from ndoarm.control.contact import Contact, ContactDetector
 from ndoarm.control.feedback import friction_model, in_cell, predict
 from ndoarm.control.gains import ControllerConfig
-from ndoarm.control.model import ArmParams, Terms, Vec3, consts, coriolis_times, mass_times, terms
+from ndoarm.control.model import ArmParams, Terms, Vec3, bump, consts, coriolis_times, mass_times, terms
 from ndoarm.control.momentum import MomentumObserver
 from ndoarm.control.observer import NDO
 
@@ -36,11 +36,6 @@ _ZERO: Vec3 = (0.0, 0.0, 0.0)
 
 def _scale(k: float, a: Vec3) -> Vec3:
     return (k * a[0], k * a[1], k * a[2])
-
-
-def bump(a: Vec3, j: int, d: float) -> Vec3:
-    """a with d added to its joint j."""
-    return (a[0] + d, a[1], a[2]) if j == 0 else (a[0], a[1] + d, a[2]) if j == 1 else (a[0], a[1], a[2] + d)
 
 
 def _towards(a: Vec3, b: Vec3, g: Vec3) -> Vec3:

@@ -80,24 +80,24 @@ class ContactDetector:
             dev = r[i] - pred
             out[i] = dev
             v = min(abs(qd[i]), abs(qd_ref[i]))
-            floor = cfg.threshold[i]
+            base = cfg.threshold[i]  # as configured; the noise floor below may raise it
             widen = 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band))
-            thr = max(floor, cfg.noise_k * math.sqrt(self.var[i])) + widen
+            thr = max(base, cfg.noise_k * math.sqrt(self.var[i])) + widen
             if armed and abs(dev) > thr:
                 count[i] += 1
                 level[i] = pred  # frozen: a contact is not model error
                 if count[i] >= cfg.cycles and hit is None:
                     hit = Contact(i, dev, thr)
-            elif widen > floor and self.stuck[i] < self._freeze_n:
+            elif widen > base and self.stuck[i] < self._freeze_n:
                 count[i] = 0
                 self.stuck[i] += 1
                 level[i] = pred  # near sticking: not learned either, so a contact then is found after
             else:
-                if widen <= floor:
+                if widen <= base:
                     self.stuck[i] = 0
                 count[i] = 0
                 level[i] = pred + self._alpha * dev
-                if widen < 0.1 * floor and 2 * self.k > self._arm_n:
+                if widen < 0.1 * base and 2 * self.k > self._arm_n:
                     self._learn_noise(i, dev)
                 trend[i] += self._beta * dev / T
         self.last = (out[0], out[1], out[2])

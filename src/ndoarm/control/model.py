@@ -21,6 +21,12 @@ import numpy as np
 
 Vec3 = tuple[float, float, float]
 
+
+def bump(a: Vec3, j: int, d: float) -> Vec3:
+    """a with d added to its joint j."""
+    return (a[0] + d, a[1], a[2]) if j == 0 else (a[0], a[1] + d, a[2]) if j == 1 else (a[0], a[1], a[2] + d)
+
+
 _cos = math.cos
 _sin = math.sin
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from ndoarm.control.model import Terms, Vec3, mass_times
+from ndoarm.control.model import Terms, Vec3, bump, mass_times
 
 
 def _ctqd_minus_g(t: Terms, cqd: Vec3, qd: Vec3) -> Vec3:
@@ -58,10 +58,7 @@ class MomentumObserver:
 
     def shift(self, joint: int, delta: float) -> None:
         """Move the estimate of one joint by delta (both stages), e.g. with the feed-forward (8k)."""
-        d1, d2 = list(self.d1), list(self.d2)
-        d1[joint] += delta
-        d2[joint] += delta
-        self.d1, self.d2 = (d1[0], d1[1], d1[2]), (d2[0], d2[1], d2[2])
+        self.d1, self.d2 = bump(self.d1, joint, delta), bump(self.d2, joint, delta)
 
     def estimate(self, qd: Vec3 | None = None) -> Vec3:
         return self.d2 if self.second else self.d1
