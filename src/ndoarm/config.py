@@ -21,6 +21,33 @@ import yaml
 Vec3 = tuple[float, float, float]
 
 
+class DuplicateKey(yaml.YAMLError):
+    """A mapping gives one key twice: YAML would keep the last without a word."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    pass
+
+
+def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if key != "<<" and key in seen:
+            raise DuplicateKey(f"{key}: given twice (lines {seen[key]} and {line})")
+        seen[key] = line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
+def parse_yaml(text: str) -> Any:
+    """yaml.safe_load that refuses a key given twice in one mapping (DuplicateKey, a yaml.YAMLError)."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader: no arbitrary objects
+
+
 class ConfigError(ValueError):
     """A configuration value is missing or wrong. The message starts with the key path."""
 
@@ -84,7 +111,9 @@ def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
     except OSError as exc:
         raise ConfigError(str(p), f"cannot read config file ({exc.strerror})") from exc
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
+    except DuplicateKey as exc:
+        raise ConfigError(str(p), str(exc)) from None
     except yaml.YAMLError as exc:
         raise ConfigError(str(p), f"not valid YAML: {exc}") from exc
     if not isinstance(data, dict):

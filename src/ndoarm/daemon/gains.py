@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ndoarm.config import ConfigError, flatten
+from ndoarm.config import ConfigError, flatten, parse_yaml
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 
@@ -101,7 +101,7 @@ def load_saved(path: Path, base: ControllerConfig) -> ControllerConfig | None:
     import yaml
 
     try:
-        d = yaml.safe_load(path.read_text()) or {}
+        d = parse_yaml(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(str(path), f"cannot read the saved gains: {exc}") from None
     sec = as_section(base)

@@ -71,8 +71,10 @@ def _read_csv(path: Path) -> Waypoints:
 def _read_yaml(path: Path) -> Waypoints:
     import yaml
 
+    from ndoarm.config import parse_yaml
+
     try:
-        d = yaml.safe_load(_text(path))
+        d = parse_yaml(_text(path))
     except yaml.YAMLError as exc:
         raise TrajectoryError(f"{path}: not valid YAML: {exc}") from None
     pts = d.get("points") if isinstance(d, dict) else None
