@@ -31,6 +31,8 @@ controller:
     second_stage: true              # CHOSEN (8f)
     velocity_cell: 0.5              # CHOSEN (8h): the replies round to nearest
     position_cell: 0.5
+    position_gain: 0.01             # CHOSEN (8l): the position clamp corrects the velocity prior too
+    prior_bandwidth: [100, 0, 0]    # rad/s, CHOSEN (5.5): the yaw prior takes a filtered D_hat
     gain: 456                       # FOUND: p = 456 L qd, D_NL = 456 L M0^-1 (kind: paper)
     structure: diagonal             # kind paper: FOUND lower-triangular, CHOSEN diagonal (5.5)
     feedback_delay: 1               # CHOSEN: MIT-mode replies are one sample old

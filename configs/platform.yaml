@@ -30,6 +30,8 @@ controller:
     second_stage: true
     velocity_cell: 0.5               # CHOSEN (8h)
     position_cell: 0.5
+    position_gain: 0.01              # CHOSEN (8l): the position clamp corrects the velocity prior too
+    prior_bandwidth: [100, 0, 0]     # rad/s, CHOSEN (5.5): the yaw prior takes a filtered D_hat
     gain: 1.5                        # kind paper, RETUNED (CHOSEN): D_NL eigenvalues ~1e2..1e3 1/s
     structure: diagonal              # kind paper (5.5)
   contact:                           # eq. 8j (docs/controller.md 5.5): off until friction is identified

@@ -14,7 +14,8 @@ from ndoarm.offline.compare import run_comparison
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import clean_step, dhat_noise_rms, hold_chatter, mse_after
 from ndoarm.offline.scenario import load_setup
-from ndoarm.offline.simulate import simulate
+from ndoarm.offline.simulate import simulate, torque_lsb
+from ndoarm.offline.trace import Trace
 
 _RUNS: dict[str, dict] = {}
 
@@ -52,12 +53,47 @@ def test_ndo_bgftsmc_tracks_within_1e7_and_quietly(sampled):
     assert m["stable"]
 
 
-def test_ndo_bgftsmc_leads_the_observer_ablations_after_the_start_up(sampled):
+def test_ndo_bgftsmc_leads_every_ablation_after_the_start_up(sampled):
+    """Issue 12: first on mse_after_1s on every joint, BGFTSMC (no observer) included: on the yaw joint
+    that takes the prior's D_hat filter (prior_bandwidth, 5.5) and the position innovation (8l)."""
     _, res = sampled
     ctl = res["controllers"]
     ref = ctl["ndo-bgftsmc"]["mse_after_1s"]
-    for other in ("ndo-lsmc", "ndo-nftsmc"):
+    for other in ("bgftsmc", "ndo-lsmc", "ndo-nftsmc"):
         assert all(r < o for r, o in zip(ref, ctl[other]["mse_after_1s"], strict=True)), other
+
+
+def test_the_position_innovation_lowers_tracking_error_and_estimate_noise():
+    """8l, measured on paper-sim (docs/controller.md 5.5): with position_gain (0.01) the estimate uses
+    the position replies too, which cross cells every sample in motion; without it, the velocity cell
+    alone tells the observer about the motion."""
+    s = load_setup("paper-sim", "sampled")
+    assert s.controller.observer.position_gain > 0.0
+    ob = replace(s.controller.observer, position_gain=0.0)
+    off = replace(s, controller=replace(s.controller, observer=ob))
+    on_tr, off_tr = simulate(s, "ndo-bgftsmc", "sampled"), simulate(off, "ndo-bgftsmc", "sampled")
+    on_n, off_n = dhat_noise_rms(on_tr), dhat_noise_rms(off_tr)
+    on_m, off_m = mse_after(on_tr), mse_after(off_tr)
+    print(f"D_hat noise {off_n} -> {on_n} N m, MSE after 1 s {off_m} -> {on_m}")
+    assert all(a < b / 1.3 for a, b in zip(on_n, off_n, strict=True)), (on_n, off_n)
+    assert all(a < b for a, b in zip(on_m, off_m, strict=True)), (on_m, off_m)
+
+
+def test_hold_chatter_counts_only_the_swings_a_torque_frame_can_carry():
+    """5.5: the motor is sent the torque in steps of its frame's LSB. A residual that wiggles within half
+    an LSB of its mean does not change the code sent: no crossing (the raw count keeps every sign
+    change); a swing of one LSB either side is a crossing each way."""
+    t = np.arange(3001) * 1e-3
+    lsb = 36.0 / 4095  # AK80-9: 12 bits over +-18 N m
+    tiny = 0.2 * lsb * np.sign(np.sin(2 * np.pi * 100 * t + 0.1))  # 200 sign changes a second
+    swing = lsb * np.sign(np.sin(2 * np.pi * 5 * t + 0.1))  # 10 a second
+    z = np.zeros((t.size, 3))
+    tr = Trace("x", "sampled", t, z, z, z, z, np.stack([tiny, swing, tiny + swing], 1), z, z, z, True, 0.0)
+    h = hold_chatter(tr, (lsb, lsb, lsb))
+    assert h[0]["sign_changes_per_s"] == 0 and h[0]["sign_changes_raw_per_s"] > 150, h[0]
+    assert h[1]["sign_changes_per_s"] == pytest.approx(10, abs=1), h[1]
+    assert h[2]["sign_changes_per_s"] == pytest.approx(10, abs=1), h[2]
+    assert torque_lsb(load_setup("platform", "sampled")) == pytest.approx((lsb, lsb, 20.0 / 4095), rel=1e-6)
 
 
 def test_platform_clean_step_and_hold_meet_their_targets(tmp_path_factory):
@@ -98,7 +134,7 @@ def test_robust_to_friction_mis_identification_and_model_error(name):
         setup = replace(s, controller=c)
         step = clean_step(simulate(setup, "ndo-bgftsmc", "sampled", variant="clean_step"), *_step(sc))
         assert all(x["settling_s"] <= 0.08 and x["overshoot_pct"] <= 10.0 for x in step), (case, step)
-        hold = hold_chatter(simulate(setup, "ndo-bgftsmc", "sampled", variant="hold"))
+        hold = hold_chatter(simulate(setup, "ndo-bgftsmc", "sampled", variant="hold"), torque_lsb(s))
         assert all(h["sign_changes_per_s"] <= 100 and h["peak_to_peak"] <= 0.2 for h in hold), (case, hold)
 
 

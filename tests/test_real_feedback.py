@@ -13,7 +13,7 @@ import pytest
 from ndoarm.config import ConfigError
 from ndoarm.control.contact import ContactDetector
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
-from ndoarm.control.feedback import friction_model, in_cell, predict
+from ndoarm.control.feedback import friction_model, in_cell, innovate, predict
 from ndoarm.control.gains import ContactConfig, FrictionFfConfig, parse_controller
 from ndoarm.control.model import consts, coriolis_times, terms
 from ndoarm.control.momentum import MomentumObserver
@@ -48,6 +48,34 @@ def test_the_estimate_stays_in_the_cell_the_reply_allows():
     half = (0.01, 0.01, 0.01)
     got = in_cell((1.0, 2.005, -3.1), (1.02, 2.0, -3.0), half)
     assert got == pytest.approx((1.01, 2.005, -3.01))
+
+
+def test_the_position_the_reply_allows_corrects_the_velocity_prior():
+    """8l: where the prior's position left the reply's position cell, the velocity that carried it
+    there was off; the velocity prior moves by position_gain / T times the clamp's correction."""
+    prior_q, prior_qd = (1.0, 2.0, -3.0), (0.5, -0.2, 0.0)
+    q = in_cell(prior_q, (1.0004, 2.0, -3.0), (1e-4, 1e-4, 1e-4))  # joint 1 ended 3e-4 short
+    got = innovate(prior_qd, prior_q, q, 0.01 / T)
+    assert got == pytest.approx((0.5 + 0.01 * 3e-4 / T, -0.2, 0.0))
+    assert innovate(prior_qd, prior_q, prior_q, 0.01 / T) == prior_qd  # inside its cell: no change
+
+
+def test_a_position_reply_beyond_the_prior_moves_the_velocity_estimate(paper_cfg, paper_arm):
+    """The velocity estimate of a controller with position_gain leans towards the position the replies
+    show (here a joint 1 running faster than the model says), one without it stays at its prior."""
+    lsb = ((4e-4, 4e-4, 4e-4), (0.02, 0.02, 0.02))
+    ob = replace(paper_cfg.observer, kind="momentum", velocity_cell=0.5, position_cell=0.5)
+    ref = RefSample(Q, QD, (0.0, 0.0, 0.0))
+
+    def velocity_after(gain: float) -> float:
+        cfg = replace(paper_cfg, observer=replace(ob, position_gain=gain))
+        c = make_controller(cfg, paper_arm, reply_lsb=lsb)
+        for k in range(20):  # the replies' position runs ahead of the model by 1e-3 rad per sample
+            c.step(ArmState((Q[0] + 1e-3 * k, Q[1], Q[2]), QD), ref)
+        return c.last_qd[0]
+
+    plain, leaning = velocity_after(0.0), velocity_after(0.05)
+    assert leaning > plain + 0.005, (plain, leaning)
 
 
 def test_momentum_observer_finds_a_constant_external_torque(paper_arm):
@@ -184,6 +212,10 @@ def test_observer_and_contact_config_errors_name_the_key():
         parse_controller({"observer": {"kind": "kalman"}})
     with pytest.raises(ConfigError, match=r"controller\.observer\.bandwidth"):
         parse_controller({"observer": {"bandwidth": [100, 0, 100]}})
+    with pytest.raises(ConfigError, match=r"controller\.observer\.position_gain"):
+        parse_controller({"observer": {"position_gain": -0.1}})
+    with pytest.raises(ConfigError, match=r"controller\.observer\.position_gain.*position_cell"):
+        parse_controller({"observer": {"position_gain": 0.01, "position_cell": 0}})
     with pytest.raises(ConfigError, match=r"controller\.contact\.cycles"):
         parse_controller({"contact": {"cycles": 0}})
     with pytest.raises(ConfigError, match=r"controller\.contact\.reaction"):

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 from ndoarm.control.adapt import Adaptation, CoulombAdapter
 from ndoarm.control.contact import Contact, ContactDetector
-from ndoarm.control.feedback import friction_model, in_cell, predict
+from ndoarm.control.feedback import friction_model, in_cells, predict
 from ndoarm.control.gains import ControllerConfig
 from ndoarm.control.model import ArmParams, Terms, Vec3, bump, consts, coriolis_times, mass_times, terms
 from ndoarm.control.momentum import MomentumObserver
@@ -90,6 +90,7 @@ class Controller(ABC):
             self.qcell = _scale(ob.position_cell, reply_lsb[0])
         if reply_lsb is not None and ob.velocity_cell > 0.0:
             self.cell = _scale(ob.velocity_cell, reply_lsb[1])
+        self._pos_k = ob.position_gain / cfg.period if self.qcell is not None else 0.0  # eq. 8l
         # the prior's D_hat filter (8h, 5.5): its gain per sample per joint (1, D_hat itself, where
         # prior_bandwidth is 0), or None where it is 0 on every joint
         g = tuple(1.0 - math.exp(-w * cfg.period) if w else 1.0 for w in ob.prior_bandwidth)
@@ -162,11 +163,8 @@ class Controller(ABC):
     def step(self, state: ArmState, ref: RefSample) -> Vec3:
         """One sample: the reply (one sample old when feedback_delay = 1) -> the torque to send now."""
         q, qd = state
-        if self._prior is not None:  # eq. 8h
-            if self.cell is not None:
-                qd = in_cell(self._prior, qd, self.cell)
-            if self.qcell is not None and self._qprior is not None:
-                q = in_cell(self._qprior, q, self.qcell)
+        if self._prior is not None:  # eqs. 8h, 8l
+            q, qd = in_cells(q, qd, self._qprior, self._prior, self.qcell, self.cell, self._pos_k)
         t = terms(self.k, q[1], q[2])
         cqd = coriolis_times(t, qd, qd)
         obs = self.observer

@@ -2,6 +2,7 @@
 (docs/controller.md 8g-8i), pure functions on 3-tuples:
 
 - the velocity kept inside the quantization cell the reply allows (8h),
+- the velocity prior corrected by the position the reply allows (8l),
 - the one-step prediction of the reply to the command instant (8g),
 - the friction feed-forward from the reference velocity (8i).
 """
@@ -21,6 +22,33 @@ def in_cell(prior: Vec3, reply: Vec3, half: Vec3) -> Vec3:
         min(max(prior[1], reply[1] - half[1]), reply[1] + half[1]),
         min(max(prior[2], reply[2] - half[2]), reply[2] + half[2]),
     )
+
+
+def innovate(prior_qd: Vec3, prior_q: Vec3, q: Vec3, k: float) -> Vec3:
+    """eq. 8l: the velocity prior moved by k (position_gain / T) times the position estimate's departure
+    from its own prior: q is the prior clamped into the reply's position cell (8h), so the two differ
+    only where the prior's position left the cell, and the velocity that carried it there was off."""
+    return (
+        prior_qd[0] + k * (q[0] - prior_q[0]),
+        prior_qd[1] + k * (q[1] - prior_q[1]),
+        prior_qd[2] + k * (q[2] - prior_q[2]),
+    )
+
+
+def in_cells(
+    q: Vec3, qd: Vec3, prior_q: Vec3 | None, prior_qd: Vec3, qcell: Vec3 | None, cell: Vec3 | None, k: float
+) -> tuple[Vec3, Vec3]:
+    """The reply (q, qd) as the estimate takes it: the position prior kept in the reply's position cell
+    (8h), the velocity prior corrected by that position (8l, k = position_gain / T; 0: off) and kept in
+    the velocity cell (8h). A cell that is None leaves that part of the reply as received."""
+    if qcell is not None and prior_q is not None:
+        qc = in_cell(prior_q, q, qcell)
+        if k:
+            prior_qd = innovate(prior_qd, prior_q, qc, k)
+        q = qc
+    if cell is not None:
+        qd = in_cell(prior_qd, qd, cell)
+    return q, qd
 
 
 def predict(t: Terms, cqd: Vec3, q: Vec3, qd: Vec3, u: Vec3, dhat: Vec3, dt: float) -> tuple[Vec3, Vec3]:

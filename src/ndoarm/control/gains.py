@@ -36,6 +36,9 @@ class ObserverConfig:
     # rad/s per joint: the prior (8h) takes D_hat through a first-order filter this wide; 0 = D_hat
     # itself (5.5)
     prior_bandwidth: Vec3 = (0.0, 0.0, 0.0)
+    # CHOSEN (8l): the share of the position clamp's correction, per sample, that also corrects the
+    # velocity prior (needs position_cell); 0 = off
+    position_gain: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +182,7 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
             "velocity_cell",
             "prior_bandwidth",
             "position_cell",
+            "position_gain",
         },
     )
     fd = ob.get("feedback_delay", df.observer.feedback_delay)
@@ -202,7 +206,15 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
             ob, "position_cell", f"{path}.observer", df.observer.position_cell, lo=0.0, hi=4.0
         ),
         prior_bandwidth=vec3(ob, "prior_bandwidth", f"{path}.observer", df.observer.prior_bandwidth, lo=0.0),
+        position_gain=number(
+            ob, "position_gain", f"{path}.observer", df.observer.position_gain, lo=0.0, hi=1.0
+        ),
     )
+    if observer.position_gain > 0.0 and observer.position_cell == 0.0:
+        raise ConfigError(
+            f"{path}.observer.position_gain",
+            "corrects the velocity by the position cell: needs position_cell > 0",
+        )
 
     pg = f"{path}.gftsm"
     g = section(d.get("gftsm"), pg, required=False)

@@ -16,7 +16,7 @@ from ndoarm.control.controllers import PAPER_COMPARISON
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import summary
 from ndoarm.offline.scenario import load_setup
-from ndoarm.offline.simulate import simulate
+from ndoarm.offline.simulate import simulate, torque_lsb
 from ndoarm.offline.trace import Trace
 
 
@@ -35,7 +35,8 @@ def _run_one(args: tuple[str, str, str, bool]) -> tuple[str, Trace, Trace | None
 
 def controller_metrics(setup: Any, tr: Trace, step: Trace | None, hold: Trace | None) -> dict[str, Any]:
     sc = setup.scenario
-    return {**metrics(tr), **summary(tr, step, hold, (sc.clean_step_time, sc.clean_step_torque))}
+    step_spec = (sc.clean_step_time, sc.clean_step_torque)
+    return {**metrics(tr), **summary(tr, step, hold, step_spec, torque_lsb(setup))}
 
 
 def run_comparison(

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ndoarm.control.model import Vec3
 from ndoarm.offline.trace import Trace
 
 AFTER_S = 1.0  # CHOSEN: tracking is judged after the start-up approach from q0 (0-1 s)
@@ -137,9 +138,11 @@ def reversal(tr: Trace, after: float = AFTER_S) -> dict[str, list[float | None]]
     return {"reversal_response_ms": resp, "reversal_glitch_mrad": glitch}
 
 
-def hold_chatter(tr: Trace, last_s: float = 2.0) -> list[dict[str, float]]:
-    """Over the last ``last_s`` of a static hold: for r = tau - mean(tau), sign changes per second and
-    peak-to-peak (N m), per joint."""
+def hold_chatter(tr: Trace, lsb: Vec3 | None = None, last_s: float = 2.0) -> list[dict[str, float]]:
+    """Over the last ``last_s`` of a static hold, per joint, for r = tau - mean(tau): sign changes per
+    second and peak-to-peak (N m). With ``lsb`` (the torque frame's resolution per joint), a sign change
+    counts once r has swung beyond half an LSB on the other side (a change the frame can carry; a wiggle
+    within it does not change the code sent); ``sign_changes_raw_per_s`` counts every one."""
     m = tr.t >= tr.t[-1] - last_s
     span = float(tr.t[m][-1] - tr.t[m][0])
     out = []
@@ -147,12 +150,23 @@ def hold_chatter(tr: Trace, last_s: float = 2.0) -> list[dict[str, float]]:
         r = tr.tau[m, j] - tr.tau[m, j].mean()
         s = np.sign(r)
         s = s[s != 0]
-        changes = int(np.count_nonzero(s[1:] != s[:-1]))
-        out.append({"sign_changes_per_s": changes / span, "peak_to_peak": float(r.max() - r.min())})
+        raw = int(np.count_nonzero(s[1:] != s[:-1]))
+        h = 0.5 * lsb[j] if lsb is not None else 0.0
+        beyond = np.sign(r[np.abs(r) > h]) if h > 0.0 else s
+        changes = int(np.count_nonzero(beyond[1:] != beyond[:-1]))
+        out.append(
+            {
+                "sign_changes_per_s": changes / span,
+                "sign_changes_raw_per_s": raw / span,
+                "peak_to_peak": float(r.max() - r.min()),
+            }
+        )
     return out
 
 
-def summary(tr: Trace, step: Trace | None, hold: Trace | None, step_spec: Any) -> dict[str, Any]:
+def summary(
+    tr: Trace, step: Trace | None, hold: Trace | None, step_spec: Any, torque_lsb: Vec3 | None = None
+) -> dict[str, Any]:
     """The issue-12 metrics of a run, its clean-step run and its hold run."""
     out: dict[str, Any] = {
         "mse_after_1s": mse_after(tr),
@@ -160,5 +174,5 @@ def summary(tr: Trace, step: Trace | None, hold: Trace | None, step_spec: Any) -
         **reversal(tr),
     }
     out["clean_step"] = None if step is None else clean_step(step, step_spec[0], step_spec[1])
-    out["hold_chatter"] = None if hold is None else hold_chatter(hold)
+    out["hold_chatter"] = None if hold is None else hold_chatter(hold, torque_lsb)
     return out

@@ -82,6 +82,12 @@ def reply_lsb(setup: SimSetup) -> tuple[Vec3, Vec3]:
     )
 
 
+def torque_lsb(setup: SimSetup) -> Vec3:
+    """The torque frame's resolution per joint (N m): the smallest change a command can carry (5.5)."""
+    m = setup.motors
+    return (m[0].torque.lsb, m[1].torque.lsb, m[2].torque.lsb)
+
+
 def simulate(
     setup: SimSetup, controller: str, mode: str, with_step: bool = False, variant: str = "run"
 ) -> Trace:
