@@ -97,7 +97,7 @@ def test_hold_chatter_counts_only_the_swings_a_torque_frame_can_carry():
 
 
 def test_platform_clean_step_and_hold_meet_their_targets(tmp_path_factory):
-    """Met on the platform; paper-sim's clean step misses on joint 2 (docs/controller.md 5.5)."""
+    """Met on the platform; paper-sim's clean step misses on joints 2 and 3 (docs/controller.md 5.5)."""
     m = _comparison("platform", tmp_path_factory)["controllers"]["ndo-bgftsmc"]
     for j, c in enumerate(m["clean_step"]):
         assert c["settling_s"] <= 0.04 and c["overshoot_pct"] <= 5.0, (j, c)

@@ -13,7 +13,7 @@ import pytest
 from ndoarm.config import ConfigError
 from ndoarm.control.contact import ContactDetector
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
-from ndoarm.control.feedback import friction_model, in_cell, innovate, predict
+from ndoarm.control.feedback import friction_model, in_cell, in_cells, innovate, predict
 from ndoarm.control.gains import ContactConfig, FrictionFfConfig, parse_controller
 from ndoarm.control.model import consts, coriolis_times, terms
 from ndoarm.control.momentum import MomentumObserver
@@ -58,6 +58,15 @@ def test_the_position_the_reply_allows_corrects_the_velocity_prior():
     got = innovate(prior_qd, prior_q, q, 0.01 / T)
     assert got == pytest.approx((0.5 + 0.01 * 3e-4 / T, -0.2, 0.0))
     assert innovate(prior_qd, prior_q, prior_q, 0.01 / T) == prior_qd  # inside its cell: no change
+
+
+def test_a_position_glitch_moves_the_velocity_estimate_no_further_than_its_own_cell():
+    """8l corrects the velocity prior by the position, but the velocity reply's cell still bounds it: a
+    reply 5 rad off its prior (a glitch) leaves the velocity within its half LSB of the velocity reply."""
+    half = (2e-4, 2e-4, 2e-4), (0.01, 0.01, 0.01)
+    q, qd = in_cells((5.0, 0.0, 0.0), (0.3, 0.0, 0.0), (0.0, 0.0, 0.0), (0.3, 0.0, 0.0), *half, 10.0)
+    assert q[0] == pytest.approx(5.0 - 2e-4)
+    assert qd == pytest.approx((0.31, 0.0, 0.0))
 
 
 def test_a_position_reply_beyond_the_prior_moves_the_velocity_estimate(paper_cfg, paper_arm):
