@@ -115,7 +115,11 @@ def main() -> None:
             if n < JUDGED_FROM_MS:
                 continue
             ok_known &= abs(0.5 * (lo + hi) - d) <= band
-            ivs = [x for k0 in range(PRE - 5, PRE + 6) if (x := feasible(qm, vm, u, m22, lsb, k0, PRE + n))]
+            # the union over step instants within +-5 ms; PRE's interval is the one just found
+            others = (
+                feasible(qm, vm, u, m22, lsb, k0, PRE + n) for k0 in range(PRE - 5, PRE + 6) if k0 != PRE
+            )
+            ivs = [x for x in (*others, (lo, hi)) if x is not None and not np.isnan(x[0])]
             mid = 0.5 * (min(x[0] for x in ivs) + max(x[1] for x in ivs))
             ok_unknown &= abs(mid - d) <= band
         known += ok_known

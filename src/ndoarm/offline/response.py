@@ -138,6 +138,12 @@ def reversal(tr: Trace, after: float = AFTER_S) -> dict[str, list[float | None]]
     return {"reversal_response_ms": resp, "reversal_glitch_mrad": glitch}
 
 
+def _sign_changes(r: np.ndarray, h: float) -> int:
+    """Sign changes of r counted between its samples beyond +-h (h = 0: every sign change)."""
+    beyond = np.sign(r[np.abs(r) > h])
+    return int(np.count_nonzero(beyond[1:] != beyond[:-1]))
+
+
 def hold_chatter(tr: Trace, lsb: Vec3 | None = None, last_s: float = 2.0) -> list[dict[str, float]]:
     """Over the last ``last_s`` of a static hold, per joint, for r = tau - mean(tau): sign changes per
     second and peak-to-peak (N m). With ``lsb`` (the torque frame's resolution per joint), a sign change
@@ -148,16 +154,11 @@ def hold_chatter(tr: Trace, lsb: Vec3 | None = None, last_s: float = 2.0) -> lis
     out = []
     for j in range(3):
         r = tr.tau[m, j] - tr.tau[m, j].mean()
-        s = np.sign(r)
-        s = s[s != 0]
-        raw = int(np.count_nonzero(s[1:] != s[:-1]))
         h = 0.5 * lsb[j] if lsb is not None else 0.0
-        beyond = np.sign(r[np.abs(r) > h]) if h > 0.0 else s
-        changes = int(np.count_nonzero(beyond[1:] != beyond[:-1]))
         out.append(
             {
-                "sign_changes_per_s": changes / span,
-                "sign_changes_raw_per_s": raw / span,
+                "sign_changes_per_s": _sign_changes(r, h) / span,
+                "sign_changes_raw_per_s": _sign_changes(r, 0.0) / span,
                 "peak_to_peak": float(r.max() - r.min()),
             }
         )
