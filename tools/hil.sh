@@ -16,7 +16,11 @@ if [ -e /sys/class/net/vcan0 ]; then
 else
   echo "HIL: no vcan0 on this kernel; running tests/hil inside a qemu guest (tools/vcan-guest.sh)"
   [ "$(id -u)" = 0 ] || { echo "HIL: the qemu route needs root (apt-get, qemu); run as root or create vcan0" >&2; exit 2; }
-  VM_TIMEOUT=${VM_TIMEOUT:-3000} bash tools/vcan-guest.sh -- sh -c \
+  # the guest sees this tree read-only: without byte code cached here every process it starts compiles the
+  # package again (seconds each under TCG; PYTHONDONTWRITEBYTECODE may have kept the unit run from caching)
+  "$PY" -m compileall -q src || exit 2
+  # the whole run's bound: the suite takes 20-35 min under TCG on a loaded 2-vCPU machine; CI allows 90 min
+  VM_TIMEOUT=${VM_TIMEOUT:-4200} bash tools/vcan-guest.sh -- sh -c \
     "echo \"HIL guest: accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL; exec $PY ${ARGS[*]}"
   rc=$?
 fi

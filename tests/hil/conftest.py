@@ -4,7 +4,6 @@ is stopped by the fixtures whatever the test did."""
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -17,6 +16,8 @@ from pathlib import Path
 import can
 import pytest
 
+from ndoarm.client import Arm, ArmError
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 VCAN = os.environ.get("NDOARM_HIL_CHANNEL", "vcan0")
@@ -26,6 +27,8 @@ T_START = 240.0 if SLOW else 30.0  # seconds a process may take to come up
 # a lockstep arm goes on alone after this much host silence; in an emulated guest a live daemon can stall
 # for seconds while another process starts, which must not shift the arm's clock against the daemon's
 IDLE_ADVANCE_S = 60.0 if SLOW else 5.0
+# how often a wait polls the daemon; an emulated guest has two vCPUs shared by ndod, ndo-simarm and this
+POLL_S = 0.5 if SLOW else 0.1
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -77,6 +80,11 @@ class Spy(can.Listener):
 
 
 class Hil:
+    """The processes of one test. Commands go through ndoctl (a process each, as an operator runs them);
+    the waits poll the daemon through the Python client in this process instead, because in an emulated
+    guest each ndoctl start costs seconds of CPU that ndod and ndo-simarm need. The bus is watched (the
+    ``spy``) only by the tests that call ``watch_bus()``: the listener thread is CPU as well."""
+
     def __init__(self, tmp: Path) -> None:
         self.tmp = tmp
         self.procs: list[Proc] = []
@@ -85,7 +93,13 @@ class Hil:
         self.sock = self.sockdir / "ndod.sock"
         self.bus = can.Bus(interface="socketcan", channel=VCAN, receive_own_messages=False)
         self.spy = Spy()
-        self.notifier = can.Notifier(self.bus, [self.spy], timeout=0.05)
+        self.notifier: can.Notifier | None = None
+
+    def watch_bus(self) -> Spy:
+        """Start recording every frame on the bus into ``spy.frames`` (from now on)."""
+        if self.notifier is None:
+            self.notifier = can.Notifier(self.bus, [self.spy], timeout=0.05)
+        return self.spy
 
     def config(
         self,
@@ -147,10 +161,11 @@ class Hil:
     def _answering(self, sock: Path) -> bool:
         if not sock.exists():
             return False
-        r = self.ctl("status", "--json", check=False, sock=sock)
-        return r.returncode == 0 and all(
-            j["reply_age_cycles"] is not None for j in json.loads(r.stdout)["result"]["joints"]
-        )
+        try:
+            st = self.status(sock)
+        except ArmError:
+            return False
+        return all(j["reply_age_cycles"] is not None for j in st["joints"])
 
     def ctl(
         self, *args: str, check: bool = True, sock: Path | None = None
@@ -165,8 +180,10 @@ class Hil:
             raise AssertionError(f"ndoctl {' '.join(args)} -> {r.returncode}: {r.stdout}{r.stderr}")
         return r
 
-    def status(self) -> dict:
-        return json.loads(self.ctl("status", "--json").stdout)["result"]
+    def status(self, sock: Path | None = None) -> dict:
+        """The daemon's status, through the Python client (one connection per call: daemons come and go)."""
+        with Arm(sock or self.sock, timeout=T_START) as arm:
+            return arm.status()
 
     def wait_for(self, cond, what: str, timeout: float) -> None:
         t_end = time.monotonic() + timeout
@@ -174,7 +191,7 @@ class Hil:
             if time.monotonic() > t_end:
                 logs = "\n".join(f"--- {p.name}\n{p.text()[-1500:]}" for p in self.procs)
                 raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{logs}")
-            time.sleep(0.2)
+            time.sleep(POLL_S)
 
     def wait_state(self, state: str, timeout: float) -> dict:
         last: dict = {}
@@ -190,7 +207,8 @@ class Hil:
     def close(self) -> None:
         for p in reversed(self.procs):
             p.stop()
-        self.notifier.stop()
+        if self.notifier is not None:
+            self.notifier.stop()
         self.bus.shutdown()
         shutil.rmtree(self.sockdir, ignore_errors=True)
 

@@ -1,6 +1,7 @@
 """HIL: ndod, ndo-simarm and ndoctl as separate processes on vcan0 (python-can socketcan interface,
 kernel CAN_RAW sockets and filters). Deterministic: ndod in `replies` pacing, ndo-simarm in `lockstep`,
-so a slow emulated guest changes how long a test takes, not what it measures."""
+so a slow emulated guest changes how long a test takes, not what it measures. The paper trajectory run
+whole, with the arm's ground truth and a second daemon refused, is in test_hil_platform.py."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ import pytest
 from ndoarm.config import load_yaml
 from ndoarm.motor import EXIT_MOTOR_MODE, parse_joints
 from ndoarm.motor.dbcgen import codec_for_config
-from ndoarm.telemetry import load_recording
 
 from .conftest import ACCEL, SLOW, T_START
 
@@ -23,51 +23,6 @@ RUN_TIMEOUT = 1800.0 if SLOW else 120.0
 
 def _print(*a: object) -> None:
     print(*a, flush=True)
-
-
-def test_tracks_the_paper_trajectory_over_vcan_and_a_second_daemon_is_refused(hil):
-    cfg = hil.config()
-    sim = hil.simarm(cfg)
-    nd = hil.ndod(cfg)
-    # a second daemon on the same bus sees the first one's commands and refuses to start
-    second = hil.ndod(cfg, sock=hil.sockdir / "second.sock", name="ndod2", wait=False)
-    hil.wait_for(lambda: not second.alive(), "the second ndod to give up", T_START)
-    assert second.p.returncode == 5 and "another_controller" in second.text()
-
-    hil.ctl("enable")
-    rec = hil.tmp / "rec.csv"
-    hil.ctl("record", "start", str(rec))
-    t0 = time.monotonic()
-    res = json.loads(hil.ctl("start", "paper", "--json").stdout)["result"]
-    hil.wait_state("HOLD", RUN_TIMEOUT)
-    wall = time.monotonic() - t0
-    hil.ctl("record", "stop")
-    stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
-    hil.ctl("disable")
-    assert sim.stop() == 0 and nd.alive()
-
-    d = load_recording(rec)
-    run = d["state"] == 2  # RUNNING
-    t = d["t"][run]
-    t_track = t[0] + res["approach_s"]
-    steady = t >= t_track + 1.0
-    assert t[-1] - t_track >= 10.0 - 2e-3 and steady.sum() > 8000
-    e = np.stack([np.abs(d[f"q{j}"] - d[f"q_ref{j}"])[run][steady] for j in (1, 2, 3)], axis=1)
-    _print(f"HIL ({ACCEL}) tracking over vcan0: steady max |e| {e.max(axis=0)} rad")
-    _print(f"HIL ({ACCEL}): {len(t)} cycles in {wall:.0f} s of wall time")
-    assert e.max() < 0.01
-
-    # the simulated arm's ground truth: the true joint angles followed the reference too
-    truth = np.genfromtxt(hil.tmp / "truth.csv", delimiter=",", names=True)
-    q_ref = {j: d[f"q_ref{j}"][run] for j in (1, 2, 3)}
-    # the arm's clock runs one period ahead of the daemon's (the enter frames made one command set)
-    ts = truth["t"] - 1e-3
-    sel = (ts >= t_track + 1.0) & (ts <= t[-1])
-    for j in (1, 2, 3):
-        ref = np.interp(ts[sel], t, q_ref[j])
-        err = np.abs(truth[f"q{j}"][sel] - ref).max()
-        assert err < 0.01, (j, err)
-    assert stats["faults"] == 0 and sum(stats["rejected_frames"].values()) == 0
 
 
 def _last_reply_then_exit(frames, reply_id: int, cmd_id: int) -> tuple[int, bytes]:
@@ -80,6 +35,7 @@ def _last_reply_then_exit(frames, reply_id: int, cmd_id: int) -> tuple[int, byte
 
 
 def test_kill_9_the_arm_faults_within_3_cycles_then_a_dead_daemon_is_reported(hil):
+    hil.watch_bus()
     cfg = hil.config()
     sim = hil.simarm(cfg, truth=False)
     nd = hil.ndod(cfg)
@@ -106,6 +62,7 @@ def test_kill_9_the_arm_faults_within_3_cycles_then_a_dead_daemon_is_reported(hi
 def test_kill_9_the_daemon_and_the_motors_time_out(hil):
     idle = 10.0 if SLOW else 1.0  # a live daemon in an emulated guest can stall for seconds
     cfg = hil.config(idle_advance_s=idle)
+    hil.watch_bus()
     sim = hil.simarm(cfg)  # lockstep; once the host has been silent this long its time goes on by itself
     nd = hil.ndod(cfg)
     hil.ctl("enable")

@@ -102,6 +102,7 @@ def test_band_homing_injected_faults_and_a_power_cycle_over_vcan(hil):
         replies_timeout_s=0.3 if SLOW else 0.1,
         top=BANDS,
     )
+    hil.watch_bus()
     sim = hil.simarm(cfg, truth=False)
     hil.ndod(cfg)
     r = hil.ctl("enable", check=False)

@@ -1,13 +1,20 @@
 """HIL: the paper's platform experiment redone over the bus (docs/controller.md 5.5): NDO-BGFTSMC and
 NDO-LSMC track the paper trajectory on the platform arm (ndo-simarm, lockstep, vcan0), recorded by
 ndoctl and judged by the offline simulator's metrics; then a contact injected mid-motion on the
-NDO-BGFTSMC run (sim.inject_id, op 5) ends it in a contact FAULT."""
+NDO-BGFTSMC run (sim.inject_id, op 5) ends it in a contact FAULT.
+
+The two runs are made once (the ``experiment`` fixture: in an emulated guest one run of the paper
+trajectory is five minutes or more) and several tests read them: the table against NDO-LSMC, the
+arm's ground truth, a whole trajectory run to HOLD with no fault and no rejected frame, the contact, and
+a second daemon on the same bus refused."""
 
 from __future__ import annotations
 
 import json
 
 import can
+import numpy as np
+import pytest
 
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.recording import trace_from_recording
@@ -15,7 +22,7 @@ from ndoarm.offline.response import mse_after, reversal
 from ndoarm.sim.inject import OP_CONTACT, make_inject
 from ndoarm.telemetry import load_recording
 
-from .conftest import ACCEL, SLOW
+from .conftest import ACCEL, SLOW, T_START, Hil
 
 RUN_TIMEOUT = 1800.0 if SLOW else 120.0
 INJECT_ID = 0x1F0ADA00
@@ -32,18 +39,39 @@ def _events(proc, name: str) -> list[dict]:
     return [e for e in lines if e.get("event") == name]
 
 
+def _second_daemon(hil, cfg) -> tuple[int | None, str]:
+    """A second ndod on the bus the first one commands: its exit code and log."""
+    second = hil.ndod(cfg, sock=hil.sockdir / "second.sock", name="ndod2", wait=False)
+    hil.wait_for(lambda: not second.alive(), "the second ndod to give up", T_START)
+    return second.p.returncode, second.text()
+
+
+def _truth_error(truth_csv, d: dict, t0: float, t1: float) -> list[float]:
+    """max |q_true - q_ref| per joint over [t0, t1] of the daemon's clock: the arm's true angles."""
+    truth = np.genfromtxt(truth_csv, delimiter=",", names=True)
+    ts = truth["t"] - 1e-3  # the arm's clock runs one period ahead of the daemon's
+    sel = (ts >= t0) & (ts <= t1)
+    return [
+        float(np.abs(truth[f"q{j}"][sel] - np.interp(ts[sel], d["t"], d[f"q_ref{j}"])).max())
+        for j in (1, 2, 3)
+    ]
+
+
 def _run(hil, controller: str, contact: bool) -> dict:
     top = f"controller: {{name: {controller}" + (", contact: {enabled: true}}\n" if contact else "}\n")
     cfg = hil.config(f"  inject_id: {INJECT_ID}\n", top=top)
-    sim = hil.simarm(cfg, truth=False)
+    truth = hil.tmp / f"truth-{controller}.csv"
+    sim = hil.simarm(cfg, "--ground-truth", str(truth), truth=False)
     nd = hil.ndod(cfg)
+    out: dict = {}
+    if contact:  # the first run: a second daemon on this bus sees the first one's commands
+        out["second"] = _second_daemon(hil, cfg)
     hil.ctl("enable")
     rec = hil.tmp / f"{controller}.csv"
     hil.ctl("record", "start", str(rec))
     res = json.loads(hil.ctl("start", "paper", "--json").stdout)["result"]
     st = hil.status()
     t_track = st["t"] + res["approach_s"]  # at most a few cycles late: start answered, then status
-    out: dict = {}
     if contact:
         hil.wait_for(lambda: hil.status()["t"] >= t_track + CONTACT_AT, "mid-motion", RUN_TIMEOUT)
         hil.bus.send(
@@ -59,11 +87,13 @@ def _run(hil, controller: str, contact: bool) -> dict:
         hil.wait_state("HOLD", RUN_TIMEOUT)
     hil.ctl("record", "stop")
     stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
-    sim.stop()
+    out["sim_exit"] = sim.stop()
     nd.stop()
     d = load_recording(rec)
     run = d["state"] == 2  # RUNNING
     t_track = d["t"][run][0] + res["approach_s"]  # exact, from the recording
+    out["truth_max_e"] = _truth_error(truth, d, t_track + 1.0, t_track + JUDGED[1])
+    out["tracked_s"] = float(d["t"][run][-1] - t_track)
     tr = trace_from_recording(d, controller, t_track + JUDGED[0], t_track + JUDGED[1], 1e-3)
     rev = reversal(tr)
     out.update(
@@ -73,13 +103,41 @@ def _run(hil, controller: str, contact: bool) -> dict:
         glitch_mrad=rev["reversal_glitch_mrad"],
         max_e=float(abs(tr.q - tr.q_ref)[tr.t >= 1.0].max()),
         faults=stats["faults"],
+        rejected=sum(stats["rejected_frames"].values()),
         t_track=t_track,
     )
     return out
 
 
-def test_the_platform_experiment_over_the_bus(hil):
-    got = {c: _run(hil, c, contact=c == "ndo-bgftsmc") for c in ("ndo-bgftsmc", "ndo-lsmc")}
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory) -> dict:
+    hil = Hil(tmp_path_factory.mktemp("platform"))
+    try:
+        return {c: _run(hil, c, contact=c == "ndo-bgftsmc") for c in ("ndo-bgftsmc", "ndo-lsmc")}
+    finally:
+        hil.close()
+
+
+def test_a_second_daemon_on_the_bus_is_refused(experiment):
+    code, log = experiment["ndo-bgftsmc"]["second"]
+    assert code == 5 and "another_controller" in log, (code, log[-1500:])
+
+
+def test_the_arm_itself_tracks_the_reference(experiment):
+    """The simulated arm's ground truth (not the replies): its true angles followed the reference."""
+    for c, m in experiment.items():
+        _print(f"HIL ({ACCEL}) {c}: max |q_true - q_ref| over [1, 9.3] s {m['truth_max_e']} rad")
+        assert max(m["truth_max_e"]) < 0.01, (c, m["truth_max_e"])
+
+
+def test_a_whole_trajectory_runs_to_hold_with_no_fault(experiment):
+    m = experiment["ndo-lsmc"]
+    assert m["tracked_s"] >= 10.0 - 2e-3, m["tracked_s"]  # the paper trajectory's 10 s, then HOLD
+    assert m["faults"] == 0 and m["rejected"] == 0 and m["sim_exit"] == 0, m
+
+
+def test_the_platform_experiment_over_the_bus(experiment):
+    got = experiment
     f = lambda v, fmt: " / ".join(format(x, fmt) for x in v)  # noqa: E731
     _print(f"HIL ({ACCEL}) platform experiment over vcan0, t in [1, 9.3] s of the paper trajectory:")
     _print("| controller | MSE after 1 s (rad^2) | reversal response (ms) | glitch (mrad) | TV (N m/s) |")
