@@ -81,6 +81,8 @@ def test_ndoctl_gains_show_set_save_and_the_next_start(tmp_path, capsys):
         assert rc == 0 and "reaching.k2" in out and "observer.gain" in out
         rc, _, err = run(capsys, d.ctl("gains", "set", "reaching.z=7"))
         assert rc == 2 and "controller.reaching.z" in err
+        rc, _, err = run(capsys, d.ctl("gains", "set", "reaching.k1={a: 1, a: 2}"))
+        assert rc == 2 and "a: given twice" in err, err
         rc, out, err = run(capsys, d.ctl("gains", "set", "reaching.k1=[0.4,0.4,0.1]", "--save"))
         assert rc == 0 and "reaching.k1: [0.3, 0.3, 0.1] -> [0.4, 0.4, 0.1]" in out and "saved to" in out, err
     finally:

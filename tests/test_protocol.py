@@ -299,6 +299,13 @@ def test_shipped_dbc_files_equal_the_generated_ones():
     }
 
 
+def test_the_dbc_check_refuses_a_config_giving_a_key_twice(tmp_path):
+    cfg = tmp_path / "arm.yaml"
+    cfg.write_text("joints: []\njoints:\n  - {name: yaw, motor: AK80-9, can_id: 1, master_id: 17}\n")
+    with pytest.raises(ConfigError, match=r"arm.yaml: joints: given twice \(lines 1 and 2\)"):
+        check_all(tmp_path, tmp_path)
+
+
 def test_codec_refuses_a_dbc_that_disagrees_with_the_motor_table(tmp_path):
     text = (ROOT / "dbc" / "platform.dbc").read_text()
     bad = tmp_path / "bad.dbc"

@@ -120,12 +120,12 @@ class Handler:
             return shown
         import yaml
 
-        from ndoarm.config import ConfigError
+        from ndoarm.config import ConfigError, parse_yaml
         from ndoarm.control.gains import parse_controller
         from ndoarm.daemon.gains import change, gains_path, save
 
         try:
-            parsed = {str(k): yaml.safe_load(v) if isinstance(v, str) else v for k, v in changes.items()}
+            parsed = {str(k): parse_yaml(v) if isinstance(v, str) else v for k, v in changes.items()}
             current = parse_controller(shown["gains"], hbar=self.cfg.controller.hbar)
             new, diff, ev = change(current, parsed, self.cfg.safety.torque_limit, self.store.nominal)
         except (ConfigError, yaml.YAMLError) as exc:

@@ -167,9 +167,14 @@ def shipped_configs(config_dir: Path) -> dict[str, Path]:
     Configs that extend one (sim, vcan, can0) point at its DBC with ``bus.dbc``."""
     import yaml
 
+    from ndoarm.config import ConfigError, parse_yaml
+
     out = {}
     for p in sorted(config_dir.glob("*.yaml")):
-        raw = yaml.safe_load(p.read_text()) or {}
+        try:
+            raw = parse_yaml(p.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(str(p), str(exc)) from None
         if "extends" in raw:
             continue
         joints = raw.get("joints")
