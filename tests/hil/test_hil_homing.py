@@ -96,6 +96,25 @@ def _faulted_in_3_cycles(hil, n0: int, reason: str, evidence, silent: bool = Fal
     return st
 
 
+def _at_rest(hil) -> dict:
+    """The status once the arm has settled in HOLD: no joint moving, and no joint's angle changed by
+    more than an LSB over the last half second of the daemon's clock (a moving joint's reply and the
+    ground truth differ by its speed times their timing, which is not what is measured)."""
+    last: list[dict] = []
+
+    def settled() -> bool:
+        st = hil.status()
+        if last and st["t"] - last[-1]["t"] < 0.5:
+            return False
+        last.append(st)
+        if len(last) < 2 or max(abs(j["qd"]) for j in st["joints"]) >= 0.05:
+            return False
+        return all(abs(a["q"] - b["q"]) <= LSB for a, b in zip(last[-2]["joints"], st["joints"], strict=True))
+
+    hil.wait_for(settled, "the arm at rest in HOLD", WAIT)
+    return last[-1]
+
+
 def test_band_homing_injected_faults_and_a_power_cycle_over_vcan(hil):
     cfg = hil.config(
         f"  power_up_turns: [1, -2, 2]\n  inject_id: {INJECT_ID}\n  q0: [{HANG[0]}, {HANG[1]}, {HANG[2]}]\n",
@@ -191,8 +210,7 @@ def test_stop_homing_over_vcan_finds_every_stop_within_one_lsb(hil):
     t0 = time.monotonic()
     out = hil.ctl("home").stdout
     assert "state HOLD" in out and out.count("moving to its stop") == 3, out
-    time.sleep(2.0 if SLOW else 0.3)
-    st = hil.status()
+    st = _at_rest(hil)
     assert st["state"] == "HOLD" and [j["homing_by"] for j in st["joints"]] == ["stop"] * 3
     _offsets_match_turns(st, [-1, 2, 1], tol=LSB)  # the stop found within one LSB: the period too
     q = [j["q"] for j in st["joints"]]
