@@ -19,8 +19,8 @@ else
   # the guest sees this tree read-only: without byte code cached here every process it starts compiles the
   # package again (seconds each under TCG; PYTHONDONTWRITEBYTECODE may have kept the unit run from caching)
   "$PY" -m compileall -q src || exit 2
-  # the whole run's bound: the suite takes 20-35 min under TCG on a loaded 2-vCPU machine; CI allows 90 min
-  VM_TIMEOUT=${VM_TIMEOUT:-4200} bash tools/vcan-guest.sh -- sh -c \
+  # the whole run's bound: the suite took 29-34 min under TCG here, the last CI run 1.5x that; CI allows 90 min
+  VM_TIMEOUT=${VM_TIMEOUT:-4400} bash tools/vcan-guest.sh -- sh -c \
     "echo \"HIL guest: accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL; exec $PY ${ARGS[*]}"
   rc=$?
 fi

@@ -217,7 +217,7 @@ def test_stop_homing_over_vcan_finds_every_stop_within_one_lsb(hil):
     t_status = st["t"]
     assert sim.stop() == 0
     truth = np.genfromtxt(hil.tmp / "truth.csv", delimiter=",", names=True)
-    row = int(np.argmin(np.abs(truth["t"] - (t_status + 1e-3))))
+    row = int(np.argmin(np.abs(truth["t"] - (t_status - 1e-3))))  # the reply: one period old
     err = [abs(q[i] - truth[f"q{i + 1}"][row]) for i in range(3)]
     _print(f"HIL ({ACCEL}): stop homing in {time.monotonic() - t0:.0f} s; |q - q_true| {err} rad")
     assert max(err) <= LSB

@@ -28,6 +28,7 @@ RUN_TIMEOUT = 1800.0 if SLOW else 120.0
 INJECT_ID = 0x1F0ADA00
 CONTACT_AT = 9.4  # s of the trajectory: qd_d = cos 9.4 = -1.0 rad/s, mid-motion
 JUDGED = (0.0, 9.3)  # the metrics' window, before the contact
+POSITION_LSB = 25.0 / 65535  # one 16-bit position step of the platform's motors (+-12.5 rad)
 
 
 def _print(*a: object) -> None:
@@ -46,15 +47,21 @@ def _second_daemon(hil, cfg) -> tuple[int | None, str]:
     return second.p.returncode, second.text()
 
 
-def _truth_error(truth_csv, d: dict, t0: float, t1: float) -> list[float]:
-    """max |q_true - q_ref| per joint over [t0, t1] of the daemon's clock: the arm's true angles."""
+def _truth_error(truth_csv, d: dict, t0: float, t1: float) -> tuple[list[float], list[float]]:
+    """Over [t0, t1] of the daemon's clock, per joint: max |q_true - q_ref| (the arm's true angles against
+    the reference) and max |q_reply(t_k) - q_true(t_k - T)| (each reply is the true state one period
+    old, rounded to its cell). The lockstep arm's clock is the daemon's."""
     truth = np.genfromtxt(truth_csv, delimiter=",", names=True)
-    ts = truth["t"] - 1e-3  # the arm's clock runs one period ahead of the daemon's
+    ts = truth["t"]
     sel = (ts >= t0) & (ts <= t1)
-    return [
-        float(np.abs(truth[f"q{j}"][sel] - np.interp(ts[sel], d["t"], d[f"q_ref{j}"])).max())
-        for j in (1, 2, 3)
+    track = [
+        np.abs(truth[f"q{j}"][sel] - np.interp(ts[sel], d["t"], d[f"q_ref{j}"])).max() for j in (1, 2, 3)
     ]
+    rows = (d["t"] >= t0) & (d["t"] <= t1)
+    old = [
+        np.abs(d[f"q{j}"][rows] - np.interp(d["t"][rows] - 1e-3, ts, truth[f"q{j}"])).max() for j in (1, 2, 3)
+    ]
+    return [float(x) for x in track], [float(x) for x in old]
 
 
 def _run(hil, controller: str, contact: bool) -> dict:
@@ -79,10 +86,11 @@ def _run(hil, controller: str, contact: bool) -> dict:
         )
         st = hil.wait_state("FAULT", RUN_TIMEOUT)
         out["fault"], out["fault_t"] = st["fault"], st["fault_k"] * 1e-3
-        # when the arm took the contact (its clock runs one period ahead of the daemon's)
+        # when the arm took the contact, on its clock (the daemon's); the first reply that can show it is
+        # read two cycles later (one period of motion, one of reply age)
         t_inj = next(e["t"] for e in _events(sim, "simarm_inject") if e["op"] == OP_CONTACT)
-        out["cycles"] = st["fault_k"] - (round(t_inj / 1e-3) - 1)
-        out["t_inject"] = t_inj - 1e-3
+        out["cycles"] = st["fault_k"] - round(t_inj / 1e-3)
+        out["t_inject"] = t_inj
     else:
         hil.wait_state("HOLD", RUN_TIMEOUT)
     hil.ctl("record", "stop")
@@ -92,7 +100,7 @@ def _run(hil, controller: str, contact: bool) -> dict:
     d = load_recording(rec)
     run = d["state"] == 2  # RUNNING
     t_track = d["t"][run][0] + res["approach_s"]  # exact, from the recording
-    out["truth_max_e"] = _truth_error(truth, d, t_track + 1.0, t_track + JUDGED[1])
+    out["truth_max_e"], out["reply_vs_truth"] = _truth_error(truth, d, t_track + 1.0, t_track + JUDGED[1])
     out["tracked_s"] = float(d["t"][run][-1] - t_track)
     tr = trace_from_recording(d, controller, t_track + JUDGED[0], t_track + JUDGED[1], 1e-3)
     rev = reversal(tr)
@@ -123,11 +131,15 @@ def test_a_second_daemon_on_the_bus_is_refused(experiment):
     assert code == 5 and "another_controller" in log, (code, log[-1500:])
 
 
-def test_the_arm_itself_tracks_the_reference(experiment):
-    """The simulated arm's ground truth (not the replies): its true angles followed the reference."""
+def test_the_arm_itself_tracks_the_reference_and_replies_are_one_period_old(experiment):
+    """The simulated arm's ground truth (not the replies): its true angles followed the reference, and
+    every reply the daemon recorded is the true angle one period before, within half a position LSB:
+    the one-sample-old, quantized feedback that the prediction (8g) and the cells (8h) are built on."""
     for c, m in experiment.items():
         _print(f"HIL ({ACCEL}) {c}: max |q_true - q_ref| over [1, 9.3] s {m['truth_max_e']} rad")
+        _print(f"HIL ({ACCEL}) {c}: max |q_reply(t) - q_true(t - T)| {m['reply_vs_truth']} rad")
         assert max(m["truth_max_e"]) < 0.01, (c, m["truth_max_e"])
+        assert max(m["reply_vs_truth"]) <= 0.5 * POSITION_LSB + 1e-6, (c, m["reply_vs_truth"])
 
 
 def test_a_whole_trajectory_runs_to_hold_with_no_fault(experiment):
