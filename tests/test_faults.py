@@ -69,6 +69,9 @@ class ClockRig:
         self.replied: list[float | None] = [None, None, None]  # the newest reply's position per joint
         self.before_reply = None  # hook(i) -> frames to put on the bus just before joint i's reply
         real_send, sim_send = self.bus.send, self.sim._send
+        # the arm's side decodes its own replies with the codec as it is now: a test that patches the
+        # daemon's codec.decode (_poison) must not also change, or count, what the arm's thread decodes
+        arm_decode = self.codec.decode
 
         def send(arb: int, data: bytes) -> bool:
             ok = real_send(arb, data)
@@ -76,7 +79,7 @@ class ClockRig:
             return ok
 
         def arm_send(arb: int, data: bytes) -> None:
-            r = self.codec.decode(arb, data)
+            r = arm_decode(arb, data)
             if isinstance(r, JointReply):
                 if self.before_reply is not None:
                     for m in self.before_reply(r.joint):
@@ -249,11 +252,30 @@ def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypat
         d.start("paper")
     r.cycles(50)
     sign = itertools.cycle((9.9, -9.9))
-    hit = _poison(r, monkeypatch, 1, "velocity", lambda rep: next(sign))
+    ks: list[int] = []  # the loop's cycle at each of joint 1's replies from now on
+
+    def reversing(rep):
+        ks.append(d.k)
+        return next(sign) if len(ks) > 1 else None  # the first as it is: what the second is checked against
+
+    saw: list[float] = []  # the poisoned velocities the controller was given
+    rig_step = d.controller.step
+
+    def step(state, ref):
+        saw.extend(v for v in state.qd if abs(v) > 9.0)
+        return rig_step(state, ref)
+
+    monkeypatch.setattr(d.controller, "step", step)
+    hit = _poison(r, monkeypatch, 1, "velocity", reversing)
     r.wait(lambda d: d.state == State.FAULT, "fault")
     assert hit.is_set()
     assert d.fault_reason.startswith("implausible_feedback: joint 1 velocity"), d.fault_reason
-    assert r.max_qd[1] < 9.0  # the controller never saw the poisoned velocity
+    # the first poisoned reply is 9.9 rad/s from its predecessor: refused when it comes one cycle after it
+    # (5.5 rad/s at most, at the 5000 rad/s^2 bound), but within the bound when the loop skipped a
+    # deadline between the two (2 ms on a loaded machine: 10.5 rad/s; a flake of 3 in 10 runs until the
+    # test said so). Then the controller is given it once, and the first reversal (19.8 rad/s) is the
+    # FAULT. Never more than that one.
+    assert len(saw) <= (0 if ks[1] - ks[0] == 1 else 1), (saw, ks[:4])
 
 
 def test_a_joint_held_at_its_torque_limit_faults(clock_rig):
