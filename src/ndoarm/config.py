@@ -101,21 +101,27 @@ SECTIONS = (
 )
 
 
+def read_yaml(path: Path) -> Any:
+    """One YAML file as it is (no ``extends``); ConfigError naming the file when it cannot be read, is not
+    YAML or gives a key twice."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(str(path), f"cannot read config file ({exc.strerror})") from exc
+    try:
+        return parse_yaml(text)
+    except DuplicateKey as exc:
+        raise ConfigError(str(path), str(exc)) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(path), f"not valid YAML: {exc}") from exc
+
+
 def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
     """A YAML config as a dict. ``extends: NAME_OR_PATH`` (a shipped config name, or a path relative to
     this file) loads that config first and merges this one on top of it. A top-level key that is not
     one of SECTIONS is an error naming it."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(str(p), f"cannot read config file ({exc.strerror})") from exc
-    try:
-        data = parse_yaml(text)
-    except DuplicateKey as exc:
-        raise ConfigError(str(p), str(exc)) from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(str(p), f"not valid YAML: {exc}") from exc
+    data = read_yaml(p)
     if not isinstance(data, dict):
         raise ConfigError(str(p), f"expected a mapping at the top level, got {type(data).__name__}")
     base = data.pop("extends", None)

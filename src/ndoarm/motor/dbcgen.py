@@ -165,16 +165,11 @@ def dbc_text(joints: list[tuple[str, MotorModel, int, int]]) -> str:
 def shipped_configs(config_dir: Path) -> dict[str, Path]:
     """Shipped parameter sets (configs that extend no other) whose joints have CAN ids: name -> path.
     Configs that extend one (sim, vcan, can0) point at its DBC with ``bus.dbc``."""
-    import yaml
-
-    from ndoarm.config import ConfigError, parse_yaml
+    from ndoarm.config import read_yaml
 
     out = {}
     for p in sorted(config_dir.glob("*.yaml")):
-        try:
-            raw = parse_yaml(p.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(str(p), str(exc)) from None
+        raw = read_yaml(p) or {}
         if "extends" in raw:
             continue
         joints = raw.get("joints")
