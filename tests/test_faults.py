@@ -17,6 +17,7 @@ import pytest
 
 from ndoarm.bus import Bus
 from ndoarm.daemon import Daemon, load_config
+from ndoarm.daemon.feedback import MOTION_WINDOW
 from ndoarm.daemon.safety import State
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor import EXIT_MOTOR_MODE, JointReply
@@ -276,6 +277,30 @@ def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypat
     # test said so). Then the controller is given it once, and the first reversal (19.8 rad/s) is the
     # FAULT. Never more than that one.
     assert len(saw) <= (0 if ks[1] - ks[0] == 1 else 1), (saw, ks[:4])
+
+
+@pytest.mark.parametrize("state", ["HOLD", "RUNNING"])
+def test_a_steady_velocity_bias_faults_within_the_motion_window(clock_rig, monkeypatch, state):
+    # joint 1's velocity replies drift 3 rad/s high within the per-cycle bound and stay there: every pair
+    # of replies is plausible, and the controller would push the arm against a motion it does not make
+    r = clock_rig()
+    d = r.daemon
+    d.enable()
+    if state == "RUNNING":
+        d.start("paper")
+    r.cycles(50)
+    ks: list[int] = []
+
+    def biased(rep):
+        ks.append(d.k)
+        return rep.velocity + min(3.0, 0.25 * len(ks))
+
+    hit = _poison(r, monkeypatch, 1, "velocity", biased)
+    r.wait(lambda d: d.state == State.FAULT, "fault", timeout=10.0)
+    assert hit.is_set()
+    assert d.fault_reason.startswith("implausible_feedback: joint 1 velocity replies average"), d.fault_reason
+    # 2 rad/s of bias past the window's tolerance (1.95 rad/s over 50 ms at the defaults): within two windows
+    assert d.k - ks[0] <= 2 * MOTION_WINDOW, (d.k - ks[0], d.fault_reason)
 
 
 def test_a_joint_held_at_its_torque_limit_faults(clock_rig):

@@ -9,11 +9,17 @@ grow until ``max_missed_replies`` faults.
 Consistency (checked on each fresh reply against the joint's previous fresh one, dt = cycles * T):
   |qd_k - qd_p| <= a_max * dt + tol_v
   |q_k - q_p|   <= max(|qd_k|, |qd_p|) * dt + a_max * dt^2 / 2 + tol_q
+and the motion over the last MOTION_WINDOW fresh replies (b..k, intervals dt_j between them): the
+replied velocity's trapezoidal integral must account for the position's change,
+  |(q_k - q_b) - sum_j dt_j (qd_j + qd_{j-1}) / 2| <= tol_q + (t_k - t_b) tol_v + a_max sum_j dt_j^2 / 4
+(a_max dt^2 / 4 bounds the trapezoid's error over an interval when |qdd| <= a_max): a velocity that is
+wrong but steady passes every pair, not this.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from math import isfinite
 
@@ -22,6 +28,7 @@ from ndoarm.motor import JointReply
 
 NEVER = 1 << 30
 CONSISTENCY_WINDOW = 20  # cycles: replies further apart than this are not compared (CHOSEN)
+MOTION_WINDOW = 50  # fresh replies: the velocity's integral is compared with the position over them (CHOSEN)
 
 
 @dataclass(slots=True)
@@ -51,6 +58,10 @@ class JointFeedback:
         self._jump = False
         self.offset = [0.0, 0.0, 0.0]  # rad added to each replied angle (the homing calibration)
         self._prev: list[tuple[int, float, float] | None] = [None, None, None]  # (k, q, qd)
+        # per joint, the fresh replies of the motion window: (k, q, qd, velocity integral, sum dt^2)
+        self._motion: list[deque[tuple[int, float, float, float, float]]] = [
+            deque(maxlen=MOTION_WINDOW + 1) for _ in range(3)
+        ]
         self._acc = cfg.feedback_accel_limit
         self._tol_v = cfg.feedback_velocity_tolerance
         self._tol_q = cfg.feedback_position_tolerance
@@ -110,6 +121,33 @@ class JointFeedback:
                         f" {dt * 1e3:g} ms (at most {q_lim:.4f} rad at the replied velocities)"
                     )
             prev[i] = (k, qi, vi)
+            self._check_motion(i, k, qi, vi)
+
+    def _check_motion(self, i: int, k: int, qi: float, vi: float) -> None:
+        """The window's integral check (module docstring) for joint i's fresh reply of cycle k."""
+        h = self._motion[i]
+        if not (isfinite(qi) and isfinite(vi)):
+            h.clear()
+            return
+        if not h:
+            h.append((k, qi, vi, 0.0, 0.0))
+            return
+        kp, _, vp, ip, sp = h[-1]
+        dt = (k - kp) * self.T
+        ik, sk = ip + 0.5 * (vp + vi) * dt, sp + dt * dt
+        h.append((k, qi, vi, ik, sk))  # drops the oldest once the window is full
+        if len(h) <= MOTION_WINDOW:
+            return
+        kb, qb, _, ib, sb = h[0]
+        span = (k - kb) * self.T
+        moved, integral = qi - qb, ik - ib
+        lim = self._tol_q + span * self._tol_v + 0.25 * self._acc[i] * (sk - sb)
+        if abs(moved - integral) > lim:
+            self._inconsistent(
+                f"implausible_feedback: joint {i} velocity replies average {integral / span:+.3f} rad/s"
+                f" over {span * 1e3:g} ms but its position moved {moved:+.4f} rad ({moved / span:+.3f}"
+                f" rad/s; at most {lim:.4f} rad from the velocity's {integral:+.4f} rad)"
+            )
 
     def _inconsistent(self, why: str) -> None:
         if self.inconsistency is None:  # the cycle's first
@@ -124,10 +162,14 @@ class JointFeedback:
         p = self._prev[i]
         if p is not None:
             self._prev[i] = (p[0], p[1] + d, p[2])
+        h = self._motion[i]
+        for n, (k, q, v, ig, s2) in enumerate(h):
+            h[n] = (k, q + d, v, ig, s2)
 
     def forget(self, i: int) -> None:
         """The motor's own zero moved (a set-zero frame): do not compare its next reply with the last."""
         self._prev[i] = None
+        self._motion[i].clear()
 
     def commanded(self, stamp: float) -> None:
         """The cycle's commands are about to be sent: replies stamped before this answer older ones."""
