@@ -84,7 +84,9 @@ def _faulted_in_3_cycles(hil, n0: int, reason: str, evidence, silent: bool = Fal
     st = hil.wait_state("FAULT", WAIT)
     assert st["fault"].startswith(reason), st["fault"]
     time.sleep(1.0)  # the spy catches up
-    frames = list(hil.spy.frames[n0:])
+    # silent: the last reply can come before n0 (the spy had caught up, and the motors went quiet before
+    # the daemon's next command: seen once in a clean-clone run), so look back over the last few cycles
+    frames = list(hil.spy.frames[max(0, n0 - 60) if silent else n0 :])
     if silent:
         last = max(i for i, m in enumerate(frames) if m.arbitration_id in REPLY_IDS)
         n = _cycles_to_exit(frames, lambda m, last=last, fr=frames: m is fr[last]) - 1
