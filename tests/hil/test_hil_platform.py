@@ -47,21 +47,23 @@ def _second_daemon(hil, cfg) -> tuple[int | None, str]:
     return second.p.returncode, second.text()
 
 
-def _truth_error(truth_csv, d: dict, t0: float, t1: float) -> tuple[list[float], list[float]]:
-    """Over [t0, t1] of the daemon's clock, per joint: max |q_true - q_ref| (the arm's true angles against
-    the reference) and max |q_reply(t_k) - q_true(t_k - T)| (each reply is the true state one period
+def _truth_error(truth_csv, d: dict, t0: float, t1: float) -> dict[str, list[float]]:
+    """Over [t0, t1] of the daemon's clock, per joint: the arm's true angles against the reference (max
+    |q_true - q_ref| and its mean square), and each reply against the true angle one period before
+    (max |q_reply(t_k) - q_true(t_k - T)| and its mean square: each reply is the true state one period
     old, rounded to its cell). The lockstep arm's clock is the daemon's."""
     truth = np.genfromtxt(truth_csv, delimiter=",", names=True)
     ts = truth["t"]
     sel = (ts >= t0) & (ts <= t1)
-    track = [
-        np.abs(truth[f"q{j}"][sel] - np.interp(ts[sel], d["t"], d[f"q_ref{j}"])).max() for j in (1, 2, 3)
-    ]
     rows = (d["t"] >= t0) & (d["t"] <= t1)
-    old = [
-        np.abs(d[f"q{j}"][rows] - np.interp(d["t"][rows] - 1e-3, ts, truth[f"q{j}"])).max() for j in (1, 2, 3)
-    ]
-    return [float(x) for x in track], [float(x) for x in old]
+    track = [truth[f"q{j}"][sel] - np.interp(ts[sel], d["t"], d[f"q_ref{j}"]) for j in (1, 2, 3)]
+    old = [d[f"q{j}"][rows] - np.interp(d["t"][rows] - 1e-3, ts, truth[f"q{j}"]) for j in (1, 2, 3)]
+    return {
+        "truth_max_e": [float(np.abs(e).max()) for e in track],
+        "truth_mse": [float((e**2).mean()) for e in track],
+        "reply_vs_truth": [float(np.abs(e).max()) for e in old],
+        "reply_vs_truth_ms": [float((e**2).mean()) for e in old],
+    }
 
 
 def _run(hil, controller: str, contact: bool) -> dict:
@@ -100,7 +102,7 @@ def _run(hil, controller: str, contact: bool) -> dict:
     d = load_recording(rec)
     run = d["state"] == 2  # RUNNING
     t_track = d["t"][run][0] + res["approach_s"]  # exact, from the recording
-    out["truth_max_e"], out["reply_vs_truth"] = _truth_error(truth, d, t_track + 1.0, t_track + JUDGED[1])
+    out.update(_truth_error(truth, d, t_track + 1.0, t_track + JUDGED[1]))
     out["tracked_s"] = float(d["t"][run][-1] - t_track)
     tr = trace_from_recording(d, controller, t_track + JUDGED[0], t_track + JUDGED[1], 1e-3)
     rev = reversal(tr)
@@ -161,6 +163,16 @@ def test_the_platform_experiment_over_the_bus(experiment):
     b, lsmc = got["ndo-bgftsmc"], got["ndo-lsmc"]
     red = [(o - r) / o * 100 for r, o in zip(b["mse_after_1s"], lsmc["mse_after_1s"], strict=True)]
     _print(f"HIL: NDO-BGFTSMC lowers NDO-LSMC's MSE after 1 s by {f(red, '.0f')} % (paper: 55 %)")
+    # the replies' MSE holds their rounding (LSB^2 / 12 = 1.21e-8 rad^2 a joint); the arm's truth does not
+    for c, m in got.items():
+        _print(f"HIL ({ACCEL}) {c}: true MSE after 1 s {f(m['truth_mse'], '.2e')} rad^2; replies against the")
+        _print(
+            f"  truth one period before: mean square {f(m['reply_vs_truth_ms'], '.3e')} (LSB^2/12 "
+            f"{POSITION_LSB**2 / 12:.3e})"
+        )
+    red = [(o - r) / o * 100 for r, o in zip(b["truth_mse"], lsmc["truth_mse"], strict=True)]
+    _print(f"HIL: by the arm's true angles, NDO-BGFTSMC lowers NDO-LSMC's MSE after 1 s by {f(red, '.0f')} %")
+    assert all(r < o for r, o in zip(b["truth_mse"], lsmc["truth_mse"], strict=True)), got
     _print(f"HIL: contact -> {b['fault']}")
     assert all(m["max_e"] < 0.01 for m in got.values()), got
     assert all(r < o for r, o in zip(b["mse_after_1s"], lsmc["mse_after_1s"], strict=True)), got
