@@ -244,14 +244,20 @@ def test_a_wrapped_position_in_hold_faults_without_a_torque_from_it(clock_rig, m
     _zero_then_exit(r, r.spy.frames[n0:])
 
 
-@pytest.mark.parametrize("state", ["HOLD", "RUNNING"])
-def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypatch, state):
+def _enabled(clock_rig, state: str) -> tuple[ClockRig, Daemon]:
+    """A rig enabled in HOLD, or RUNNING the paper trajectory, 50 cycles on."""
     r = clock_rig()
     d = r.daemon
     d.enable()
     if state == "RUNNING":
         d.start("paper")
     r.cycles(50)
+    return r, d
+
+
+@pytest.mark.parametrize("state", ["HOLD", "RUNNING"])
+def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypatch, state):
+    r, d = _enabled(clock_rig, state)
     sign = itertools.cycle((9.9, -9.9))
     ks: list[int] = []  # the loop's cycle at each of joint 1's replies from now on
 
@@ -283,12 +289,7 @@ def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypat
 def test_a_steady_velocity_bias_faults_within_the_motion_window(clock_rig, monkeypatch, state):
     # joint 1's velocity replies drift 3 rad/s high within the per-cycle bound and stay there: every pair
     # of replies is plausible, and the controller would push the arm against a motion it does not make
-    r = clock_rig()
-    d = r.daemon
-    d.enable()
-    if state == "RUNNING":
-        d.start("paper")
-    r.cycles(50)
+    r, d = _enabled(clock_rig, state)
     ks: list[int] = []
 
     def biased(rep):
