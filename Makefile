@@ -40,6 +40,7 @@ hil: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_controller.py
 	$(BIN)/python bench/bench_codec.py
+	$(BIN)/python bench/bench_feedback.py
 	$(BIN)/python bench/bench_offline.py
 	$(BIN)/python bench/bench_loop.py
 
