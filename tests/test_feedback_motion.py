@@ -8,19 +8,10 @@ import numpy as np
 import pytest
 
 from ndoarm.daemon.feedback import MOTION_WINDOW, JointFeedback
-from ndoarm.daemon.safety import SafetyConfig
-from ndoarm.motor import JointReply
 
-CFG = SafetyConfig(torque_limit=(18.0, 18.0, 7.0), position_limits=((-3.0, 3.0), (-1.7, 1.7), (-2.6, 2.6)))
+from .test_safety import CFG, _feed
+
 T = 1e-3
-
-
-def _feed(fb: JointFeedback, k: int, q: tuple, qd: tuple) -> str | None:
-    fb.commanded(float(k) - 0.5)
-    for i in range(3):
-        fb.on_reply(JointReply(i, q[i], qd[i], 0.0, 30.0, 0, True, q[i]), float(k), float(k))
-    fb.end_read(k, False)
-    return fb.inconsistency
 
 
 def _first_refusal(fb: JointFeedback, qs, vs, ks=None) -> tuple[int, str] | None:
