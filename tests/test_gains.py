@@ -16,7 +16,7 @@ from ndoarm.daemon.safety import State
 from ndoarm.sim.config import Disturbance, SimConfig
 
 from .conftest import CONFIGS
-from .test_daemon import _tracking, rig  # noqa: F401  (the fixture)
+from .test_daemon import LOG, _tracking, rig  # noqa: F401  (the fixture)
 from .test_ipc import Ndod, run
 
 HANG = (0.0, -1.5707963, 0.0)
@@ -43,9 +43,9 @@ def test_saved_gains_are_read_back_over_the_config(tmp_path):
     c = cfg.controller
     new, _, _ = change(c, {"gftsm.alpha": [6, 7, 8]}, cfg.safety.torque_limit, cfg.arm)
     save(tmp_path / "g.yaml", new)
-    back = load_saved(tmp_path / "g.yaml", c)
+    back = load_saved(tmp_path / "g.yaml", c, LOG)
     assert back is not None and as_section(back) == as_section(new)
-    assert load_saved(tmp_path / "none.yaml", c) is None
+    assert load_saved(tmp_path / "none.yaml", c, LOG) is None
 
 
 def test_gains_change_bumplessly_in_hold_and_are_refused_while_running(rig):  # noqa: F811

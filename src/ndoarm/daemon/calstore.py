@@ -1,6 +1,7 @@
 """The calibration on disk (IO edge): ``calibration-<channel>.json`` in the daemon's state directory (the
 unit's ``StateDirectory``, $STATE_DIRECTORY; ``--state-dir``). Read once at start; written by the
-service process whenever the loop's calibration changes (atomically: a temporary file, then rename).
+service process whenever the loop's calibration changes (atomically: a temporary file, then rename);
+read through daemon/statefile.py, which refuses what could stop the start (a FIFO, a deep file).
 What is reused from it, and where, is daemon/homing.py's decision: never a stop or manual joint's
 offset after a power cycle, an absolute joint's as is, a band joint's modulo its encoder period."""
 
@@ -13,6 +14,8 @@ import threading
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+
+from ndoarm.daemon import statefile
 
 PERSIST_POLL_S = 0.5  # how often the service process looks for a new calibration (CHOSEN)
 
@@ -30,11 +33,14 @@ def calibration_path(d: Path, channel: str) -> Path:
 
 
 def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] | None:
-    """The stored per-joint calibrations, or None (missing, unreadable or not for this arm: logged)."""
-    if not path.exists():
-        return None
+    """The stored per-joint calibrations, or None: no file, or a bad one (daemon/statefile.py: not a
+    regular file in the state directory, too large or too deep; not JSON; not for this arm), which is
+    logged and set aside as ``<name>.bad-<UTC date-time>``: ndod starts uncalibrated."""
     try:
-        data = json.loads(path.read_text())
+        text = statefile.read(path, path.parent)
+        if text is None:
+            return None
+        data = json.loads(text)
         joints = data["joints"]
         if [j["name"] for j in joints] != joint_names:
             raise ValueError(f"its joints {[j['name'] for j in joints]} are not this config's {joint_names}")
@@ -43,8 +49,8 @@ def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] |
                 raise ValueError(f"joint {j['name']}: offset {j['offset']!r} is not a finite number")
             if not isinstance(j.get("by", ""), str):
                 raise ValueError(f"joint {j['name']}: 'by' is not a string")
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        log.warning("calibration_ignored", path=str(path), error=f"{type(exc).__name__}: {exc}")
+    except (ValueError, KeyError, TypeError, RecursionError) as exc:  # StateFileError is a ValueError
+        statefile.set_aside(path, log, "calibration_set_aside", f"{type(exc).__name__}: {exc}")
         return None
     log.info("calibration_loaded", path=str(path), written=data.get("written"), joints=joints)
     return [{"by": j.get("by", ""), "offset": float(j["offset"]), "at": j.get("at", "")} for j in joints]

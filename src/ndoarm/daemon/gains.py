@@ -14,6 +14,7 @@ from typing import Any
 from ndoarm.config import ConfigError, flatten, parse_yaml
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
+from ndoarm.daemon import statefile
 
 NOT_RUNTIME = ("name", "rate_hz")  # a law or a rate is a restart, not a gain
 
@@ -94,25 +95,29 @@ def save(path: Path, c: ControllerConfig) -> None:
     tmp.replace(path)
 
 
-def load_saved(path: Path, base: ControllerConfig) -> ControllerConfig | None:
-    """The saved gains over ``base`` (None when there is no file); ConfigError naming the file's key."""
-    if not path.exists():
-        return None
+def load_saved(path: Path, base: ControllerConfig, log: Any) -> ControllerConfig | None:
+    """The saved gains over ``base``, or None: no file, or a bad one (daemon/statefile.py: not a regular
+    file in the state directory, too large or too deep; not YAML; a key or value the ``controller``
+    section refuses, its bounds included), which is logged naming the file and the key and set aside as
+    ``<name>.bad-<UTC date-time>``: ndod starts with its config's gains."""
     import yaml
 
     try:
-        d = parse_yaml(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(str(path), f"cannot read the saved gains: {exc}") from None
-    sec = as_section(base)
-    for k, v in (d.get("controller") or {}).items():
-        if k in NOT_RUNTIME:
-            continue
-        if isinstance(v, dict) and isinstance(sec.get(k), dict):
-            sec[k].update(v)
-        else:
-            sec[k] = v
-    try:
+        text = statefile.read(path, path.parent)
+        if text is None:
+            return None
+        d = parse_yaml(text) or {}
+        if not isinstance(d, dict):
+            raise ConfigError(str(path), f"expected a 'controller' mapping, got {type(d).__name__}")
+        sec = as_section(base)
+        for k, v in (d.get("controller") or {}).items():
+            if k in NOT_RUNTIME:
+                continue
+            if isinstance(v, dict) and isinstance(sec.get(k), dict):
+                sec[k].update(v)
+            else:
+                sec[k] = v
         return parse_controller(sec, hbar=base.hbar)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc.path}", str(exc)) from None
+    except (ValueError, yaml.YAMLError, AttributeError, TypeError, RecursionError) as exc:
+        statefile.set_aside(path, log, "gains_set_aside", f"{type(exc).__name__}: {exc}")
+        return None

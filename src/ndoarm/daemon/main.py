@@ -168,6 +168,27 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sd
     return pid
 
 
+def load_state(
+    sdir: Path | None, cfg: DaemonConfig, channel: str, log: Any
+) -> tuple[DaemonConfig, list[dict[str, Any]] | None, Path | None]:
+    """The start-up reading of the state directory: (the config with the saved gains over its
+    controller section, the stored calibration, the calibration's path). A bad file is logged and set
+    aside by its reader (daemon/statefile.py): ndod then starts uncalibrated, or with its config's
+    gains; nothing here can stop or block the start."""
+    if sdir is None:
+        log.warning("calibration_not_persisted", why="no --state-dir and no $STATE_DIRECTORY")
+        return cfg, None, None
+    cal_path = calibration_path(sdir, channel)
+    stored = load_calibration(cal_path, [j.name for j in cfg.joints], log)
+    gpath = gains_path(sdir, channel)
+    saved = load_saved(gpath, cfg.controller, log)
+    if saved is not None:
+        tl = tuple(min(a, b) for a, b in zip(saved.torque_limit, cfg.safety.torque_limit, strict=True))
+        cfg = replace(cfg, controller=replace(saved, torque_limit=tl))
+        log.info("gains_loaded", path=str(gpath))
+    return cfg, stored, cal_path
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     log = setup_logs(args.log_level)
@@ -216,22 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         log.error("bus_error", interface=bus_cfg.interface, channel=bus_cfg.channel, error=str(exc))
         return 3
     sdir = state_dir(args.state_dir)
-    cal_path = None if sdir is None else calibration_path(sdir, bus_cfg.channel)
-    stored = None if cal_path is None else load_calibration(cal_path, [j.name for j in cfg.joints], log)
-    if cal_path is None:
-        log.warning("calibration_not_persisted", why="no --state-dir and no $STATE_DIRECTORY")
-    else:
-        gpath = gains_path(sdir, bus_cfg.channel)  # type: ignore[arg-type]
-        try:
-            saved = load_saved(gpath, cfg.controller)
-        except ConfigError as exc:
-            log.error("config_error", error=str(exc))
-            bus.shutdown()
-            return 2
-        if saved is not None:
-            tl = tuple(min(a, b) for a, b in zip(saved.torque_limit, cfg.safety.torque_limit, strict=True))
-            cfg = replace(cfg, controller=replace(saved, torque_limit=tl))
-            log.info("gains_loaded", path=str(gpath))
+    cfg, stored, cal_path = load_state(sdir, cfg, bus_cfg.channel, log)
     try:
         d = Daemon(
             cfg,
