@@ -105,6 +105,7 @@ class HomingRequests:
         self.seek_queue = stops[1:]
         self.seek = StopSeek(self.cfg.homing, stops[0], fb_q, self.T)
         self.motion.hold(fb_q)
+        self.governor.reset(fb_q)
         self.safety.reset_saturation()
         self.controller.reset(ArmState(fb_q, fb.velocity()))
         self._set_state(State.HOMING, f"home: guided moves to the stops of joints {stops}")
@@ -128,6 +129,7 @@ class HomingRequests:
             off = fb.offset[i] + delta
             self.cal.set(i, off, "stop", self.home_at)
             fb.set_offset(i, off)
+            self.governor.shift(i, delta)
             s.found(delta, q[i], self.cfg.safety.position_limits[i])
             self.log.info("homed", joint=i, by="stop", offset=off, q=fb.q[i], k=self.k)
         elif s.phase == "done":

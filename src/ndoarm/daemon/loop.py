@@ -42,6 +42,7 @@ from ndoarm.motor import Codec, JointReply
 from ndoarm.motor.joints import reply_lsb
 from ndoarm.telemetry import Ring
 from ndoarm.trajectory import Sinusoid, sample_sinusoid
+from ndoarm.trajectory.envelope import Envelope, Governor
 
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
@@ -75,6 +76,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.feedback = JointFeedback(cfg.safety, self.T)
         self._init_homing(stored_calibration)
         self.motion = Motion(self.T)
+        self.governor = Governor(Envelope.of(cfg.safety, self.T))
         self.store = TrajectoryStore(
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
         )
@@ -149,12 +151,21 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
     # reference, control and limits
 
     def _reference(self) -> RefSample:
+        """This cycle's reference: the active source's proposal (the guided homing move, the stream, or
+        the motion: held pose, plan, stop) through the governor, the only way to the controller
+        (trajectory/envelope.py): inside the limits with the stopping distance, within the velocity,
+        acceleration and jerk limits, whatever the source proposes."""
+        event = ""
         if self.state == State.HOMING:
-            return self._homing_reference()
-        if self.state == State.STREAMING:
-            return self._stream_reference()
-        ref, event = self.motion.reference(self.k)
+            prop = self._homing_reference()
+        elif self.state == State.STREAMING:
+            prop = self._stream_reference()
+        else:
+            prop, event = self.motion.reference(self.k)
+        ref = self.governor.step(prop, self._limits_apply())
+        self.motion.ref = ref
         if event and self.state in (State.RUNNING, State.STOPPING):
+            self.motion.hold_q = ref.q  # where the reference is (the source's end, unless braked short)
             self._set_state(State.HOLD, event)
         return ref
 
@@ -242,7 +253,6 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self._read(wall)
         frames = self._poll_request()
         if frames is None:
-            ref = self._reference()
-            frames = self._control(ref, wall) if self.state in ACTIVE else self._idle_frames()
+            frames = self._control(self._reference(), wall) if self.state in ACTIVE else self._idle_frames()
         self._write(frames)
         self._record()

@@ -108,6 +108,7 @@ class RequestHandling:
                 )
             q = fb.position()
             self.motion.hold(q)
+            self.governor.reset(q)
             self.safety.reset_saturation()
             self.controller.reset(ArmState(q, fb.velocity()))
             self._set_state(State.HOLD, "enable")

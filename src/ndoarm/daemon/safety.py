@@ -36,7 +36,14 @@ class SafetyConfig:
     torque_limit: Vec3  # N m per joint (default: the motors' peak torque)
     position_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
     velocity_limit: Vec3 = (10.0, 10.0, 10.0)  # rad/s, CHOSEN
-    acceleration_limit: Vec3 = (50.0, 50.0, 50.0)  # rad/s^2 (trajectory validation), CHOSEN
+    acceleration_limit: Vec3 = (50.0, 50.0, 50.0)  # rad/s^2 (every reference: the governor), CHOSEN
+    jerk_limit: Vec3 = (5000.0, 5000.0, 5000.0)  # rad/s^3 (every reference: the governor), CHOSEN: the
+    # acceleration limit reached in 10 ms; above every shipped trajectory's jerk
+    limit_margin: float = 0.02  # rad: the governed range lies this far inside the position limits, room
+    # for the arm's tracking error behind a reference that brakes at the edge (CHOSEN: ~10x the tracking
+    # error of a stop at the acceleration limit on the platform)
+    approach_margin: float = 0.1  # rad: the approach move stays within the box of start and target plus
+    # this (CHOSEN: the paper trajectory's approach from rest needs ~0.05 rad beyond its start)
     max_missed_replies: int = 3  # this many cycles in a row without a reply on any joint -> FAULT
     max_reply_age_s: float = 0.1  # wall-clock bound in clock pacing (CHOSEN: ~2x the motor timeout)
     tracking_error_limit: float = 0.3  # rad, while RUNNING / STOPPING (CHOSEN)
@@ -74,6 +81,9 @@ def parse_safety(
             "position_limits",
             "velocity_limit",
             "acceleration_limit",
+            "jerk_limit",
+            "limit_margin",
+            "approach_margin",
             "max_missed_replies",
             "max_reply_age_s",
             "tracking_error_limit",
@@ -110,11 +120,21 @@ def parse_safety(
     mm = d.get("max_missed_replies", 3)
     if isinstance(mm, bool) or not isinstance(mm, int) or not 1 <= mm <= 100:
         raise ConfigError(f"{path}.max_missed_replies", f"expected an integer 1..100, got {mm!r}")
+    margin = number(d, "limit_margin", path, 0.02, lo=0.0, hi=0.5)
+    for i, (lo, hi) in enumerate(lims):
+        if hi - lo <= 2 * margin:
+            raise ConfigError(
+                f"{path}.position_limits[{i}]",
+                f"[{lo:g}, {hi:g}] leaves no room inside limit_margin {margin:g} rad at both ends",
+            )
     return SafetyConfig(
         torque_limit=tl,
         position_limits=(lims[0], lims[1], lims[2]),
         velocity_limit=vec3(d, "velocity_limit", path, (10.0, 10.0, 10.0), lo=0.0, lo_open=True),
         acceleration_limit=vec3(d, "acceleration_limit", path, (50.0, 50.0, 50.0), lo=0.0, lo_open=True),
+        jerk_limit=vec3(d, "jerk_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True),
+        limit_margin=margin,
+        approach_margin=number(d, "approach_margin", path, 0.1, lo=0.0, hi=1.0),
         max_missed_replies=mm,
         max_reply_age_s=number(d, "max_reply_age_s", path, 0.1, lo=0.0, lo_open=True),
         tracking_error_limit=number(d, "tracking_error_limit", path, 0.3, lo=0.0, lo_open=True),

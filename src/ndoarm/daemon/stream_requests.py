@@ -20,7 +20,9 @@ class StreamRequests:
     def _stream_begin(self) -> tuple[None, Any]:
         if self.state != State.HOLD:
             raise RequestError("bad_state", f"stream_begin needs HOLD, the daemon is {self.state.name}")
-        self.stream = Stream(self.cfg.streaming, self.T, self.motion.hold_q, self.k)
+        self.stream = Stream(
+            self.cfg.streaming, self.T, self.motion.hold_q, self.k, self.cfg.safety.jerk_limit
+        )
         self._set_state(State.STREAMING, "stream_begin")
         return None, {"state": "STREAMING", "from_q": list(self.motion.hold_q), **self._stream_limits()}
 
@@ -36,8 +38,7 @@ class StreamRequests:
 
     def _stream_stop(self, why: str) -> float:
         assert self.stream is not None
-        self.motion.ref = self.stream.ref
-        self.stream = None
+        self.stream = None  # the stop starts from the governed reference (motion.ref)
         stop_s = self.motion.begin_stop(self.k, self.cfg.streaming.stop_time_s)
         self._set_state(State.STOPPING, why)
         return stop_s

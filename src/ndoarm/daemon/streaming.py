@@ -100,15 +100,19 @@ class Stream:
     bounded acceleration whatever the setpoints' timing (no lunge), one interval behind them on a ramp.
     """
 
-    def __init__(self, cfg: StreamingConfig, period: float, start: Vec3, k: int) -> None:
+    def __init__(
+        self, cfg: StreamingConfig, period: float, start: Vec3, k: int, jerk: Vec3 = (5000.0,) * 3
+    ) -> None:
         self.cfg = cfg
         self.T = period
+        self.jerk = jerk  # rad/s^3: the filter's acceleration changes within the governor's jerk limit
         self.ref = RefSample(start, ZERO3, ZERO3)
-        self.q, self.v = list(start), [0.0, 0.0, 0.0]  # the filter's state: the reference
+        self.q, self.v, self.a = list(start), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]  # the filter's state
+        # the target holds the start pose, at rest, until the first setpoint (nothing moves without one)
         self.seg: tuple[int, list[float], list[float], list[float], float] = (
             k,
             list(start),
-            [0.0] * 3,
+            list(start),
             [0.0] * 3,
             1.0,
         )
@@ -142,18 +146,20 @@ class Stream:
         self.received += 1
 
     def expired(self, k: int) -> bool:
-        return (k - self.last_k) * self.T > self.cfg.holdover_s
+        """No setpoint for holdover_s since the last one (before the first one the pose is held)."""
+        return self.received > 0 and (k - self.last_k) * self.T > self.cfg.holdover_s
 
     def reference(self, k: int) -> RefSample:
         x, xv = self._target(k)
         w, amax, T = self.cfg.bandwidth, self.cfg.max_accel, self.T
-        q, v = self.q, self.v
-        acc = [0.0, 0.0, 0.0]
+        q, v, acc = self.q, self.v, self.a
         for i in range(3):
             a = w * w * (x[i] - q[i]) + 2.0 * w * (xv[i] - v[i])
-            a = max(-amax, min(amax, a))
-            v[i] += a * T
-            q[i] += v[i] * T
+            da = self.jerk[i] * T
+            a = max(acc[i] - da, min(acc[i] + da, max(-amax, min(amax, a))))
+            # integrated as the governor checks it: acceleration linear over the period
+            q[i] += v[i] * T + (2.0 * acc[i] + a) * T * T / 6.0
+            v[i] += (acc[i] + a) * T / 2.0
             acc[i] = a
         self.ref = RefSample((q[0], q[1], q[2]), (v[0], v[1], v[2]), (acc[0], acc[1], acc[2]))
         return self.ref

@@ -8,12 +8,15 @@ from typing import Any
 import numpy as np
 
 from ndoarm.control.model import consts, coriolis_times, mass_times, terms
+from ndoarm.trajectory.envelope import Envelope, first_outside
 from ndoarm.trajectory.sources import Sampled, TrajectoryError
 
 
-def validate(tr: Sampled, safety: Any, nominal: Any) -> None:
-    """Limits on the pre-sampled reference: positions, velocities, accelerations, and the torque the
-    nominal model needs (M0 qdd + C0 qd + G0 within ``torque_margin`` of the torque limit)."""
+def validate(tr: Sampled, safety: Any, nominal: Any, start: Any = None) -> None:
+    """Limits on the pre-sampled reference: positions, velocities, accelerations, the motion envelope
+    the governor enforces (trajectory/envelope.py: jerk, continuity, the governed range and the stopping
+    distance from every sample; ``start``: the pose at rest it starts from), and the torque the nominal
+    model needs (M0 qdd + C0 qd + G0 within ``torque_margin`` of the torque limit)."""
     for name, arr in (("position", tr.q), ("velocity", tr.qd), ("acceleration", tr.qdd)):
         bad = np.argwhere(~np.isfinite(arr))
         if bad.size:
@@ -43,6 +46,10 @@ def validate(tr: Sampled, safety: Any, nominal: Any) -> None:
                     f" over the limit {lim:g}",
                     t=k * tr.period,
                 )
+    bad = first_outside(Envelope.of(safety, tr.period), tr.q, tr.qd, tr.qdd, start)
+    if bad is not None:
+        k, j, why = bad
+        raise TrajectoryError(f"{tr.name}: t={k * tr.period:.3f} s joint {j + 1}: {why}", t=k * tr.period)
     kc = consts(nominal)
     lim = [safety.torque_margin * x for x in safety.torque_limit]
     for k in range(0, tr.n, 1):

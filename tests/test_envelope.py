@@ -1,0 +1,197 @@
+"""The motion envelope (trajectory/envelope.py): the jerk-limited stop against a second computation, and
+the governor's guarantee as a property: from random states inside the limits, random sources (hostile
+jumps, streams that stop or coast at random instants, trajectories that start moving, steps to random
+poses) never give a reference outside the governed range, nor one from which a stop at the acceleration
+limit would leave the position limits, nor beyond the velocity, acceleration and jerk limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ndoarm.control.controllers import RefSample
+from ndoarm.trajectory.envelope import (
+    BRAKED,
+    PASSED,
+    Envelope,
+    Governor,
+    JointEnvelope,
+    first_outside,
+    safe,
+    stop_extent,
+    stop_sample,
+)
+
+T = 1e-3
+LIM = (-3.0, 3.0)
+V, A, J, MARGIN = 10.0, 50.0, 5000.0, 0.02
+
+
+def env1(v: float = V, a: float = A, j: float = J) -> Envelope:
+    return Envelope.from_limits([LIM], [v], [a], [j], MARGIN, T)
+
+
+def ref1(p: float, v: float, a: float) -> RefSample:
+    return RefSample((p,), (v,), (a,))  # type: ignore[arg-type]
+
+
+@settings(max_examples=2000, deadline=None)
+@given(
+    v=st.floats(-10, 10, allow_nan=False),
+    a=st.floats(-50, 50, allow_nan=False),
+)
+def test_the_stop_extent_is_the_sampled_stops_extremes(v: float, a: float) -> None:
+    """Second way: sample the stop finely (stop_sample) and take its extremes."""
+    lo, hi, vmax = stop_extent(v, a, A, J)
+    ts = np.linspace(0.0, 0.5, 5001)
+    samples = [stop_sample(0.0, v, a, A, J, float(t)) for t in ts]
+    ps = [s[0] for s in samples]
+    vs = [abs(s[1]) for s in samples]
+    assert samples[-1][1:] == (0.0, 0.0)  # at rest within 0.5 s
+    assert min(ps) >= lo - 1e-9 and max(ps) <= hi + 1e-9
+    assert min(ps) <= lo + 1e-4 and max(ps) >= hi - 1e-4  # and they are reached (within a sample)
+    assert max(vs) <= vmax + 1e-9 and max(vs) >= vmax - 1e-3
+    assert all(abs(s[2]) <= A + 1e-9 for s in samples)
+    # any stop with |a| <= A travels at least v^2 / 2A in the direction of v
+    if v > 0:
+        assert hi >= v * v / (2 * A) - 1e-12
+    elif v < 0:
+        assert lo <= -v * v / (2 * A) + 1e-12
+
+
+def _source(kind: int, rng: np.random.Generator, p0: float, n: int) -> list[tuple[float, float, float]]:
+    """A proposal sequence of one of the kinds a motion source can produce, at its worst."""
+    t = np.arange(1, n + 1) * T
+    if kind == 0:  # hostile: jumps anywhere, any velocity and acceleration, NaN now and then
+        out = [(rng.uniform(-4, 4), rng.uniform(-15, 15), rng.uniform(-80, 80)) for _ in range(n)]
+        for k in rng.integers(0, n, 3):
+            out[int(k)] = (math.nan, 0.0, 0.0)
+        return out
+    if kind == 1:  # a stream that heads for a limit at speed, then coasts on after a random instant
+        speed = rng.uniform(-6, 6)
+        stop_at = int(rng.integers(0, n))
+        q = p0 + speed * t
+        return [(float(q[k]), speed, 0.0) if k < stop_at else (float(q[stop_at]), 0.0, 0.0) for k in range(n)]
+    if kind == 2:  # a trajectory that starts moving (a sine from a random phase, no approach)
+        amp, w, ph = rng.uniform(0, 3), rng.uniform(0.5, 12), rng.uniform(0, 2 * math.pi)
+        return [
+            (
+                p0 + amp * math.sin(w * x + ph),
+                amp * w * math.cos(w * x + ph),
+                -amp * w * w * math.sin(w * x + ph),
+            )
+            for x in t
+        ]
+    # a step to a random pose at rest (a homing move, a new hold)
+    target = rng.uniform(-3.5, 3.5)
+    return [(target, 0.0, 0.0)] * n
+
+
+@settings(max_examples=10_000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.integers(0, 3),
+    start=st.floats(LIM[0] + MARGIN, LIM[1] - MARGIN),
+    limits=st.sampled_from([(V, A, J), (2.0, 20.0, 2000.0), (10.0, 200.0, 50_000.0)]),
+)
+def test_the_governor_keeps_every_reference_in_the_envelope(seed, kind, start, limits) -> None:
+    vmax, amax, jmax = limits
+    rng = np.random.default_rng(seed)
+    e = env1(vmax, amax, jmax)
+    g = Governor(e)
+    g.reset((start,))
+    lo, hi = LIM[0] + MARGIN, LIM[1] - MARGIN
+    a_prev = 0.0
+    for p, v, a in _source(kind, rng, start, 200):
+        r = g.step(ref1(p, v, a), (True,))
+        q, qd, qdd = r.q[0], r.qd[0], r.qdd[0]
+        assert lo - 1e-9 <= q <= hi + 1e-9, (seed, kind, q)
+        assert abs(qd) <= vmax + 1e-9 and abs(qdd) <= amax + 1e-9, (seed, kind, qd, qdd)
+        assert abs(qdd - a_prev) <= jmax * T + 1e-9, (seed, kind)
+        # a second computation of the stopping distance (any stop at |a| <= A): inside the range
+        assert lo - 1e-9 <= q + math.copysign(qd * qd / (2 * amax), qd) <= hi + 1e-9, (seed, kind, q, qd)
+        assert safe(e.joints[0], lo, hi, q, qd, qdd) or g.mode[0] == BRAKED
+        a_prev = qdd
+
+
+def test_a_feasible_trajectory_passes_unchanged() -> None:
+    g = Governor(env1())
+    g.reset((0.0,))
+    for k in range(1, 3000):
+        x = k * T
+        p = ref1(0.5 * (1 - math.cos(x)), 0.5 * math.sin(x), 0.5 * math.cos(x))
+        r = g.step(p, (True,))
+        assert r == p and g.mode[0] == PASSED
+    assert g.shaped == g.braked == 0
+
+
+def test_a_stream_that_coasts_towards_a_limit_is_braked_inside_it() -> None:
+    """Finding 2's shape: 2 rad/s towards +3.0, the source never stops."""
+    g = Governor(env1())
+    g.reset((2.8,))
+    p = 2.8
+    v = 0.0
+    qs = []
+    for _k in range(1000):
+        v = min(2.0, v + 20 * T)
+        p += v * T
+        r = g.step(ref1(p, v, 0.0), (True,))
+        qs.append(r.q[0])
+    assert max(qs) <= 3.0 - MARGIN + 1e-9
+    assert g.ref.qd[0] == 0.0 and g.ref.qdd[0] == 0.0  # at rest at the edge, not coasting
+    assert g.braked > 0
+
+
+def test_an_unbounded_joint_has_no_position_limit_but_keeps_its_rates() -> None:
+    g = Governor(env1())
+    g.reset((5.0,))  # an unhomed joint far outside the limits
+    r = g.step(ref1(5.0, 0.0, 0.0), (False,))
+    assert r.q[0] == 5.0
+    for _ in range(200):
+        r = g.step(ref1(9.0, 0.0, 0.0), (False,))  # a jump: shaped, within the rates
+        assert abs(r.qdd[0]) <= A + 1e-9
+    assert r.q[0] > 5.0
+
+
+def test_a_reset_inside_the_margin_holds_there_and_the_range_shrinks_back() -> None:
+    g = Governor(env1())
+    g.reset((2.99,))  # inside the margin (limit 3.0, governed 2.98)
+    assert g.step(ref1(2.99, 0.0, 0.0), (True,)).q[0] == 2.99  # holding where it is is allowed
+    for _ in range(2000):
+        r = g.step(ref1(2.0, 0.0, 0.0), (True,))
+    assert abs(r.q[0] - 2.0) < 1e-6
+    for _ in range(2000):
+        r = g.step(ref1(2.995, 0.0, 0.0), (True,))
+    assert r.q[0] <= 2.98 + 1e-9  # it came in: the governed range again
+
+
+def test_the_plan_check_is_the_governors() -> None:
+    """first_outside refuses what the governor would change and passes what it would not."""
+    e = Envelope.from_limits([LIM] * 3, [V] * 3, [A] * 3, [J] * 3, MARGIN, T)
+    t = np.arange(0, 2000) * T
+    q = np.stack([0.5 * (1 - np.cos(t))] * 3, axis=1)
+    qd = np.stack([0.5 * np.sin(t)] * 3, axis=1)
+    qdd = np.stack([0.5 * np.cos(t)] * 3, axis=1)
+    assert first_outside(e, q, qd, qdd) is None
+    assert first_outside(e, q, qd, qdd, start=(0.0, 0.0, 0.0)) is None  # from rest: 500 rad/s^3
+    assert first_outside(e, q, qd, qdd, start=(0.1, 0.0, 0.0))[:2] == (0, 0)  # not from where it is
+    jump = q.copy()
+    jump[700, 1] += 0.01
+    assert first_outside(e, jump, qd, qdd)[:2] == (700, 1)
+    fast = q.copy() * 0 + 2.9
+    fqd = qd * 0 + 2.0
+    bad = first_outside(e, fast, fqd, qdd * 0)
+    assert bad is not None and bad[1] == 0
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_governor_sizes(n: int) -> None:
+    e = Envelope.from_limits([LIM] * n, [V] * n, [A] * n, [J] * n, MARGIN, T)
+    g = Governor(e)
+    g.reset([0.1] * n)
+    assert g.ref.q == (0.1,) * n
+    assert isinstance(e.joints[0], JointEnvelope)
