@@ -230,7 +230,9 @@ def test_a_client_with_foreign_credentials_is_refused():
     base = Path(tempfile.mkdtemp(prefix="ndoipc-", dir="/tmp"))
     os.chmod(base, 0o755)
     srv = Server(
-        base / "s.sock", lambda cmd, args: calls.append(cmd) or {"ok": 1}, log=setup_logs("error", json=True)
+        base / "s.sock",
+        lambda cmd, args, _: calls.append(cmd) or {"ok": 1},
+        log=setup_logs("error", json=True),
     )
     srv.start()
     try:
@@ -360,6 +362,10 @@ def test_huge_and_truncated_lines_and_many_clients(ndod):
 
 
 def test_more_clients_than_allowed_are_refused_cleanly(ndod):
+    """Beyond MAX_CLIENTS idle connections, the longest idle give way, each told why
+    (tests/test_sockets.py has the rest: every slot busy, then only estop gets through)."""
+    import select
+
     from ndoarm.ipc import MAX_CLIENTS
 
     before = ndod.status()["state"]
@@ -370,21 +376,18 @@ def test_more_clients_than_allowed_are_refused_cleanly(ndod):
             s.settimeout(5)
             s.connect(str(ndod.sock))
             held.append(s)
-        time.sleep(0.5)
-        busy = 0
-        for s in held:
-            s.settimeout(0.2)
-            try:
-                data = s.recv(4096)
-            except TimeoutError:
-                continue
-            if data and json.loads(data.splitlines()[0])["error"]["code"] == "busy":
-                busy += 1
-        assert busy >= 4
+        t_end = time.monotonic() + 20
+        while len(select.select(held, [], [], 0.05)[0]) < 4 and time.monotonic() < t_end:
+            pass
+        told = 0
+        for s in select.select(held, [], [], 0)[0]:
+            data = s.recv(4096)
+            if data and json.loads(data.splitlines()[0])["error"]["code"] == "idle_closed":
+                told += 1
+        assert told >= 4
     finally:
         for s in held:
             s.close()
-    time.sleep(0.5)
     assert ndod.status()["state"] == before
 
 

@@ -12,26 +12,59 @@ socket, a method per request, trajectories from arrays, telemetry as an iterator
 
 Errors are ``ArmError`` (code, message): the daemon's refusals (``bad_state``, ``refused``, ...) and
 the connection's (``no_daemon``, ``timeout``, ``untrusted_server``, ...). Imports nothing heavy
-(numpy only when telemetry rows are decoded)."""
+(numpy only when telemetry rows are decoded or waypoints loaded)."""
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from ndoarm.ipc import Client, IpcError, config_socket
+from ndoarm.ipc import MAX_DURATION_S, MAX_WAYPOINTS, Client, IpcError, config_socket
 
 ArmError = IpcError
 
 
-def _rows3(x: Any, name: str) -> list[list[float]]:
-    rows = [[float(v) for v in r] for r in x]
-    if any(len(r) != 3 for r in rows):
+def _rows3(x: Any, name: str, n: int) -> Any:
+    import numpy as np
+
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.ndim != 2 or a.shape[1] != 3:
         raise ArmError("bad_argument", f"{name}: expected rows of 3 numbers (one per joint)")
-    return rows
+    if len(a) != n:
+        raise ArmError("bad_argument", f"{name}: {len(a)} rows, but t has {n}")
+    return a
+
+
+def waypoint_body(t: Any, q: Any, qd: Any = None, qdd: Any = None) -> tuple[dict[str, int], bytes]:
+    """The ``load`` request's binary body (ipc.py): (its {rows, columns}, the float64 rows), after the
+    checks that need no daemon: shapes, finite times, and the daemon's bounds (MAX_WAYPOINTS rows,
+    MAX_DURATION_S), each named, before anything is sent."""
+    import numpy as np
+
+    try:
+        tt = np.asarray(t, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ArmError("bad_argument", "t: expected a list of times in seconds") from None
+    n = len(tt)
+    if n > MAX_WAYPOINTS:
+        raise ArmError("limit", f"{n} waypoints: at most {MAX_WAYPOINTS} per trajectory (the daemon's bound)")
+    if not np.isfinite(tt).all():
+        raise ArmError("bad_argument", "t: every time must be a finite number")
+    if n >= 2 and tt[-1] - tt[0] > MAX_DURATION_S:
+        raise ArmError(
+            "limit",
+            f"lasts {tt[-1] - tt[0]:g} s: at most {MAX_DURATION_S:g} s per trajectory (the daemon's bound)",
+        )
+    if qdd is not None and qd is None:
+        raise ArmError("bad_argument", "qdd given without qd")
+    cols = [tt[:, None]] + [_rows3(x, k, n) for x, k in ((q, "q"), (qd, "qd"), (qdd, "qdd")) if x is not None]
+    a = np.ascontiguousarray(np.hstack(cols), dtype="<f8")
+    return {"rows": n, "columns": a.shape[1]}, a.tobytes()
 
 
 class Arm:
@@ -159,16 +192,13 @@ class Arm:
         replace: bool = False,
     ) -> dict[str, Any]:
         """Store waypoints (arrays or lists: t (n,), q / qd / qdd (n, 3)) under ``name``; the daemon
-        validates them as a file's."""
-        tt = [float(x) for x in t]
-        if not all(math.isfinite(x) for x in tt):
-            raise ArmError("bad_argument", "t: every time must be a finite number")
-        args: dict[str, Any] = {"name": name, "t": tt, "q": _rows3(q, "q")}
-        if qd is not None:
-            args["qd"] = _rows3(qd, "qd")
-        if qdd is not None:
-            args["qdd"] = _rows3(qdd, "qdd")
-        return self.call("load", replace=replace or None, **args)
+        validates them as a file's. Sent as a binary body (float64 rows); at most MAX_WAYPOINTS rows and
+        MAX_DURATION_S, refused here (``limit``) before anything is sent."""
+        spec, body = waypoint_body(t, q, qd, qdd)
+        self.connect()
+        assert self._c is not None
+        extra = {"replace": True} if replace else {}
+        return self._c.call_body("load", body, name=name, binary=spec, **extra)
 
     def unload(self, name: str) -> Any:
         return self.call("unload", name=name)

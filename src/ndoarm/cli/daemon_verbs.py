@@ -135,15 +135,26 @@ def _gain_args(args: argparse.Namespace) -> dict[str, Any]:
     return {"set": out, **({"save": True} if args.save else {})}
 
 
-def _read_trajectory(p: Path, name: str | None) -> dict[str, Any]:
-    """Read a waypoint file as the user running ndoctl (ndod opens no path a client names)."""
-    from ndoarm.daemon.plans import waypoints_to_request
+def _read_trajectory(p: Path) -> Any:
+    """Read a waypoint file as the user running ndoctl (ndod opens no path a client names). A CSV with
+    more rows than the daemon takes is refused, naming the bound, before it is parsed."""
     from ndoarm.errors import TrajectoryError
+    from ndoarm.ipc import MAX_WAYPOINTS, IpcError
     from ndoarm.trajectory import load_waypoints
 
     if p.exists() and not p.is_file():
         raise TrajectoryError(f"{p}: not a regular file")
-    return {"name": name or p.stem, **waypoints_to_request(load_waypoints(p))}
+    if p.suffix not in (".yaml", ".yml") and p.is_file():
+        lines = 0
+        with p.open("rb") as f:  # newlines only, and no further than the bound
+            while (chunk := f.read(1 << 20)) and lines <= MAX_WAYPOINTS + 1:
+                lines += chunk.count(b"\n")
+        if lines - 1 > MAX_WAYPOINTS:  # the header, and a last row without its newline
+            raise IpcError(
+                "limit",
+                f"{p}: more than {MAX_WAYPOINTS} waypoint rows: at most {MAX_WAYPOINTS} per trajectory",
+            )
+    return load_waypoints(p)
 
 
 def _record(verb: str, args: argparse.Namespace, path: Path) -> Any:
@@ -171,13 +182,12 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
 
     verb = args.verb
     call_args: dict[str, Any] = {}
+    wp = None
     try:
         if verb == "start" and args.trajectory:
             call_args["trajectory"] = args.trajectory
         elif verb == "load":
-            call_args = _read_trajectory(Path(args.file), args.name)
-            if args.replace:
-                call_args["replace"] = True
+            wp = _read_trajectory(Path(args.file))
         elif verb == "unload":
             call_args = {"name": args.name}
         elif verb == "gains":
@@ -197,8 +207,16 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
         else:
             # a long trajectory takes the service process seconds to sample and validate: wait for it
             timeout = max(args.timeout, 120.0) if verb == "load" else args.timeout
-            with Arm(path, timeout=timeout) as arm:
-                res = arm.call(verb, **call_args)
+            if wp is not None:  # Arm.load checks the bounds before it connects (ArmError "limit")
+                arm = Arm(path, timeout=timeout)
+                try:
+                    name = args.name or Path(args.file).stem
+                    res = arm.load(name, wp.t, wp.q, wp.qd, wp.qdd, replace=args.replace)
+                finally:
+                    arm.close()
+            else:
+                with Arm(path, timeout=timeout) as arm:
+                    res = arm.call(verb, **call_args)
     except TrajectoryError as exc:
         if args.json:
             _out(json.dumps({"ok": False, "error": {"code": "invalid_trajectory", "message": str(exc)}}))

@@ -32,7 +32,7 @@ CTRL_PER_CYCLE = 8  # control messages the loop reads per cycle (CHOSEN)
 CHUNK_ROWS = 910  # rows of 9 float64 per chunk: just under 64 KiB
 STATUS_MAX_AGE_S = 0.02  # the service answers status from a snapshot at most this old (CHOSEN)
 STATS_MAX_AGE_S = 0.1
-SETPOINT_GAP_S = 0.0009  # setpoints reach the loop at most this often (just under its period, CHOSEN)
+SETPOINT_GAP_S = 0.001  # setpoints reach the loop at most this often: one per period (the Handler sets it)
 _HEAD = struct.Struct("<QQ")
 _ID = struct.Struct("<Q")
 
@@ -160,8 +160,11 @@ class ServiceLink:
         self._snap: dict[str, tuple[float, Any]] = {}
         self._snap_locks = {"status": threading.Lock(), "stats": threading.Lock()}
         self._sp: dict[str, Any] | None = None  # the newest streaming setpoint not yet forwarded
+        self._sp_lock = threading.Lock()
         self._sp_ready = threading.Event()
         self.sp_coalesced = 0
+        self.sp_forwarded = 0
+        self.setpoint_gap_s = SETPOINT_GAP_S  # the loop's period (service.Handler sets it from the config)
         threading.Thread(target=self._reader, name="ndod-link", daemon=True).start()
         threading.Thread(target=self._setpoints, name="ndod-setpoints", daemon=True).start()
 
@@ -217,17 +220,20 @@ class ServiceLink:
 
     def send_setpoint(self, sp: dict[str, Any]) -> None:
         """Forward a checked setpoint to the loop without waiting: the newest one, at most one per
-        SETPOINT_GAP_S (a faster stream is coalesced: the loop's cost stays bounded)."""
-        if self._sp is not None:
-            self.sp_coalesced += 1
-        self._sp = sp
+        ``setpoint_gap_s`` (the loop's period), from every client together: a faster stream is
+        coalesced (the newest wins), so the loop's cost stays bounded."""
+        with self._sp_lock:
+            if self._sp is not None:
+                self.sp_coalesced += 1
+            self._sp = sp
         self._sp_ready.set()
 
     def _setpoints(self) -> None:
         while True:
             self._sp_ready.wait()
             self._sp_ready.clear()
-            sp, self._sp = self._sp, None
+            with self._sp_lock:
+                sp, self._sp = self._sp, None
             if sp is None:
                 continue
             try:
@@ -235,7 +241,8 @@ class ServiceLink:
                     self.ctrl.send(("sp", 0, sp))
             except OSError:
                 return
-            time.sleep(SETPOINT_GAP_S)
+            self.sp_forwarded += 1
+            time.sleep(self.setpoint_gap_s)
 
     def send_plan(self, plan: Sampled) -> int:
         """Copy a plan to the loop in chunks; returns its id for the ``start`` request."""

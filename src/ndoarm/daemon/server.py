@@ -1,10 +1,13 @@
 """The control socket's server (in ndod's service process): peer credentials (root, the daemon's own uid,
-or a member of the configured group), JSON lines validated before they reach a handler, streams.
+or a member of the configured group), JSON lines validated before they reach a handler, streams, the
+binary body of a ``load``.
 
-An e-stop always gets through: at most MAX_CLIENTS connections are served, each closed after
-IDLE_TIMEOUT_S of silence and paced to RATE_PER_S requests; any connection beyond them is given one
-request's worth of attention by the overflow thread (an ``estop`` is carried out, anything else is
-answered ``busy``)."""
+No client can lock the others out: at most MAX_CLIENTS connections are served, each paced to RATE_PER_S
+requests (a setpoint costs SETPOINT_COST of one, decided from the parsed command) and closed after
+IDLE_TIMEOUT_S of silence; when every slot is taken, the longest-idle connection gives way to a new one
+(daemon/slots.py); every answer and stream line must leave within SEND_TIMEOUT_S, or the reader that
+stalls is dropped. Only when every slot is busy with a request of its own does a new connection go to
+the overflow thread (an ``estop`` is carried out, anything else is answered ``busy``)."""
 
 from __future__ import annotations
 
@@ -20,7 +23,10 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ndoarm.daemon.overflow import OVERFLOW_QUEUE, OverflowDesk, _error
+from ndoarm.daemon.slots import Pacer, Reader, Session, Slots
 from ndoarm.ipc import (
     IDLE_TIMEOUT_S,
     MAX_CLIENTS,
@@ -35,17 +41,23 @@ from ndoarm.ipc import (
 
 RATE_PER_S = 200.0  # requests per second per connection, sustained (CHOSEN)
 RATE_BURST = 50.0  # and in a burst (CHOSEN)
-SETPOINT_COST = 0.1  # a streaming setpoint costs this much of a request: up to 2000 /s (CHOSEN)
+SETPOINT_COST = (
+    0.2  # a streaming setpoint costs this much of a request: 1000 /s, one per 1 kHz cycle (CHOSEN)
+)
+SEND_TIMEOUT_S = 5.0  # an answer or stream line must leave within this, else the reader is dropped (CHOSEN)
+BODY_TIMEOUT_S = 60.0  # a binary body (load) must arrive within this once announced (CHOSEN)
 
 
 class Server:
-    """Accepts clients on ``path`` and answers each request with ``handler(cmd, args)``; a handler that
-    returns an iterator streams: each item is sent as one line until it ends or the client leaves."""
+    """Accepts clients on ``path`` and answers each request with ``handler(cmd, args, session)``
+    (session: the connection's ``Session``, None on the overflow path); a handler that returns an iterator
+    streams: each item is sent as one line until it ends or the client leaves. A ``load`` with a binary
+    body reaches the handler with ``args["binary"]`` a float64 array (rows, columns)."""
 
     def __init__(
         self,
         path: str | Path,
-        handler: Callable[[str, dict[str, Any]], Any],
+        handler: Callable[..., Any],
         *,
         group: str | None = None,
         log: Any,
@@ -61,11 +73,24 @@ class Server:
                 raise IpcError("config", f"ipc.group: no group named {group!r}") from None
         self.uid = os.getuid()
         self.sock: socket.socket | None = None
-        self.clients = 0
-        self.lock = threading.Lock()
+        self.slots = Slots(MAX_CLIENTS)
+        self.clock: Callable[[], float] = time.monotonic  # the pacing's clock (a test freezes it)
         self.stopped = threading.Event()
         self.overflow: queue.Queue[socket.socket] = queue.Queue(OVERFLOW_QUEUE)
-        self.counters = {"accepted": 0, "refused": 0, "requests": 0, "errors": 0, "overflow": 0, "paced": 0}
+        self.counters = {
+            "accepted": 0,
+            "refused": 0,
+            "requests": 0,
+            "errors": 0,
+            "overflow": 0,
+            "paced": 0,
+            "evicted": 0,
+            "stalled": 0,
+        }
+
+    @property
+    def clients(self) -> int:
+        return len(self.slots)
 
     def allowed(self, pid: int, uid: int, gid: int) -> bool:
         if uid in (0, self.uid):
@@ -77,33 +102,11 @@ class Server:
     def bind(self) -> None:
         """Create the socket (0660, in a directory only its owner can write) and listen; no thread yet,
         so that ndod can fork its service process after this."""
-        make_dir(self.path.parent)
-        if self.path.exists() or self.path.is_symlink():
-            probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            try:
-                probe.connect(str(self.path))
-                raise IpcError("in_use", f"{self.path}: another ndod is answering on this socket")
-            except (ConnectionRefusedError, FileNotFoundError):
-                self.path.unlink()  # a stale socket of a dead daemon
-            finally:
-                probe.close()
-        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM | socket.SOCK_CLOEXEC)
-        old = os.umask(0o117)  # created 0660: never world-accessible, not even for a moment
-        try:
-            s.bind(str(self.path))
-        finally:
-            os.umask(old)
-        os.chmod(self.path, 0o660)
-        if self.gid is not None:
-            with contextlib.suppress(PermissionError):
-                os.chown(self.path, -1, self.gid)
-        s.listen(512)
-        s.settimeout(0.2)
-        self.sock = s
+        self.sock = listen(self.path, self.gid)
 
     def serve(self) -> None:
         threading.Thread(target=self._accept_loop, name="ndod-ipc", daemon=True).start()
-        desk = OverflowDesk(self.overflow, self.stopped, self.answer, self._send)
+        desk = OverflowDesk(self.overflow, self.stopped, self.answer, send_line)
         threading.Thread(target=desk.run, name="ndod-ipc-overflow", daemon=True).start()
         self.log.info("ipc_listening", path=str(self.path))
 
@@ -136,99 +139,89 @@ class Server:
             if not self.allowed(pid, uid, gid):
                 self.counters["refused"] += 1
                 self.log.warning("ipc_refused", pid=pid, uid=uid, gid=gid)
-                self._send(conn, _error("permission_denied", f"uid {uid} may not command this daemon"))
+                send_line(conn, _error("permission_denied", f"uid {uid} may not command this daemon"))
                 conn.close()
                 continue
-            with self.lock:
-                full = self.clients >= MAX_CLIENTS
-                if not full:
-                    self.clients += 1
-            if full:
+            session = Session(conn, pid=pid)
+            admitted, victim = self.slots.admit(session)
+            if victim is not None:
+                self.counters["evicted"] += 1
+                idle = self.slots.clock() - victim.t_active
+                self.log.info("ipc_idle_closed", pid=victim.pid, idle_s=round(idle, 3))
+                give_way(victim, idle)
+            if not admitted:
                 self.counters["overflow"] += 1
                 try:
                     self.overflow.put_nowait(conn)
                 except queue.Full:
-                    self._send(conn, _error("busy", f"more than {MAX_CLIENTS} clients"))
+                    send_line(conn, _error("busy", f"more than {MAX_CLIENTS} clients"))
                     conn.close()
                 continue
             self.counters["accepted"] += 1
-            threading.Thread(target=self._client, args=(conn,), daemon=True).start()
+            threading.Thread(target=self._client, args=(session,), daemon=True).start()
 
-    @staticmethod
-    def _send(conn: socket.socket, obj: dict[str, Any]) -> bool:
-        try:
-            conn.sendall((json.dumps(_clean(obj), allow_nan=False) + "\n").encode())
-            return True
-        except OSError:
-            return False
-
-    def _client(self, conn: socket.socket) -> None:
+    def _client(self, s: Session) -> None:
+        conn = s.conn
         conn.settimeout(IDLE_TIMEOUT_S)
-        buf = bytearray()
-        tokens, t_last = RATE_BURST, time.monotonic()
+        pacer = Pacer(RATE_PER_S, RATE_BURST, lambda: self.clock())
+        reader = Reader(conn, lambda: self.slots.touch(s))
         try:
             while not self.stopped.is_set():
                 try:
-                    chunk = conn.recv(1 << 20)
-                except (TimeoutError, OSError):
+                    line = reader.line()
+                except IpcError as exc:  # too long
+                    send_line(conn, _error(exc.code, exc.message))
                     return
-                if not chunk:
-                    return
-                start = len(buf)
-                buf += chunk
-                while (nl := buf.find(b"\n", max(0, start - 1))) >= 0:
-                    line = bytes(buf[:nl])
-                    del buf[: nl + 1]
-                    start = 0
-                    if not line.strip():
-                        continue
-                    now = time.monotonic()  # pace the connection: a flood waits, it is not served faster
-                    tokens = min(RATE_BURST, tokens + (now - t_last) * RATE_PER_S)
-                    t_last = now
-                    if tokens < 1.0:
-                        self.counters["paced"] += 1
-                        time.sleep((1.0 - tokens) / RATE_PER_S)
-                        tokens = 1.0
-                    tokens -= SETPOINT_COST if b'"setpoint"' in line[:64] else 1.0
-                    if not self._respond(conn, line):
+                if line is None or not self.slots.begin(s):
+                    return  # closed, idle too long, or it gave way to a new client meanwhile
+                try:
+                    if not self._serve(s, reader, pacer, line):
                         return
-                if len(buf) > MAX_LINE:
-                    self._send(conn, _error("too_long", f"request line over {MAX_LINE} bytes"))
-                    return
+                finally:
+                    self.slots.end(s)
         finally:
             conn.close()
-            with self.lock:
-                self.clients -= 1
+            self.slots.release(s)
 
-    def _respond(self, conn: socket.socket, line: bytes) -> bool:
-        out = self.answer(line)
+    def _serve(self, s: Session, reader: Reader, pacer: Pacer, line: bytes) -> bool:
+        """One request: parsed, paced by what it is, its body read (a binary load), answered. False when
+        the connection is to end."""
+        self.counters["requests"] += 1
+        try:
+            cmd, args, rid = parse(line)
+        except IpcError as exc:
+            self.counters["errors"] += 1
+            cmd, args, rid, err = "", {}, None, _error(exc.code, exc.message)
+            if _announces_body(line):  # its body follows, unread: nothing after it can be trusted
+                reply(s.conn, err)
+                return False
+        else:
+            err = None
+        wait = pacer.charge(SETPOINT_COST if cmd == "setpoint" else 1.0)
+        if wait > 0.0:  # a flood waits, it is not served faster
+            self.counters["paced"] += 1
+            time.sleep(wait)
+        if err is None and cmd == "load" and "binary" in args:
+            rows, cols = args["binary"]["rows"], args["binary"]["columns"]
+            body = reader.exactly(rows * cols * 8, BODY_TIMEOUT_S)
+            if body is None:
+                self.counters["errors"] += 1
+                msg = f"load: the announced {rows * cols * 8} bytes did not come within {BODY_TIMEOUT_S:g} s"
+                reply(s.conn, _error("bad_request", msg, rid))
+                return False
+            args = {**args, "binary": np.frombuffer(body, dtype="<f8").reshape(rows, cols)}
+        out = err if err is not None else self.dispatch(cmd, args, rid, s)
         result = out.get("result")
         if not isinstance(result, Iterator):
-            return self._send(conn, out)
-        try:  # a stream: its first item answers the request, the rest follow line by line
-            conn.settimeout(None)
-            for i, item in enumerate(result):
-                msg = {**out, "result": item} if i == 0 else item
-                if self.stopped.is_set() or not self._send(conn, msg):
-                    return False
-            return False
-        finally:
-            close = getattr(result, "close", None)
-            if close is not None:
-                close()
+            return reply(s.conn, out)
+        if send_stream(s.conn, out, result, self.stopped) == "stalled":
+            self.counters["stalled"] += 1
+            self.log.info("ipc_stream_dropped", reason="reader stalled", send_timeout_s=SEND_TIMEOUT_S)
+        return False
 
-    def answer(self, line: bytes) -> dict[str, Any]:
-        self.counters["requests"] += 1
-        rid = None
+    def dispatch(self, cmd: str, args: dict[str, Any], rid: Any, session: Session | None) -> dict[str, Any]:
         try:
-            if len(line) > MAX_LINE:
-                raise IpcError("too_long", f"request line over {MAX_LINE} bytes")
-            try:
-                req = json.loads(line.decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-                raise IpcError("bad_json", f"not a JSON line: {str(exc)[:120]}") from None
-            cmd, args, rid = validate(req)
-            return {"ok": True, "id": rid, "result": self.handler(cmd, args)}
+            return {"ok": True, "id": rid, "result": self.handler(cmd, args, session)}
         except IpcError as exc:
             self.counters["errors"] += 1
             return _error(exc.code, exc.message, rid)
@@ -236,3 +229,119 @@ class Server:
             self.counters["errors"] += 1
             self.log.exception("ipc_handler_error")
             return _error("internal", f"{type(exc).__name__}: {exc}", rid)
+
+    def answer(self, line: bytes) -> dict[str, Any]:
+        """One request line answered without a connection of its own (the overflow desk's estop)."""
+        self.counters["requests"] += 1
+        try:
+            cmd, args, rid = parse(line)
+        except IpcError as exc:
+            self.counters["errors"] += 1
+            return _error(exc.code, exc.message)
+        return self.dispatch(cmd, args, rid, None)
+
+
+def _announces_body(line: bytes) -> bool:
+    """Whether a refused request line announced a binary body (``args.binary``)."""
+    try:
+        req = json.loads(line)
+    except (ValueError, RecursionError):
+        return False
+    return isinstance(req, dict) and isinstance(req.get("args"), dict) and "binary" in req["args"]
+
+
+def parse(line: bytes) -> tuple[str, dict[str, Any], Any]:
+    """(cmd, args, id) of a request line, else IpcError."""
+    if len(line) > MAX_LINE:
+        raise IpcError("too_long", f"request line over {MAX_LINE} bytes")
+    try:
+        req = json.loads(line.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise IpcError("bad_json", f"not a JSON line: {str(exc)[:120]}") from None
+    return validate(req)
+
+
+def _line(obj: dict[str, Any]) -> bytes:
+    return (json.dumps(_clean(obj), allow_nan=False) + "\n").encode()
+
+
+def send_line(conn: socket.socket, obj: dict[str, Any]) -> bool:
+    try:
+        conn.sendall(_line(obj))
+        return True
+    except OSError:
+        return False
+
+
+def reply(conn: socket.socket, obj: dict[str, Any]) -> bool:
+    """An answer, which must leave within SEND_TIMEOUT_S (a client that does not read is dropped)."""
+    conn.settimeout(SEND_TIMEOUT_S)
+    try:
+        return send_line(conn, obj)
+    finally:
+        with contextlib.suppress(OSError):
+            conn.settimeout(IDLE_TIMEOUT_S)
+
+
+def send_stream(
+    conn: socket.socket, out: dict[str, Any], items: Iterator[Any], stopped: threading.Event
+) -> str:
+    """A stream: its first item answers the request, the rest follow line by line, each within
+    SEND_TIMEOUT_S. How it ended: "stalled" (the reader stopped reading), "gone", "ended" or "stopped"."""
+    try:
+        conn.settimeout(SEND_TIMEOUT_S)
+        for i, item in enumerate(items):
+            if stopped.is_set():
+                return "stopped"
+            try:
+                conn.sendall(_line({**out, "result": item} if i == 0 else item))
+            except TimeoutError:
+                return "stalled"
+            except OSError:
+                return "gone"
+        return "ended"
+    finally:
+        close = getattr(items, "close", None)
+        if close is not None:
+            close()
+
+
+def give_way(s: Session, idle: float) -> None:
+    """Close the longest-idle connection for a new one, with a line telling it why if its socket takes
+    it at once (never waiting: this runs in the accept thread)."""
+    msg = _error(
+        "idle_closed",
+        f"closed after {idle:.1f} s idle: all {MAX_CLIENTS} client slots were taken and this connection"
+        " was the longest idle (connect again to go on)",
+    )
+    with contextlib.suppress(OSError):
+        s.conn.send(_line(msg), socket.MSG_DONTWAIT)
+    with contextlib.suppress(OSError):
+        s.conn.shutdown(socket.SHUT_RDWR)  # wakes its thread's recv; that thread closes it
+
+
+def listen(path: Path, gid: int | None) -> socket.socket:
+    """The listening socket: 0660, in a directory only its owner can write (a stale one replaced)."""
+    make_dir(path.parent)
+    if path.exists() or path.is_symlink():
+        probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            probe.connect(str(path))
+            raise IpcError("in_use", f"{path}: another ndod is answering on this socket")
+        except (ConnectionRefusedError, FileNotFoundError):
+            path.unlink()  # a stale socket of a dead daemon
+        finally:
+            probe.close()
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM | socket.SOCK_CLOEXEC)
+    old = os.umask(0o117)  # created 0660: never world-accessible, not even for a moment
+    try:
+        s.bind(str(path))
+    finally:
+        os.umask(old)
+    os.chmod(path, 0o660)
+    if gid is not None:
+        with contextlib.suppress(PermissionError):
+            os.chown(path, -1, gid)
+    s.listen(512)
+    s.settimeout(0.2)
+    return s

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,11 +22,12 @@ from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.link import ServiceLink
 from ndoarm.daemon.plans import TrajectoryStore, waypoints_from_request
 from ndoarm.daemon.server import Server
+from ndoarm.daemon.slots import Session
 from ndoarm.daemon.streaming import check_setpoint
 from ndoarm.ipc import IpcError
 from ndoarm.telemetry import COLUMNS, Ring
 from ndoarm.telemetry.wire import ENCODING, encode_rows
-from ndoarm.trajectory import TrajectoryError
+from ndoarm.trajectory import TrajectoryError, Waypoints
 
 if TYPE_CHECKING:
     from ndoarm.daemon.config import DaemonConfig
@@ -48,8 +50,13 @@ class Handler:
     ) -> None:
         self.store = store
         self.cfg = cfg
-        self.sp_prev: tuple[float, float, float] | None = None  # the last accepted setpoint
+        # streaming: each connection's step check runs from its own last accepted setpoint; its first one
+        # in a stream from the stream's newest accepted target (the start pose until there is one)
+        self.sp_lock = threading.Lock()
+        self.sp_stream = 0  # which stream (stream_begin) the targets belong to
+        self.sp_last: tuple[float, float, float] | None = None  # the newest accepted target, any connection
         self.sp_accepted = 0
+        link.setpoint_gap_s = cfg.controller.period  # at most one setpoint reaches the loop per cycle
         self.state_dir = state_dir  # where `gains --save` writes (ndod's --state-dir)
         self.live: Any = None  # the PlotJuggler stream (telemetry/live.py), if configured
         self.link = link
@@ -58,15 +65,15 @@ class Handler:
         self.streams = 0
         self.server: Server | None = None
 
-    def __call__(self, cmd: str, args: dict[str, Any]) -> Any:
+    def __call__(self, cmd: str, args: dict[str, Any], session: Session | None = None) -> Any:
         try:
-            return self._dispatch(cmd, args)
+            return self._dispatch(cmd, args, session)
         except RequestError as exc:
             raise IpcError(exc.code, exc.message) from None
         except TrajectoryError as exc:
             raise IpcError("invalid_trajectory", str(exc)) from None
 
-    def _dispatch(self, cmd: str, args: dict[str, Any]) -> Any:
+    def _dispatch(self, cmd: str, args: dict[str, Any], session: Session | None) -> Any:
         if cmd == "ping":
             return {"pong": True, "pid": self.main_pid}
         if cmd == "status":
@@ -78,11 +85,12 @@ class Handler:
             if self.live is not None:
                 out["telemetry_live"] = dict(self.live.counters)
             out["setpoints_coalesced"] = self.link.sp_coalesced  # newer ones came before the loop took them
+            out["setpoints_forwarded"] = self.link.sp_forwarded  # to the loop: at most one per period
             return out
         if cmd == "list":
             return self.store.listing()
         if cmd == "load":
-            return self.store.load(args["name"], waypoints_from_request(args), args.get("replace", False))
+            return self.store.load(args["name"], _waypoints(args), args.get("replace", False))
         if cmd == "unload":
             return self.store.unload(args["name"])
         if cmd == "start":
@@ -100,11 +108,13 @@ class Handler:
             return self._gains(args)
         if cmd == "stream_begin":
             res = self.link.call("stream_begin")
-            self.sp_prev = tuple(res["from_q"])
-            self.sp_accepted = 0
+            with self.sp_lock:
+                self.sp_stream += 1
+                self.sp_last = tuple(res["from_q"])
+                self.sp_accepted = 0
             return res
         if cmd == "setpoint":
-            return self._setpoint(args)
+            return self._setpoint(args, {} if session is None else session.values)
         if cmd == "stream_end":
             return self.link.call("stream_end")
         if cmd == "record":
@@ -142,25 +152,34 @@ class Handler:
             out["saved"] = str(p)
         return out
 
-    def _setpoint(self, args: dict[str, Any]) -> Any:
-        """Checked here (limits, the per-step bound from the previous accepted one), answered at once,
-        then forwarded to the loop without waiting for it (daemon/streaming.py)."""
+    def _setpoint(self, args: dict[str, Any], mine: dict[str, Any]) -> Any:
+        """Checked here (limits, the per-step bound from this connection's previous accepted one: its
+        first from the stream's newest target), answered at once, then forwarded to the loop without
+        waiting for it, coalesced to one per loop period (daemon/link.py, daemon/streaming.py)."""
         st = self.link.snapshot("status")
-        if st["state"] != "STREAMING" or self.sp_prev is None:
+        if st["state"] != "STREAMING" or self.sp_last is None:
             raise IpcError(
                 "bad_state", f"setpoints need STREAMING (stream_begin), the daemon is {st['state']}"
             )
         sf = self.cfg.safety
-        try:
-            q, qd, qdd = check_setpoint(
-                args, self.sp_prev, sf.position_limits, sf.velocity_limit, self.cfg.streaming.max_step
-            )
-        except ValueError as exc:
-            raise IpcError("refused", f"setpoint refused: {exc}") from None
-        self.sp_prev = q
-        self.sp_accepted += 1
+        with self.sp_lock:
+            prev = mine.get("sp_prev") if mine.get("sp_stream") == self.sp_stream else None
+            try:
+                q, qd, qdd = check_setpoint(
+                    args,
+                    prev or self.sp_last,
+                    sf.position_limits,
+                    sf.velocity_limit,
+                    self.cfg.streaming.max_step,
+                )
+            except ValueError as exc:
+                raise IpcError("refused", f"setpoint refused: {exc}") from None
+            mine["sp_stream"], mine["sp_prev"] = self.sp_stream, q
+            self.sp_last = q
+            self.sp_accepted += 1
+            n = self.sp_accepted
         self.link.send_setpoint({"q": q, "qd": qd, "qdd": qdd})
-        return {"accepted": self.sp_accepted}
+        return {"accepted": n}
 
     def _start(self, name: str) -> Any:
         self.store.get(name)  # an unknown name is the first thing to say
@@ -186,6 +205,15 @@ class Handler:
                 yield encode_rows(rows, lost)
         finally:
             self.streams -= 1
+
+
+def _waypoints(args: dict[str, Any]) -> Waypoints:
+    """A load's waypoints: a binary body (rows of t, q[, qd[, qdd]], the server read it) or JSON lists."""
+    a = args.get("binary")
+    if a is None:
+        return waypoints_from_request(args)
+    cols = a.shape[1]
+    return Waypoints(a[:, 0], a[:, 1:4], a[:, 4:7] if cols >= 7 else None, a[:, 7:10] if cols == 10 else None)
 
 
 def _joints(v: Any) -> list[int] | None:

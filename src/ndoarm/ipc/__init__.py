@@ -1,5 +1,6 @@
 """The control socket's protocol, both ends share it: where the socket lives (one function for ndod and
-ndoctl), which directories may hold it, request validation, peer credentials, and the client.
+ndoctl), which directories may hold it, peer credentials, and the client; requests and their validation:
+schema.py.
 
 A Unix stream socket (no TCP listener), mode 0660, in a directory only its owner (root or the daemon's
 user) can write; the server checks its clients' credentials (daemon/server.py) and the client checks the
@@ -11,6 +12,9 @@ Replies:  {"ok": true, "id": 7, "result": {...}}
           {"ok": false, "id": 7, "error": {"code": "bad_state", "message": "start needs HOLD, ..."}}
 Streams (``record``): the first reply, then one {"n": N, "rows_b64": "...", "lost": n} line per batch
 (N rows of float64, little-endian, base64).
+A binary body (``load``): {"cmd": "load", "args": {"name": "x", "binary": {"rows": N, "columns": C}}}
+then, right after its newline, N * C float64 little-endian, row by row: t, q1..q3[, qd1..3[, qdd1..3]]
+(C = 4, 7 or 10). A JSON line is capped at MAX_LINE; a body at MAX_WAYPOINTS rows of 10 columns (24 MB).
 """
 
 from __future__ import annotations
@@ -25,86 +29,19 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-MAX_LINE = 16 * 1024 * 1024  # bytes per request line (CHOSEN: a 300 s, 1 kHz waypoint set fits)
+from ndoarm.ipc.schema import (  # noqa: F401 (the protocol's names, one import for both ends)
+    BODY_COLUMNS,
+    MAX_DURATION_S,
+    MAX_WAYPOINTS,
+    SCHEMA,
+    IpcError,
+    validate,
+)
+
+MAX_LINE = 16 * 1024 * 1024  # bytes per request line (CHOSEN; waypoints at the bound come as a binary body)
 MAX_CLIENTS = 32  # connections served at once; more get one request's worth of attention (estop)
 IDLE_TIMEOUT_S = 10.0  # an idle connection is closed after this (CHOSEN)
 DAEMON_USER = "ndoarm"  # the shipped unit's User=: a server running as this user is believed
-
-# cmd -> {arg: (type, required)}
-SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
-    "status": {},
-    "enable": {},
-    "disable": {},
-    "start": {"trajectory": (str, False)},
-    "stop": {},
-    "estop": {},
-    "reset": {},
-    "load": {
-        "name": (str, True),
-        "t": (list, True),
-        "q": (list, True),
-        "qd": (list, False),
-        "qdd": (list, False),
-        "replace": (bool, False),
-    },
-    "unload": {"name": (str, True)},
-    "list": {},
-    "stats": {},
-    "record": {},
-    "home": {"joints": (list, False)},
-    "zero": {"joint": (int, True), "pose": (float, False), "frame": (bool, False)},
-    "clear_faults": {},
-    "gains": {"set": (dict, False), "save": (bool, False)},
-    "stream_begin": {},
-    "stream_end": {},
-    "setpoint": {"q": (list, True), "qd": (list, False), "qdd": (list, False)},
-    "ping": {},
-}
-
-
-class IpcError(Exception):
-    def __init__(self, code: str, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-
-def validate(req: Any) -> tuple[str, dict[str, Any], Any]:
-    """(cmd, args, id) of a well-formed request, else IpcError naming what is wrong."""
-    if not isinstance(req, dict):
-        raise IpcError("bad_request", f"a request is a JSON object, got {type(req).__name__}")
-    unknown = sorted(set(req) - {"cmd", "args", "id"})
-    if unknown:
-        raise IpcError("bad_request", f"unknown field {unknown[0]!r} (fields: cmd, args, id)")
-    rid = req.get("id")
-    if rid is not None and (isinstance(rid, bool) or not isinstance(rid, int | str)):
-        raise IpcError("bad_request", "id must be an integer or a string")
-    cmd = req.get("cmd")
-    if not isinstance(cmd, str):
-        raise IpcError("bad_request", "cmd must be a string")
-    if cmd not in SCHEMA:
-        raise IpcError("unknown_command", f"unknown cmd {cmd[:40]!r}; expected one of {', '.join(SCHEMA)}")
-    args = req.get("args", {})
-    if args is None:
-        args = {}
-    if not isinstance(args, dict):
-        raise IpcError("bad_request", f"args must be an object, got {type(args).__name__}")
-    schema = SCHEMA[cmd]
-    for k, v in args.items():
-        if k not in schema:
-            allowed = ", ".join(schema) or "none"
-            raise IpcError("bad_argument", f"{cmd}: unknown argument {str(k)[:40]!r} (allowed: {allowed})")
-        typ, _ = schema[k]
-        if not isinstance(v, typ) or (isinstance(v, bool) and typ is not bool):
-            raise IpcError("bad_argument", f"{cmd}: {k} must be a {typ.__name__}, got {type(v).__name__}")
-        if typ is str and (not v or len(v) > 4096 or "\0" in v):
-            raise IpcError(
-                "bad_argument", f"{cmd}: {k} must be a non-empty string without NUL, <= 4096 chars"
-            )
-    for k, (_, required) in schema.items():
-        if required and k not in args:
-            raise IpcError("bad_argument", f"{cmd}: missing argument {k!r}")
-    return cmd, args, rid
 
 
 def _clean(x: Any) -> Any:
@@ -284,10 +221,12 @@ class Client:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def raw(self, line: bytes) -> dict[str, Any]:
+    def raw(self, line: bytes, body: bytes | memoryview = b"") -> dict[str, Any]:
         assert self.sock is not None
         try:
             self.sock.sendall(line)
+            if body:
+                self.sock.sendall(body)
             while b"\n" not in self.buf:
                 chunk = self.sock.recv(65536)
                 if not chunk:
@@ -307,6 +246,12 @@ class Client:
     def call(self, cmd: str, **args: Any) -> Any:
         self.n += 1
         return _result(self.raw((json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode()))
+
+    def call_body(self, cmd: str, body: bytes | memoryview, **args: Any) -> Any:
+        """A request followed by its binary body (``load`` with ``binary``)."""
+        self.n += 1
+        line = (json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode()
+        return _result(self.raw(line, body))
 
     def stream(self, cmd: str, **args: Any) -> Iterator[dict[str, Any]]:
         """A streaming request: its first answer, then every line the daemon sends until it closes."""
