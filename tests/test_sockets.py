@@ -104,6 +104,19 @@ def test_idle_connections_give_way_to_a_new_one():
                 s.close()
 
 
+def test_a_client_that_gave_way_connects_again_on_its_next_call():
+    with served(_status_handler) as srv, Client(srv.path) as c:
+        assert c.call("status")["state"] == "IDLE"
+        held = [_connect(srv.path) for _ in range(MAX_CLIENTS)]  # c, the longest idle, gives way
+        try:
+            assert _until(lambda: srv.counters["evicted"] == 1)
+            assert c.call("status")["state"] == "IDLE"  # told idle_closed: opened again, asked again
+            assert srv.counters["evicted"] == 2  # and the longest idle of the others gave way for it
+        finally:
+            for s in held:
+                s.close()
+
+
 def test_when_every_slot_is_busy_only_estop_gets_through():
     release = threading.Event()
     calls: list[str] = []
@@ -188,6 +201,21 @@ def test_setpoint_rate_is_decided_from_the_parsed_command():
         srv.counters["paced"] = 0
         pipeline(b'{"cmd": "setpoint", "args": {"q": [0, 0, 0]}}\n', free + 20)
         assert srv.counters["paced"] == 20
+
+
+def test_a_paced_flood_gets_the_sustained_rate_not_twice_it():
+    """The time a paced request waits is credited once: 1000 setpoints past the burst take 1 s (the
+    wait counted again at the next request let a flood through at twice the rate: 3194 accepted/s from
+    two clients in bench/bench_flood.py, where 2000 was meant)."""
+    from ndoarm.daemon.server import RATE_BURST, RATE_PER_S, SETPOINT_COST
+    from ndoarm.daemon.slots import Pacer
+
+    now = [0.0]
+    p = Pacer(RATE_PER_S, RATE_BURST, lambda: now[0])
+    assert sum(p.charge(SETPOINT_COST) for _ in range(250)) == 0.0  # the burst
+    for _ in range(1000):
+        now[0] += p.charge(SETPOINT_COST)  # the caller sleeps that long
+    assert now[0] == pytest.approx(1000 * SETPOINT_COST / RATE_PER_S)
 
 
 class _FakeLink:

@@ -93,12 +93,14 @@ class Pacer:
 
     def charge(self, cost: float) -> float:
         now = self.clock()
-        self.tokens = min(self.burst, self.tokens + (now - self.t_last) * self.rate)
-        self.t_last = now
+        if now > self.t_last:  # (not before the end of the last wait: that time is credited already)
+            self.tokens = min(self.burst, self.tokens + (now - self.t_last) * self.rate)
+            self.t_last = now
         wait = 0.0
         if self.tokens < cost - 1e-9:  # (the epsilon: a burst of 0.2-cost requests is exactly 5 a token)
             wait = (cost - self.tokens) / self.rate
             self.tokens = cost
+            self.t_last = now + wait  # the wait is credited here, not again at the next request
         self.tokens -= cost
         return wait
 

@@ -244,14 +244,24 @@ class Client:
         return json.loads(reply)
 
     def call(self, cmd: str, **args: Any) -> Any:
-        self.n += 1
-        return _result(self.raw((json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode()))
+        return self.call_body(cmd, b"", **args)
 
     def call_body(self, cmd: str, body: bytes | memoryview, **args: Any) -> Any:
-        """A request followed by its binary body (``load`` with ``binary``)."""
-        self.n += 1
-        line = (json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode()
-        return _result(self.raw(line, body))
+        """A request (followed by its binary body: ``load`` with ``binary``), its result. A connection
+        the server closed while it was idle (``idle_closed``: every slot was taken) carried nothing out:
+        it is opened again and the request sent once more."""
+        for again in (True, False):
+            self.n += 1
+            line = (json.dumps({"cmd": cmd, "args": args, "id": self.n}) + "\n").encode()
+            try:
+                return _result(self.raw(line, body))
+            except IpcError as exc:
+                if exc.code != "idle_closed" or not again:
+                    raise
+            self.close()
+            self.buf = b""
+            self.connect()
+        raise AssertionError("unreachable")
 
     def stream(self, cmd: str, **args: Any) -> Iterator[dict[str, Any]]:
         """A streaming request: its first answer, then every line the daemon sends until it closes."""
