@@ -159,9 +159,9 @@ def test_the_continuous_mode_coarse_steps_keep_every_mse_within_1_percent():
 
 
 def test_simulate_says_why_it_exits_1(tmp_path, capsys):
-    wild = tmp_path / "wild.yaml"  # a PD so stiff that the 1 kHz sampled loop diverges
+    wild = tmp_path / "wild.yaml"  # a PD at its bounds (wn T = kd T = 1): the 1 kHz loop diverges
     wild.write_text(
-        f"extends: {CONFIGS / 'paper-sim.yaml'}\ncontroller: {{ctpd: {{kp: 10000000, kd: 100000}}}}\n"
+        f"extends: {CONFIGS / 'paper-sim.yaml'}\ncontroller: {{ctpd: {{kp: 1000000, kd: 1000}}}}\n"
     )
     rc = ndoctl(
         ["simulate", "--scenario", str(wild), "--controller", "ctpd", "--no-figures", "--out", str(tmp_path)]

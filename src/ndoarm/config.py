@@ -233,6 +233,7 @@ def vec3(
     lo: float | None = None,
     lo_open: bool = False,
     allow_inf: bool = False,
+    hi: float | None = None,
 ) -> Vec3:
     """Three numbers; a single number is broadcast to all three joints."""
     p = f"{path}.{key}"
@@ -242,12 +243,12 @@ def vec3(
         return default
     v = d[key]
     if isinstance(v, int | float | str) and not isinstance(v, bool):
-        x = as_number(v, p, lo=lo, lo_open=lo_open, allow_inf=allow_inf)
+        x = as_number(v, p, lo=lo, hi=hi, lo_open=lo_open, allow_inf=allow_inf)
         return (x, x, x)
     if not isinstance(v, list | tuple) or len(v) != 3:
         raise ConfigError(p, f"expected 3 numbers (one per joint) or one number, got {_show(v)}")
     a, b, c = (
-        as_number(x, f"{p}[{i}]", lo=lo, lo_open=lo_open, allow_inf=allow_inf) for i, x in enumerate(v)
+        as_number(x, f"{p}[{i}]", lo=lo, hi=hi, lo_open=lo_open, allow_inf=allow_inf) for i, x in enumerate(v)
     )
     return (a, b, c)
 

@@ -1,5 +1,6 @@
 """The ``controller`` config section: law, gains and observer, as frozen dataclasses (each gain's source:
-FOUND in the paper, or CHOSEN, with docs/controller.md's section)."""
+FOUND in the paper, or CHOSEN, with docs/controller.md's section); each key within its bound, whose table
+is control/bounds.py (docs/controller.md, "Gain bounds")."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ndoarm.config import ConfigError, check_keys, choice, flag, number, section, vec3
+from ndoarm.control.bounds import BOUNDS, TORQUE_BOUNDS, check_torque
 from ndoarm.control.model import Vec3
 
 # --- controller ---------------------------------------------------------------------------------------
@@ -146,127 +148,85 @@ class ControllerConfig:
 
 
 def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> ControllerConfig:
+    """The section, each key within its bound (control/bounds.py: ``BOUNDS`` as it is read, then
+    ``TORQUE_BOUNDS`` against the section's own torque limit); ConfigError naming the key otherwise."""
     d = section(d, path, required=False)
-    check_keys(
-        d,
-        path,
-        {
-            "name",
-            "rate_hz",
-            "torque_limit",
-            "observer",
-            "gftsm",
-            "reaching",
-            "impfal",
-            "lsmc",
-            "nftsmc",
-            "ctpd",
-            "delay_compensation",
-            "friction_ff",
-            "contact",
-        },
-    )
+    check_keys(d, path, {"name", "rate_hz", "torque_limit", "observer", "gftsm", "reaching", "impfal", "lsmc",
+                         "nftsmc", "ctpd", "delay_compensation", "friction_ff", "contact"})  # fmt: skip
     df = ControllerConfig()
+    rate = number(d, "rate_hz", path, df.rate_hz, **BOUNDS["rate_hz"].kw(1.0))
 
-    ob = section(d.get("observer"), f"{path}.observer", required=False)
-    check_keys(
-        ob,
-        f"{path}.observer",
-        {
-            "gain",
-            "structure",
-            "feedback_delay",
-            "kind",
-            "bandwidth",
-            "second_stage",
-            "velocity_cell",
-            "prior_bandwidth",
-            "position_cell",
-            "position_gain",
-        },
-    )
-    fd = ob.get("feedback_delay", df.observer.feedback_delay)
+    def sub(name: str, keys: set[str]) -> tuple[dict[str, Any], str]:
+        sp = f"{path}.{name}"
+        sd = section(d.get(name), sp, required=False)
+        check_keys(sd, sp, keys)
+        return sd, sp
+
+    def num(sd: dict[str, Any], name: str, key: str, default: float) -> float:
+        return number(sd, key, f"{path}.{name}", default, **BOUNDS[f"{name}.{key}"].kw(rate))
+
+    def v3(sd: dict[str, Any], name: str, key: str, default: Vec3) -> Vec3:
+        return vec3(sd, key, f"{path}.{name}", default, **BOUNDS[f"{name}.{key}"].kw(rate))
+
+    ob_keys = {"gain", "structure", "feedback_delay", "kind", "bandwidth", "second_stage", "velocity_cell",
+               "prior_bandwidth", "position_cell", "position_gain"}  # fmt: skip
+    ob, po = sub("observer", ob_keys)
+    dob = df.observer
+    fd = ob.get("feedback_delay", dob.feedback_delay)
     if fd not in (0, 1) or isinstance(fd, bool):
-        raise ConfigError(f"{path}.observer.feedback_delay", f"expected 0 or 1 (samples), got {fd!r}")
+        raise ConfigError(f"{po}.feedback_delay", f"expected 0 or 1 (samples), got {fd!r}")
     observer = ObserverConfig(
-        gain=number(ob, "gain", f"{path}.observer", df.observer.gain, lo=0.0, lo_open=True),
-        structure=choice(ob, "structure", f"{path}.observer", OBSERVER_STRUCTURES, df.observer.structure),
+        gain=num(ob, "observer", "gain", dob.gain),
+        structure=choice(ob, "structure", po, OBSERVER_STRUCTURES, dob.structure),
         feedback_delay=int(fd),
-        kind=choice(ob, "kind", f"{path}.observer", OBSERVER_KINDS, df.observer.kind),
-        bandwidth=(
-            None
-            if ob.get("bandwidth") is None
-            else vec3(ob, "bandwidth", f"{path}.observer", (0.0,) * 3, lo=0.0, lo_open=True)
-        ),
-        second_stage=flag(ob, "second_stage", f"{path}.observer", df.observer.second_stage),
-        velocity_cell=number(
-            ob, "velocity_cell", f"{path}.observer", df.observer.velocity_cell, lo=0.0, hi=4.0
-        ),
-        position_cell=number(
-            ob, "position_cell", f"{path}.observer", df.observer.position_cell, lo=0.0, hi=4.0
-        ),
-        prior_bandwidth=vec3(ob, "prior_bandwidth", f"{path}.observer", df.observer.prior_bandwidth, lo=0.0),
-        position_gain=number(
-            ob, "position_gain", f"{path}.observer", df.observer.position_gain, lo=0.0, hi=1.0
-        ),
+        kind=choice(ob, "kind", po, OBSERVER_KINDS, dob.kind),
+        bandwidth=None if ob.get("bandwidth") is None else v3(ob, "observer", "bandwidth", (0.0,) * 3),
+        second_stage=flag(ob, "second_stage", po, dob.second_stage),
+        velocity_cell=num(ob, "observer", "velocity_cell", dob.velocity_cell),
+        position_cell=num(ob, "observer", "position_cell", dob.position_cell),
+        prior_bandwidth=v3(ob, "observer", "prior_bandwidth", dob.prior_bandwidth),
+        position_gain=num(ob, "observer", "position_gain", dob.position_gain),
     )
     if observer.position_gain > 0.0 and observer.position_cell == 0.0:
         raise ConfigError(
-            f"{path}.observer.position_gain",
-            "corrects the velocity by the position cell: needs position_cell > 0",
+            f"{po}.position_gain", "corrects the velocity by the position cell: needs position_cell > 0"
         )
 
-    pg = f"{path}.gftsm"
-    g = section(d.get("gftsm"), pg, required=False)
-    check_keys(g, pg, {"alpha", "beta", "p", "o", "eps"})
+    g, pg = sub("gftsm", {"alpha", "beta", "p", "o", "eps"})
+    dg = df.gftsm
     gftsm = GftsmConfig(
-        alpha=vec3(g, "alpha", pg, df.gftsm.alpha, lo=0.0, lo_open=True),
-        beta=vec3(g, "beta", pg, df.gftsm.beta, lo=0.0),
-        p=number(g, "p", pg, df.gftsm.p, lo=0.0, lo_open=True),
-        o=number(g, "o", pg, df.gftsm.o, lo=0.0, lo_open=True),
-        eps=number(g, "eps", pg, df.gftsm.eps, lo=0.0, lo_open=True),
+        alpha=v3(g, "gftsm", "alpha", dg.alpha),
+        beta=v3(g, "gftsm", "beta", dg.beta),
+        p=num(g, "gftsm", "p", dg.p),
+        o=num(g, "gftsm", "o", dg.o),
+        eps=num(g, "gftsm", "eps", dg.eps),
     )
     if not gftsm.p > gftsm.o:
         raise ConfigError(f"{pg}.o", f"expected o < p (p/o > 1, eq. 21), got o={gftsm.o:g}, p={gftsm.p:g}")
 
-    pr = f"{path}.reaching"
-    r = section(d.get("reaching"), pr, required=False)
-    check_keys(r, pr, {"mu1", "mu2", "k1", "k2", "z"})
+    r, _ = sub("reaching", {"mu1", "mu2", "k1", "k2", "z"})
+    dr = df.reaching
     reaching = ReachingConfig(
-        mu1=number(r, "mu1", pr, df.reaching.mu1, lo=0.0),
-        mu2=number(r, "mu2", pr, df.reaching.mu2, lo=0.0),
-        k1=vec3(r, "k1", pr, df.reaching.k1, lo=0.0),
-        k2=vec3(r, "k2", pr, df.reaching.k2, lo=0.0),
-        z=number(r, "z", pr, df.reaching.z, lo=0.0, lo_open=True, hi=1.0),
+        mu1=num(r, "reaching", "mu1", dr.mu1),
+        mu2=num(r, "reaching", "mu2", dr.mu2),
+        k1=v3(r, "reaching", "k1", dr.k1),
+        k2=v3(r, "reaching", "k2", dr.k2),
+        z=num(r, "reaching", "z", dr.z),
     )
 
-    pi = f"{path}.impfal"
-    im = section(d.get("impfal"), pi, required=False)
-    check_keys(im, pi, {"b", "c", "d", "f1", "f2"})
-    impfal = ImpfalConfig(
-        b=number(im, "b", pi, df.impfal.b, lo=0.0, lo_open=True, hi=1.0),
-        c=number(im, "c", pi, df.impfal.c, lo=0.0, lo_open=True),
-        d=number(im, "d", pi, df.impfal.d, lo=0.0, lo_open=True),
-        f1=number(im, "f1", pi, df.impfal.f1, lo=0.0, lo_open=True),
-        f2=number(im, "f2", pi, df.impfal.f2, lo=0.0),
-    )
+    im, pi = sub("impfal", {"b", "c", "d", "f1", "f2"})
+    di = df.impfal
+    impfal = ImpfalConfig(*(num(im, "impfal", k, getattr(di, k)) for k in ("b", "c", "d", "f1", "f2")))
     if not impfal.d > impfal.c:
         raise ConfigError(f"{pi}.d", f"expected d > c (eq. 28 zones), got c={impfal.c:g}, d={impfal.d:g}")
 
-    pl = f"{path}.lsmc"
-    ls = section(d.get("lsmc"), pl, required=False)
-    check_keys(ls, pl, {"lam"})
-    lsmc = LsmcConfig(lam=vec3(ls, "lam", pl, df.lsmc.lam, lo=0.0, lo_open=True))
+    ls, _ = sub("lsmc", {"lam"})
+    lsmc = LsmcConfig(lam=v3(ls, "lsmc", "lam", df.lsmc.lam))
 
-    pn = f"{path}.nftsmc"
-    nf = section(d.get("nftsmc"), pn, required=False)
-    check_keys(nf, pn, {"alpha", "beta", "gamma", "p", "q"})
+    nf, pn = sub("nftsmc", {"alpha", "beta", "gamma", "p", "q"})
+    dn = df.nftsmc
     nftsmc = NftsmcConfig(
-        alpha=number(nf, "alpha", pn, df.nftsmc.alpha, lo=0.0, lo_open=True),
-        beta=number(nf, "beta", pn, df.nftsmc.beta, lo=0.0, lo_open=True),
-        gamma=number(nf, "gamma", pn, df.nftsmc.gamma, lo=1.0),
-        p=number(nf, "p", pn, df.nftsmc.p, lo=0.0, lo_open=True),
-        q=number(nf, "q", pn, df.nftsmc.q, lo=0.0, lo_open=True),
+        *(num(nf, "nftsmc", k, getattr(dn, k)) for k in ("alpha", "beta", "gamma", "p", "q"))
     )
     ratio = nftsmc.p / nftsmc.q
     if not 1.0 < ratio < 2.0:
@@ -274,61 +234,46 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
     if not nftsmc.gamma > ratio:
         raise ConfigError(f"{pn}.gamma", f"expected gamma > p/q = {ratio:g}, got {nftsmc.gamma:g}")
 
-    pc = f"{path}.ctpd"
-    ct = section(d.get("ctpd"), pc, required=False)
-    check_keys(ct, pc, {"kp", "kd"})
-    ctpd = CtpdConfig(kp=vec3(ct, "kp", pc, df.ctpd.kp, lo=0.0), kd=vec3(ct, "kd", pc, df.ctpd.kd, lo=0.0))
+    ct, _ = sub("ctpd", {"kp", "kd"})
+    ctpd = CtpdConfig(kp=v3(ct, "ctpd", "kp", df.ctpd.kp), kd=v3(ct, "ctpd", "kd", df.ctpd.kd))
 
-    pf = f"{path}.friction_ff"
-    ff = section(d.get("friction_ff"), pf, required=False)
-    check_keys(ff, pf, {"coulomb", "viscous", "band", "adapt", "adapt_speed"})
-    fdf = df.friction_ff
+    ff, _ = sub("friction_ff", {"coulomb", "viscous", "band", "adapt", "adapt_speed"})
+    dff = df.friction_ff
     friction_ff = FrictionFfConfig(
-        coulomb=vec3(ff, "coulomb", pf, fdf.coulomb, lo=0.0),
-        viscous=vec3(ff, "viscous", pf, fdf.viscous, lo=0.0),
-        band=number(ff, "band", pf, fdf.band, lo=0.0, lo_open=True),
-        adapt=number(ff, "adapt", pf, fdf.adapt, lo=0.0, hi=1.0),
-        adapt_speed=number(ff, "adapt_speed", pf, fdf.adapt_speed, lo=0.0, lo_open=True, hi=10.0),
+        coulomb=v3(ff, "friction_ff", "coulomb", dff.coulomb),
+        viscous=v3(ff, "friction_ff", "viscous", dff.viscous),
+        band=num(ff, "friction_ff", "band", dff.band),
+        adapt=num(ff, "friction_ff", "adapt", dff.adapt),
+        adapt_speed=num(ff, "friction_ff", "adapt_speed", dff.adapt_speed),
     )
 
-    pk = f"{path}.contact"
-    co = section(d.get("contact"), pk, required=False)
-    check_keys(
-        co,
-        pk,
-        {
-            "enabled",
-            "threshold",
-            "cycles",
-            "baseline_s",
-            "reaction",
-            "arm_s",
-            "stick_band",
-            "noise_k",
-            "noise_s",
-        },
-    )
-    cdf = df.contact
-    cycles = co.get("cycles", cdf.cycles)
-    if isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 1000:
+    co_keys = {"enabled", "threshold", "cycles", "baseline_s", "reaction", "arm_s", "stick_band", "noise_k",
+               "noise_s"}  # fmt: skip
+    co, pk = sub("contact", co_keys)
+    dc = df.contact
+    cycles = co.get("cycles", dc.cycles)
+    cb = BOUNDS["contact.cycles"]
+    if isinstance(cycles, bool) or not isinstance(cycles, int) or not cb.lo <= cycles <= cb.hi:  # type: ignore[operator]
         raise ConfigError(f"{pk}.cycles", f"expected a whole number of cycles in 1..1000, got {cycles!r}")
     contact = ContactConfig(
-        enabled=flag(co, "enabled", pk, cdf.enabled),
-        threshold=vec3(co, "threshold", pk, cdf.threshold, lo=0.0, lo_open=True),
+        enabled=flag(co, "enabled", pk, dc.enabled),
+        threshold=v3(co, "contact", "threshold", dc.threshold),
         cycles=cycles,
-        baseline_s=number(co, "baseline_s", pk, cdf.baseline_s, lo=0.0, lo_open=True),
-        reaction=choice(co, "reaction", pk, CONTACT_REACTIONS, cdf.reaction),
-        arm_s=number(co, "arm_s", pk, cdf.arm_s, lo=0.0, hi=60.0),
-        stick_band=number(co, "stick_band", pk, cdf.stick_band, lo=0.0, lo_open=True),
-        noise_k=number(co, "noise_k", pk, cdf.noise_k, lo=0.0, hi=100.0),
-        noise_s=number(co, "noise_s", pk, cdf.noise_s, lo=0.0, lo_open=True, hi=600.0),
+        baseline_s=num(co, "contact", "baseline_s", dc.baseline_s),
+        reaction=choice(co, "reaction", pk, CONTACT_REACTIONS, dc.reaction),
+        arm_s=num(co, "contact", "arm_s", dc.arm_s),
+        stick_band=num(co, "contact", "stick_band", dc.stick_band),
+        noise_k=num(co, "contact", "noise_k", dc.noise_k),
+        noise_s=num(co, "contact", "noise_s", dc.noise_s),
     )
 
-    return ControllerConfig(
+    out = ControllerConfig(
         name=choice(d, "name", path, CONTROLLER_NAMES, df.name),
-        rate_hz=number(d, "rate_hz", path, df.rate_hz, lo=1.0, hi=20000.0),
+        rate_hz=rate,
         hbar=hbar,
-        torque_limit=vec3(d, "torque_limit", path, df.torque_limit, lo=0.0, lo_open=True, allow_inf=True),
+        torque_limit=vec3(
+            d, "torque_limit", path, df.torque_limit, allow_inf=True, **BOUNDS["torque_limit"].kw(rate)
+        ),
         observer=observer,
         gftsm=gftsm,
         reaching=reaching,
@@ -340,3 +285,8 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
         friction_ff=friction_ff,
         contact=contact,
     )
+    check_torque(out, out.torque_limit, path)
+    return out
+
+
+__all__ = ["BOUNDS", "TORQUE_BOUNDS", "ControllerConfig", "parse_controller"]

@@ -15,7 +15,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from ndoarm.daemon import statefile
+from ndoarm.daemon.statefile import read as read_state_file
+from ndoarm.daemon.statefile import set_aside
 
 PERSIST_POLL_S = 0.5  # how often the service process looks for a new calibration (CHOSEN)
 
@@ -37,7 +38,7 @@ def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] |
     regular file in the state directory, too large or too deep; not JSON; not for this arm), which is
     logged and set aside as ``<name>.bad-<UTC date-time>``: ndod starts uncalibrated."""
     try:
-        text = statefile.read(path, path.parent)
+        text = read_state_file(path, path.parent)
         if text is None:
             return None
         data = json.loads(text)
@@ -50,7 +51,7 @@ def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] |
             if not isinstance(j.get("by", ""), str):
                 raise ValueError(f"joint {j['name']}: 'by' is not a string")
     except (ValueError, KeyError, TypeError, RecursionError) as exc:  # StateFileError is a ValueError
-        statefile.set_aside(path, log, "calibration_set_aside", f"{type(exc).__name__}: {exc}")
+        set_aside(path, log, "calibration_set_aside", f"{type(exc).__name__}: {exc}")
         return None
     log.info("calibration_loaded", path=str(path), written=data.get("written"), joints=joints)
     return [{"by": j.get("by", ""), "offset": float(j["offset"]), "at": j.get("at", "")} for j in joints]

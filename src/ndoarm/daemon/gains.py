@@ -1,6 +1,7 @@
 """Runtime gains (``ndoctl gains show | set KEY=VALUE ... [--save]``): a change to the ``controller``
-section validated as at load (the section's own checks, the torque limit within the safety's, the
-observer's eigenvalues reported against the rate), the diff for the log, and the overrides file in the
+section validated as at load (the section's own checks and every key's bound, control/bounds.py; the
+torque limit within the safety's and the torque bounds against it; the observer's eigenvalues reported
+against the rate), the diff for the log, and the overrides file in the
 state directory (``gains-<channel>.yaml``) that ``--save`` writes and ndod reads at start. Pure but for
 ``save`` / ``load_saved``. The loop applies a change only where it is safe (daemon/requests.py)."""
 
@@ -12,9 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from ndoarm.config import ConfigError, flatten, parse_yaml
+from ndoarm.control.bounds import check_torque
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
-from ndoarm.daemon import statefile
+from ndoarm.daemon.statefile import read as read_state_file
+from ndoarm.daemon.statefile import set_aside
 
 NOT_RUNTIME = ("name", "rate_hz")  # a law or a rate is a restart, not a gain
 
@@ -62,6 +65,8 @@ def change(
             raise ConfigError(
                 f"controller.torque_limit[{i}]", f"{t:g} N m exceeds the safety limit {lim:g} N m"
             )
+    eff = tuple(min(a, b) for a, b in zip(new.torque_limit, safety_torque, strict=True))
+    check_torque(new, (eff[0], eff[1], eff[2]))  # control/bounds.py, against the limit that will act
     new_f = flatten(as_section(new))
     diff = {k: (known[k], new_f[k]) for k in new_f if new_f[k] != known[k]}
     ev: dict[str, float] = {}
@@ -103,7 +108,7 @@ def load_saved(path: Path, base: ControllerConfig, log: Any) -> ControllerConfig
     import yaml
 
     try:
-        text = statefile.read(path, path.parent)
+        text = read_state_file(path, path.parent)
         if text is None:
             return None
         d = parse_yaml(text) or {}
@@ -119,5 +124,5 @@ def load_saved(path: Path, base: ControllerConfig, log: Any) -> ControllerConfig
                 sec[k] = v
         return parse_controller(sec, hbar=base.hbar)
     except (ValueError, yaml.YAMLError, AttributeError, TypeError, RecursionError) as exc:
-        statefile.set_aside(path, log, "gains_set_aside", f"{type(exc).__name__}: {exc}")
+        set_aside(path, log, "gains_set_aside", f"{type(exc).__name__}: {exc}")
         return None
