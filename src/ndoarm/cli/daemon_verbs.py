@@ -146,9 +146,12 @@ def _read_trajectory(p: Path) -> Any:
         raise TrajectoryError(f"{p}: not a regular file")
     if p.suffix not in (".yaml", ".yml") and p.is_file():
         lines = 0
-        with p.open("rb") as f:  # newlines only, and no further than the bound
-            while (chunk := f.read(1 << 20)) and lines <= MAX_WAYPOINTS + 1:
-                lines += chunk.count(b"\n")
+        try:
+            with p.open("rb") as f:  # newlines only, and no further than the bound
+                while (chunk := f.read(1 << 20)) and lines <= MAX_WAYPOINTS + 1:
+                    lines += chunk.count(b"\n")
+        except OSError:
+            pass  # load_waypoints says why it cannot be read
         if lines - 1 > MAX_WAYPOINTS:  # the header, and a last row without its newline
             raise IpcError(
                 "limit",
