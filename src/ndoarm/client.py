@@ -56,9 +56,9 @@ def waypoint_body(t: Any, q: Any, qd: Any = None, qdd: Any = None) -> tuple[dict
     if not np.isfinite(tt).all():
         raise ArmError("bad_argument", "t: every time must be a finite number")
     if n >= 2 and tt[-1] - tt[0] > MAX_DURATION_S:
+        span = tt[-1] - tt[0]
         raise ArmError(
-            "limit",
-            f"lasts {tt[-1] - tt[0]:g} s: at most {MAX_DURATION_S:g} s per trajectory (the daemon's bound)",
+            "limit", f"lasts {span:g} s, at most {MAX_DURATION_S:g} s per trajectory (the daemon's bound)"
         )
     if qdd is not None and qd is None:
         raise ArmError("bad_argument", "qdd given without qd")
