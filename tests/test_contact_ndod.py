@@ -31,7 +31,7 @@ def test_a_contact_while_tracking_faults_within_20_ms_naming_the_joint(rig):  # 
     t0 = d.t
     res = _tracking(r)
     r.wait_sim_time(t0 + res["approach_s"] + 3.0)  # mid-motion: qd_ref = cos 3 = -0.99 rad/s
-    assert d.state == State.RUNNING and d.safety.counters.contacts == 0  # no false contact so far
+    assert d.state == State.RUNNING and d.safety.counters.contacts == 0, d.fault_reason  # no false contact
     n0 = len(r.spy.frames)
     _inject(r, OP_CONTACT, 1, 0.25)  # ~20 % of the shoulder's peak torque on this trajectory
     r.wait(lambda d: d.state == State.FAULT, "the contact fault", timeout=60)

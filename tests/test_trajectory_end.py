@@ -43,8 +43,8 @@ def test_a_file_ending_at_rest_is_left_alone_and_one_ending_moving_is_stopped_or
     zero = np.zeros((3, 3))
     rest = Waypoints(t, q, qd=zero, qdd=zero)  # quintic Hermite through rest at every waypoint
     assert _store().load("rest", rest)["stop_appended_s"] == 0.0
-    clamped = Waypoints(t, q)  # a clamped cubic spline: qd = 0 at the end but not qdd
-    assert _store().load("clamped", clamped)["stop_appended_s"] > 0
+    poses = Waypoints(t, q)  # poses: the spline ends at rest with zero acceleration (trajectory/spline.py)
+    assert _store().load("poses", poses)["stop_appended_s"] == 0.0
     moving = Waypoints(t, q, qd=np.array([[0.0] * 3, [0.2] * 3, [-0.8, 0.2, 0.1]]))
     res = _store().load("moving", moving)
     assert res["stop_appended_s"] > 0

@@ -150,12 +150,26 @@ class TrajectoryStore:
         return tr
 
     def plan(self, name: str, from_q: Vec3) -> tuple[Sampled, int]:
-        """The approach from ``from_q`` followed by the trajectory, validated: (plan, approach samples)."""
-        plan, n = with_approach(self.get(name), from_q, self.safety)
+        """The approach from ``from_q`` followed by the trajectory, validated against the envelope from
+        rest at ``from_q``: (plan, approach samples). Errors name times in the user's file (the
+        approach's length taken off) or say they are in the approach move."""
+        where = f"approach from {[round(x, 4) for x in from_q]}"
         try:
-            validate(plan, self.safety, self.nominal)
+            plan, n = with_approach(self.get(name), from_q, self.safety)
         except TrajectoryError as exc:
-            raise RequestError("invalid_trajectory", f"approach from {list(from_q)}: {exc}") from None
+            raise RequestError("invalid_trajectory", f"{where}: {exc}") from None
+        try:
+            validate(plan, self.safety, self.nominal, start=from_q)
+        except TrajectoryError as exc:
+            msg = str(exc)
+            if exc.t is not None:
+                a = n * self.T
+                at = f"t={exc.t:.3f} s"
+                if exc.t >= a:
+                    msg = msg.replace(at, f"t={exc.t - a:.3f} s in the file", 1)
+                else:
+                    msg = msg.replace(at, f"t={exc.t:.3f} s into the {a:.3f} s approach move", 1)
+            raise RequestError("invalid_trajectory", f"{where}: {msg}") from None
         return plan, n
 
     def unload(self, name: str) -> dict[str, Any]:

@@ -42,8 +42,9 @@ class SafetyConfig:
     limit_margin: float = 0.02  # rad: the governed range lies this far inside the position limits, room
     # for the arm's tracking error behind a reference that brakes at the edge (CHOSEN: ~10x the tracking
     # error of a stop at the acceleration limit on the platform)
-    approach_margin: float = 0.1  # rad: the approach move stays within the box of start and target plus
-    # this (CHOSEN: the paper trajectory's approach from rest needs ~0.05 rad beyond its start)
+    approach_margin: float = 0.8  # rad: the approach move stays within the box of start and target plus
+    # this (CHOSEN: room for the run-up to a trajectory that starts moving, 0.75 rad for the paper's
+    # 1 rad/s at 1 rad/s^2; an approach to a sample at rest never leaves its box)
     max_missed_replies: int = 3  # this many cycles in a row without a reply on any joint -> FAULT
     max_reply_age_s: float = 0.1  # wall-clock bound in clock pacing (CHOSEN: ~2x the motor timeout)
     tracking_error_limit: float = 0.3  # rad, while RUNNING / STOPPING (CHOSEN)
@@ -134,7 +135,7 @@ def parse_safety(
         acceleration_limit=vec3(d, "acceleration_limit", path, (50.0, 50.0, 50.0), lo=0.0, lo_open=True),
         jerk_limit=vec3(d, "jerk_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True),
         limit_margin=margin,
-        approach_margin=number(d, "approach_margin", path, 0.1, lo=0.0, hi=1.0),
+        approach_margin=number(d, "approach_margin", path, 0.8, lo=0.0, hi=3.0),
         max_missed_replies=mm,
         max_reply_age_s=number(d, "max_reply_age_s", path, 0.1, lo=0.0, lo_open=True),
         tracking_error_limit=number(d, "tracking_error_limit", path, 0.3, lo=0.0, lo_open=True),

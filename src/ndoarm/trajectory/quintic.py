@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ndoarm.control.model import Vec3
-from ndoarm.trajectory.sources import Sampled
+from ndoarm.trajectory.sources import Sampled, TrajectoryError
 
 
 def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float, T: float) -> tuple[float, ...]:
@@ -43,28 +43,91 @@ def _sample(coeffs: list[tuple[float, ...]], ts: np.ndarray) -> tuple[np.ndarray
     return tuple(np.stack([p[d] for p in parts], axis=1) for d in range(3))  # type: ignore[return-value]
 
 
-def with_approach(tr: Sampled, q_start: Vec3, safety: Any, min_time: float = 0.5) -> tuple[Sampled, int]:
-    """Prepend a quintic move from rest at q_start to the trajectory's first (q, qd, qdd). Its duration
-    is the shortest (in 0.1 s steps from ``min_time``) whose peak speed stays within ``approach_speed``
-    and whose acceleration stays within the acceleration limits. Returns (plan, approach samples)."""
-    P = tr.period
-    first = tr.at(0)
-    dist = max(abs(first.q[j] - q_start[j]) for j in range(3))
+LEAD_IN_SHARE = 0.9  # of approach_margin: the furthest before a moving first sample its lead-in starts
+# (CHOSEN)
+LEAD_IN_ACCEL = 1.0  # rad/s^2: the lead-in's peak acceleration where the margin allows (CHOSEN: as gentle
+# as the paper trajectory's own reversals; the contact detector's residual at a reversal grows with it)
+MAX_LEAD_IN_S = 3.0  # the lead-in's longest duration (CHOSEN)
+
+
+def _rest_to_rest(q_start: Vec3, q_end: list[float], P: float, safety: Any, min_time: float):
+    """The shortest quintic from rest to rest (in 0.1 s steps from ``min_time``) within approach_speed
+    and the acceleration limits: monotone on every joint, so it never leaves the box of its ends."""
+    dist = max(abs(q_end[j] - q_start[j]) for j in range(3))
     T = max(min_time, 1.875 * dist / safety.approach_speed)
-    for _ in range(200):
+    for _ in range(400):
         n = round(T / P)
         ts = np.arange(n) * P
-        q, qd, qdd = _sample(
-            [quintic(q_start[j], 0.0, 0.0, first.q[j], first.qd[j], first.qdd[j], n * P) for j in range(3)],
-            ts,
-        )
-        speed_ok = all(
-            np.abs(qd[:, j]).max() <= max(safety.approach_speed, abs(first.qd[j])) for j in range(3)
-        )
-        acc_ok = all(np.abs(qdd[:, j]).max() <= safety.acceleration_limit[j] for j in range(3))
-        if speed_ok and acc_ok:
+        q, qd, qdd = _sample([quintic(q_start[j], 0.0, 0.0, q_end[j], 0.0, 0.0, n * P) for j in range(3)], ts)
+        if all(
+            np.abs(qd[:, j]).max() <= safety.approach_speed
+            and np.abs(qdd[:, j]).max() <= safety.acceleration_limit[j]
+            for j in range(3)
+        ):
             break
         T += 0.1
+    return q, qd, qdd
+
+
+def with_approach(tr: Sampled, q_start: Vec3, safety: Any, min_time: float = 0.5) -> tuple[Sampled, int]:
+    """Prepend the approach from rest at q_start to the trajectory's first (q, qd, qdd): a quintic from
+    rest to rest (the shortest, in 0.1 s steps from ``min_time``, within ``approach_speed`` and the
+    acceleration limits: monotone, no swing) and, when the first sample is moving, a lead-in: from rest
+    a short distance before it (at most LEAD_IN_SHARE of ``approach_margin``) up to its velocity and
+    acceleration, a smoothstep in velocity. (One quintic from rest straight to a moving sample swings,
+    the further the longer it is.) The whole approach stays within the box of start and target plus
+    ``approach_margin`` on every joint, and within the acceleration limits; otherwise TrajectoryError in
+    the file's terms. Returns (plan, approach samples)."""
+    P = tr.period
+    first = tr.at(0)
+    m = safety.approach_margin
+    v0, a0 = list(first.qd), list(first.qdd)
+    moving = any(abs(v0[j]) > 1e-12 or abs(a0[j]) > 1e-12 for j in range(3))
+    if moving:
+        vmax = max(abs(x) for x in v0)
+        # a smoothstep in velocity to vmax over tau peaks at 1.5 vmax / tau and covers vmax tau / 2
+        tau = (
+            1.0
+            if vmax == 0.0
+            else min(MAX_LEAD_IN_S, 1.5 * vmax / LEAD_IN_ACCEL, LEAD_IN_SHARE * 2.0 * m / vmax)
+        )
+        nl = max(10, round(tau / P))
+        tau = nl * P
+        q_lead = [first.q[j] - v0[j] * tau / 2.0 + a0[j] * tau * tau / 12.0 for j in range(3)]
+    else:
+        nl, tau, q_lead = 0, 0.0, list(first.q)
+    q, qd, qdd = _rest_to_rest(q_start, q_lead, P, safety, min_time)
+    if nl:
+        ts = np.arange(nl) * P
+        lq, lqd, lqdd = _sample(
+            [quintic(q_lead[j], 0.0, 0.0, first.q[j], v0[j], a0[j], tau) for j in range(3)], ts
+        )
+        q, qd, qdd = np.concatenate([q, lq]), np.concatenate([qd, lqd]), np.concatenate([qdd, lqdd])
+    box = [(min(q_start[j], first.q[j]) - m, max(q_start[j], first.q[j]) + m) for j in range(3)]
+    for j in range(3):
+        lo, hi = box[j]
+        worst = float(q[:, j].max() if q[:, j].max() - hi >= lo - q[:, j].min() else q[:, j].min())
+        acc = float(np.abs(qdd[:, j]).max())
+        why = ""
+        if not lo - 1e-12 <= worst <= hi + 1e-12:
+            why = (
+                f"the approach would take joint {j + 1} to {worst:.3f} rad, outside [{lo:.3f}, {hi:.3f}]"
+                f" (start and target +- approach_margin {m:g} rad)"
+            )
+        elif acc > safety.acceleration_limit[j]:
+            why = (
+                f"reaching it needs {acc:.3g} rad/s^2 on joint {j + 1} within approach_margin {m:g} rad"
+                f" (acceleration limit {safety.acceleration_limit[j]:g})"
+            )
+        if why:
+            v = [round(float(x), 3) for x in v0]
+            a = [round(float(x), 3) for x in a0]
+            raise TrajectoryError(
+                f"{tr.name} starts with qd = {v} rad/s, qdd = {a} rad/s^2 at its first row (t = 0 s in the"
+                f" file): {why}. Start it at rest (qd = qdd = 0 at its first row), or slower",
+                t=0.0,
+            )
+    n = q.shape[0]
     plan = Sampled(
         tr.name,
         P,

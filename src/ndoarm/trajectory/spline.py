@@ -25,7 +25,10 @@ def _dense_fit(t: np.ndarray, q: np.ndarray):
 
 def spline(wp: Waypoints):
     """A C2 interpolant of the waypoints (scipy): quintic Hermite through q, qd, qdd when all are given,
-    cubic Hermite with q, qd; with q alone, a cubic spline at rest at both ends for poses, or for a dense
+    cubic Hermite with q, qd; with q alone, for poses, a quintic Hermite through the clamped cubic
+    spline's velocities and accelerations at the poses but at rest with zero acceleration at both ends
+    (the clamped cubic alone starts with an acceleration step: 33 rad/s^2 for docs/client.md's `wave`,
+    which no approach from rest can meet without swinging), or for a dense
     file (median spacing < DENSE_SPACING_S) a least-squares fit (``_dense_fit``). Returns
     f(t) -> (q, qd, qdd)."""
     from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
@@ -38,7 +41,12 @@ def spline(wp: Waypoints):
     elif len(t) > 8 and float(np.median(np.diff(t))) < DENSE_SPACING_S:
         pp = _dense_fit(t, wp.q)
     else:
-        pp = CubicSpline(t, wp.q, axis=0, bc_type="clamped")
+        # the clamped cubic's velocities and accelerations at the poses, but zero acceleration at the
+        # two ends: a quintic Hermite through them (C2, as local as the cubic: no ringing)
+        cs = CubicSpline(t, wp.q, axis=0, bc_type="clamped")
+        qd, qdd = cs(t, 1), cs(t, 2)
+        qdd[0] = qdd[-1] = 0.0
+        pp = BPoly.from_derivatives(t, np.stack([wp.q, qd, qdd], axis=1))
     d1, d2 = pp.derivative(1), pp.derivative(2)
 
     def f(ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
