@@ -1,5 +1,5 @@
 """The package's structure is its architecture (docs/architecture.md): no import cycles, the pure layers
-import no IO, and every file and class fits on a few screens."""
+import no IO, every file fits on a few screens, and no class is a stack of mixins."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PURE = ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor", "ndoarm.identify")
 IO = ("ndoarm.daemon", "ndoarm.bus", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.sim", "ndoarm.cli")
 MAX_FILE_LINES = 350
-MAX_CLASS_LINES = 200
+MAX_BASES = 2  # a class with more bases is a long class cut into mixins: model the concept instead
 
 
 def _modules() -> dict[str, Path]:
@@ -96,16 +96,20 @@ def test_the_pure_layers_import_no_io():
     assert {m: v for m, v in bad.items() if v} == {}
 
 
-def test_files_and_classes_fit_on_a_few_screens():
+def test_files_fit_on_a_few_screens():
     long_files = {
         m: n for m, p in _modules().items() if (n := len(p.read_text().splitlines())) > MAX_FILE_LINES
     }
-    long_classes = {}
+    assert long_files == {}
+
+
+def test_no_class_has_more_than_two_bases():
+    many = {}
     for m, p in _modules().items():
         for node in ast.walk(ast.parse(p.read_text())):
-            if isinstance(node, ast.ClassDef) and node.end_lineno - node.lineno + 1 > MAX_CLASS_LINES:
-                long_classes[f"{m}.{node.name}"] = node.end_lineno - node.lineno + 1
-    assert long_files == {} and long_classes == {}
+            if isinstance(node, ast.ClassDef) and len(node.bases) > MAX_BASES:
+                many[f"{m}.{node.name}"] = len(node.bases)
+    assert many == {}
 
 
 LAYERS = (  # docs/architecture.md, top to bottom: a module may import its own layer and the ones above

@@ -11,6 +11,7 @@ from typing import Any
 
 from ndoarm.control.base import friction_summary
 from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.machine import Event
 from ndoarm.daemon.requests import Request
 from ndoarm.daemon.safety import State
 from ndoarm.trajectory import load_waypoints
@@ -90,8 +91,7 @@ class RequestApi:
             self._stop_loop.set()
 
     def start(self, name: str = "paper") -> Any:
-        if self.state != State.HOLD:
-            raise RequestError("bad_state", f"start needs HOLD, the daemon is {self.state.name}")
+        self._guard(Event.START)  # before the plan is built (the loop checks again when it takes it)
         from_q = self.motion.hold_q
         plan, n = self.store.plan(name, from_q)
         return self._call("start", plan=plan, approach_n=n, name=name, from_q=from_q)

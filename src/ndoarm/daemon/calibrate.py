@@ -19,7 +19,8 @@ from ndoarm.control.model import Vec3
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.homing import Calibration, HomingError, StopSeek
 from ndoarm.daemon.homing_config import ambiguity_period
-from ndoarm.daemon.safety import ACTIVE, State
+from ndoarm.daemon.machine import Event
+from ndoarm.daemon.safety import ACTIVE
 
 Frames = list[tuple[int, bytes]]
 
@@ -64,8 +65,7 @@ class HomingRequests:
                 )
 
     def _home(self, a: dict[str, Any]) -> tuple[Frames | None, Any]:
-        if self.state != State.IDLE:
-            raise RequestError("bad_state", f"home needs IDLE, the daemon is {self.state.name}")
+        self._guard(Event.HOME)
         joints = a.get("joints") or [0, 1, 2]
         at = str(a.get("at", ""))
         self._replies_ok([0, 1, 2])
@@ -108,7 +108,7 @@ class HomingRequests:
         self.governor.reset(fb_q)
         self.safety.reset_saturation()
         self.controller.reset(ArmState(fb_q, fb.velocity()))
-        self._set_state(State.HOMING, f"home: guided moves to the stops of joints {stops}")
+        self._go(Event.SEEK, f"home: guided moves to the stops of joints {stops}")
         return [self.codec.special(i, "enter") for i in range(3)], {**result, "state": "HOMING"}
 
     def _homing_reference(self) -> RefSample:
@@ -139,14 +139,11 @@ class HomingRequests:
             else:
                 self.seek = None
                 self.motion.hold(s.q_ref_tuple())
-                self._set_state(State.HOLD, "homed")
+                self._go(Event.HOMED)
         return (out[0], out[1], out[2])
 
     def _zero(self, a: dict[str, Any]) -> tuple[Frames | None, Any]:
-        if self.state != State.IDLE:
-            raise RequestError(
-                "bad_state", f"zero needs IDLE (the arm held by hand), the daemon is {self.state.name}"
-            )
+        self._guard(Event.ZERO)
         i = a.get("joint")
         if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i <= 2:
             raise RequestError("bad_request", f"zero needs a joint 0, 1 or 2, got {i!r}")
@@ -176,10 +173,7 @@ class HomingRequests:
         return frames, {"joint": i, "pose": pose, "offset": off, "joints": self.cal.summary()}
 
     def _clear_faults(self) -> tuple[Frames | None, Any]:
-        if self.state in ACTIVE:
-            raise RequestError(
-                "bad_state", f"clear-faults needs IDLE or FAULT, the daemon is {self.state.name}"
-            )
+        self._guard(Event.CLEAR_FAULTS)
         frames: Frames = []
         sent = []
         for i, j in enumerate(self.cfg.joints):

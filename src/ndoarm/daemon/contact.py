@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from ndoarm.control.contact import Contact
+from ndoarm.daemon.machine import Event
 from ndoarm.daemon.safety import State
 
 # Where a contact is a contact: while the arm follows a reference or holds one. Not while homing (a
@@ -42,8 +43,7 @@ def on_contact(d: Any) -> str | None:
             f"beyond {c.threshold:.3g} N m"
         )
     d.motion.hold(d.feedback.position())
-    if d.state != State.HOLD:
-        d._set_state(State.HOLD, f"contact on joint {c.joint} ({name}): holding the measured pose")
+    d._go(Event.CONTACT, f"contact on joint {c.joint} ({name}): holding the measured pose")
     d.controller.contact.reset()
     return None
 

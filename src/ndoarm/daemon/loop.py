@@ -30,6 +30,7 @@ from ndoarm.daemon.config import DaemonConfig
 from ndoarm.daemon.contact import on_contact
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.homing import HomingError
+from ndoarm.daemon.machine import Event, Machine
 from ndoarm.daemon.motion import ZERO3, Motion
 from ndoarm.daemon.pacing import Pacing
 from ndoarm.daemon.plans import TrajectoryStore
@@ -80,7 +81,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.store = TrajectoryStore(
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
         )
-        self.state = State.IDLE
+        self.machine = Machine(log)  # the state, changed only through its table (daemon/machine.py)
         self.fault_reason = ""
         self.fault_k = -1  # the cycle of the last FAULT
         self.k = 0
@@ -103,6 +104,8 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.warm: tuple[int, ...] = ()  # joints at or above their warning temperature
         self.granted: dict[str, Any] = {}  # the RT set-up: asked, granted, missing (daemon/realtime.py)
         self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.trajectories.paper_duration_s, self.T))
+
+    state = property(lambda self: self.machine.state)
 
     # joint feedback, as the hooks and tests read it
     q = property(lambda self: self.feedback.q)
@@ -166,7 +169,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.motion.ref = ref
         if event and self.state in (State.RUNNING, State.STOPPING):
             self.motion.hold_q = ref.q  # where the reference is (the source's end, unless braked short)
-            self._set_state(State.HOLD, event)
+            self._go(Event.FINISHED if self.state == State.RUNNING else Event.STOPPED, event)
         return ref
 
     def _control(self, ref: RefSample, wall: float) -> list[tuple[int, bytes]]:

@@ -15,9 +15,10 @@ from __future__ import annotations
 import math
 import time
 
+from ndoarm.daemon.machine import Event
 from ndoarm.daemon.realtime import apply as apply_realtime
 from ndoarm.daemon.realtime import freeze_gc, unfreeze_gc
-from ndoarm.daemon.safety import ACTIVE, State
+from ndoarm.daemon.safety import ACTIVE
 
 
 class Pacing:
@@ -100,7 +101,7 @@ class Pacing:
         if self._exit_done.is_set():
             return
         if self.state in ACTIVE:
-            self._set_state(State.IDLE, "loop ended")
+            self._go(Event.LOOP_ENDED)
             for arb, data in self._zero_and_exit():
                 self.bus.send(arb, data)
             self.log.info("final_frames", frames="zero torque then exit motor mode, every joint")

@@ -18,8 +18,9 @@ from typing import Any
 from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState
 from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.machine import Event, RefusedError
 from ndoarm.daemon.motion import ZERO3
-from ndoarm.daemon.safety import ACTIVE, State
+from ndoarm.daemon.safety import ACTIVE
 
 EXIT_SERVICE_LOST = 6  # ndod's exit code when its service process died
 MAX_PENDING = 64  # requests taken off the queue per cycle to look for an e-stop among them
@@ -69,10 +70,16 @@ class RequestHandling:
             req.finish()
         return frames
 
-    def _set_state(self, s: State, why: str = "") -> None:
-        if s != self.state:
-            self.log.info("state", old=self.state.name, new=s.name, why=why, k=self.k)
-            self.state = s
+    def _go(self, event: Event, why: str = "") -> None:
+        """A state change, through the one table (daemon/machine.py)."""
+        self.machine.fire(event, why, self.k)
+
+    def _guard(self, event: Event) -> None:
+        """The table's guard for a request: RequestError bad_state naming what it needs."""
+        try:
+            self.machine.check(event)
+        except RefusedError as exc:
+            raise RequestError("bad_state", str(exc)) from None
 
     def _handle(self, req: Request) -> tuple[list[tuple[int, bytes]] | None, Any]:
         kind, a = req.kind, req.args
@@ -82,8 +89,7 @@ class RequestHandling:
             self.bus.purge()  # stale replies must not be mistaken for fresh ones
             return frames, {"state": self.state.name}
         if kind == "enable":
-            if s != State.IDLE:
-                raise RequestError("bad_state", f"enable needs IDLE, the daemon is {s.name}")
+            self._guard(Event.ENABLE)
             fb = self.feedback
             why = (
                 self.safety.check_enable(
@@ -111,36 +117,30 @@ class RequestHandling:
             self.governor.reset(q)
             self.safety.reset_saturation()
             self.controller.reset(ArmState(q, fb.velocity()))
-            self._set_state(State.HOLD, "enable")
+            self._go(Event.ENABLE)
             return [self.codec.special(i, "enter") for i in range(3)], {"state": "HOLD", "hold_q": list(q)}
         if kind == "disable":
-            if s not in ACTIVE:
-                raise RequestError(
-                    "bad_state", f"disable needs HOLD, RUNNING or STOPPING, the daemon is {s.name}"
-                )
+            self._guard(Event.DISABLE)
             self.motion.clear()
             self.seek = self.stream = None
-            self._set_state(State.IDLE, "disable")
+            self._go(Event.DISABLE)
             return self._zero_and_exit(), {"state": "IDLE"}
         if kind == "start":
-            if s != State.HOLD:
-                raise RequestError("bad_state", f"start needs HOLD, the daemon is {s.name}")
+            self._guard(Event.START)
             if tuple(a["from_q"]) != self.motion.hold_q:
                 raise RequestError("retry", "the hold position changed while the plan was built; start again")
             self.motion.run(a["plan"], a["approach_n"], a["name"], self.k)
-            self._set_state(State.RUNNING, f"start {a['name']}")
+            self._go(Event.START, f"start {a['name']}")
             return None, {"state": "RUNNING", "trajectory": a["name"], "approach_s": a["approach_n"] * self.T}
         if kind == "stop":
-            if s != State.RUNNING:
-                raise RequestError("bad_state", f"stop needs RUNNING, the daemon is {s.name}")
+            self._guard(Event.STOP)
             stop_s = self.motion.begin_stop(self.k, self.cfg.safety.stop_time_s)
-            self._set_state(State.STOPPING, "stop")
+            self._go(Event.STOP)
             return None, {"state": "STOPPING", "stop_s": stop_s}
         if kind == "reset":
-            if s != State.FAULT:
-                raise RequestError("bad_state", f"reset clears a FAULT, the daemon is {s.name}")
+            self._guard(Event.RESET)
             self.fault_reason = ""
-            self._set_state(State.IDLE, "reset")
+            self._go(Event.RESET)
             return None, {"state": "IDLE"}
         if kind == "gains_show":
             return self._gains_show()
@@ -167,7 +167,7 @@ class RequestHandling:
             frames = self._zero_and_exit() if s in ACTIVE else None
             if s in ACTIVE:
                 why = a.get("why", "shutdown")
-                self._set_state(State.IDLE, why)
+                self._go(Event.SHUTDOWN, why)
                 self.log.info("final_frames", why=why, frames="zero torque then exit motor mode, every joint")
             self._stop_loop.set()
             return frames, {"state": self.state.name}
@@ -179,7 +179,7 @@ class RequestHandling:
         self.safety.counters.faults += 1
         self.motion.clear()
         self.seek = self.stream = None
-        self._set_state(State.FAULT, reason)
+        self._go(Event.FAULT, reason)
         fb = self.feedback
         self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))
         return self._zero_and_exit()

@@ -8,6 +8,7 @@ from typing import Any
 
 from ndoarm.control.controllers import RefSample
 from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.machine import Event
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.streaming import Stream, check_setpoint
 
@@ -18,12 +19,11 @@ class StreamRequests:
     stream: Stream | None = None  # the STREAMING reference; none until stream_begin
 
     def _stream_begin(self) -> tuple[None, Any]:
-        if self.state != State.HOLD:
-            raise RequestError("bad_state", f"stream_begin needs HOLD, the daemon is {self.state.name}")
+        self._guard(Event.STREAM_BEGIN)
         self.stream = Stream(
             self.cfg.streaming, self.T, self.motion.hold_q, self.k, self.cfg.safety.jerk_limit
         )
-        self._set_state(State.STREAMING, "stream_begin")
+        self._go(Event.STREAM_BEGIN)
         return None, {"state": "STREAMING", "from_q": list(self.motion.hold_q), **self._stream_limits()}
 
     def _stream_limits(self) -> dict[str, Any]:
@@ -31,23 +31,22 @@ class StreamRequests:
         return {"holdover_s": c.holdover_s, "max_step": c.max_step}
 
     def _stream_end(self, why: str = "stream_end") -> tuple[None, Any]:
-        if self.state != State.STREAMING:
-            raise RequestError("bad_state", f"stream_end needs STREAMING, the daemon is {self.state.name}")
-        stop_s = self._stream_stop(why)
+        self._guard(Event.STREAM_END)
+        stop_s = self._stream_stop(Event.STREAM_END, why)
         return None, {"state": "STOPPING", "stop_s": stop_s}
 
-    def _stream_stop(self, why: str) -> float:
+    def _stream_stop(self, event: Event, why: str) -> float:
         assert self.stream is not None
         self.stream = None  # the stop starts from the governed reference (motion.ref)
         stop_s = self.motion.begin_stop(self.k, self.cfg.streaming.stop_time_s)
-        self._set_state(State.STOPPING, why)
+        self._go(event, why)
         return stop_s
 
     def _setpoint(self, a: dict[str, Any]) -> tuple[None, Any]:
         """In-process: check, then take (ndod's service process checks and forwards instead)."""
         s = self.stream
-        if self.state != State.STREAMING or s is None:
-            raise RequestError("bad_state", f"setpoints need STREAMING, the daemon is {self.state.name}")
+        self._guard(Event.SETPOINT)
+        assert s is not None
         sf = self.cfg.safety
         try:
             q, qd, qdd = check_setpoint(
@@ -72,7 +71,9 @@ class StreamRequests:
         assert s is not None
         if s.expired(self.k):
             held = (self.k - s.last_k) * self.T
-            self._stream_stop(f"stream holdover: no setpoint for {held:.3f} s, stopping to rest")
+            self._stream_stop(
+                Event.HOLDOVER, f"stream holdover: no setpoint for {held:.3f} s, stopping to rest"
+            )
             ref, _ = self.motion.reference(self.k)
             return ref
         self.motion.ref = s.reference(self.k)

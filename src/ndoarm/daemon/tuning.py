@@ -23,6 +23,7 @@ from ndoarm.control.feedback import friction_model
 from ndoarm.control.gains import ControllerConfig
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.gains import as_section, change
+from ndoarm.daemon.machine import Event
 from ndoarm.daemon.safety import State
 from ndoarm.motor.joints import reply_lsb
 
@@ -78,11 +79,7 @@ class GainRequests:
         return None, {"controller": self.controller.name, "gains": as_section(self.controller.cfg)}
 
     def _gains_set(self, a: dict[str, Any]) -> tuple[None, Any]:
-        if self.state not in SAFE_STATES:
-            raise RequestError(
-                "bad_state",
-                f"gains change in IDLE, HOLD or FAULT, the daemon is {self.state.name}: stop first",
-            )
+        self._guard(Event.GAINS_SET)
         new_cfg: ControllerConfig = a["config"]
         old = self.controller
         new = make_controller(new_cfg, self.cfg.arm, reply_lsb=reply_lsb(self.cfg.joints))
