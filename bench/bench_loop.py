@@ -164,7 +164,9 @@ def isolated(n: int) -> dict:
     codec = codec_for_config(CONFIG, cfg.joints)
     frames = [
         can.Message(arbitration_id=a, data=d, is_extended_id=False)
-        for a, d in (codec.encode_reply(i, 0.01 * i, 0.0, 0.0, 30.0, 1 if i == 2 else 0) for i in range(3))
+        for a, d in (
+            codec.motor.encode_reply(i, 0.01 * i, 0.0, 0.0, 30.0, 1 if i == 2 else 0) for i in range(3)
+        )
     ]
     d = Daemon(cfg, _CannedBus(frames), codec, LOG, pacing="replies")
     d.cycle(0.0)

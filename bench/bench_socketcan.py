@@ -155,7 +155,7 @@ def cycle(n: int, path: str) -> float:
     replies = [
         can.Message(arbitration_id=a, data=codec_reply, is_extended_id=False)
         for a, codec_reply in (
-            codec.encode_reply(i, q[i], 0.0, 0.0, 30.0, _enabled(cfg, i)) for i in range(3)
+            codec.motor.encode_reply(i, q[i], 0.0, 0.0, 30.0, _enabled(cfg, i)) for i in range(3)
         )
     ]
     times = []

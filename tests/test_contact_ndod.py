@@ -43,7 +43,9 @@ def test_a_contact_while_tracking_faults_within_20_ms_naming_the_joint(rig):  # 
     for cmd_id in (1, 2, 3):  # zero torque, then exit motor mode, on every joint
         mine = [m for m in frames if m.arbitration_id == cmd_id]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
-        assert exits and abs(d.codec.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+        assert (
+            exits and abs(d.codec.motor.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+        )
     assert d.safety.counters.contacts == 1
 
 

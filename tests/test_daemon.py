@@ -194,7 +194,7 @@ def test_a_silent_joint_faults_within_3_cycles_with_zero_torque(rig):
     # third cycle without a reply sends zero torque, then exit motor mode
     assert exits[0] - 1 <= 3
     zero = cmd_to_shoulder[exits[0] - 1]
-    dec = d.codec.decode_command(0x2, bytes(zero.data))
+    dec = d.codec.motor.decode_command(0x2, bytes(zero.data))
     assert dec.kind == "command" and abs(dec.t_ff) < 0.005
     # the other motors were told the same
     assert any(bytes(m.data) == EXIT_MOTOR_MODE and m.arbitration_id == 0x1 for m in after)
@@ -266,7 +266,7 @@ def test_sigterm_stops_with_zero_torque_and_exit(rig):
     assert not r.loop.is_alive()
     after = [m for m in r.spied(n0) if m.arbitration_id in (1, 2, 3)]
     assert [bytes(m.data) for m in after[-3:]] == [EXIT_MOTOR_MODE] * 3
-    zeros = [d.codec.decode_command(m.arbitration_id, bytes(m.data)) for m in after[-6:-3]]
+    zeros = [d.codec.motor.decode_command(m.arbitration_id, bytes(m.data)) for m in after[-6:-3]]
     assert all(z.kind == "command" and abs(z.t_ff) < 0.005 for z in zeros)
     assert not any(m.enabled for m in r.sim.motors)
 
@@ -405,7 +405,9 @@ def test_a_power_cut_of_every_motor_faults_and_reset_then_enable_work_once_they_
     for cmd_id in (1, 2, 3):
         mine = [m for m in frames if m.arbitration_id == cmd_id]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
-        assert exits and abs(d.codec.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+        assert (
+            exits and abs(d.codec.motor.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+        )
     r.wait(lambda d: d.t > 1.2 and d.ages == [0, 0, 0], "the motors answering again", timeout=60)
     assert not any(m.enabled for m in r.sim.motors)  # back from a power cut: disabled, as at power-up
     d.reset()

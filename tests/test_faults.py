@@ -157,7 +157,7 @@ def _zero_then_exit(r: ClockRig, frames: list[can.Message]) -> None:
         mine = [m for m in frames if m.arbitration_id == arb]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
         assert exits, f"no exit frame to motor {arb}"
-        before = r.codec.decode_command(arb, bytes(mine[exits[0] - 1].data))
+        before = r.codec.motor.decode_command(arb, bytes(mine[exits[0] - 1].data))
         assert before.kind == "command" and abs(before.t_ff) < 0.005
 
 

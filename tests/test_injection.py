@@ -43,7 +43,9 @@ def _faulted_within_3_cycles_with_zero_torque(r, n0: int, start: str, silent: bo
     for cmd_id in (1, 2, 3):
         mine = [m for m in frames if m.arbitration_id == cmd_id]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
-        assert exits and abs(d.codec.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+        assert (
+            exits and abs(d.codec.motor.decode_command(cmd_id, bytes(mine[exits[0] - 1].data)).t_ff) < 0.005
+        )
 
 
 CASES = {

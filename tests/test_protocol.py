@@ -444,7 +444,7 @@ def test_motor_side_reply_encoding_matches_firmware_and_round_trips(model):
         j = rnd.randrange(3)
         p, v, t = rnd.uniform(-13, 13), rnd.uniform(-55, 55), rnd.uniform(-20, 20)
         temp, code = rnd.randrange(0, 120), rnd.choice([0, 1, 8, 13])
-        arb, data = codec.encode_reply(j, p, v, t, temp, code)
+        arb, data = codec.motor.encode_reply(j, p, v, t, temp, code)
         assert arb == 0x11 + j
         raw = [
             f2u_nearest(x, rg.lo, rg.hi, rg.bits)
@@ -461,11 +461,11 @@ def test_motor_side_reply_encoding_matches_firmware_and_round_trips(model):
 def test_motor_side_command_decoding():
     codec = codec_for("dm-j4310")
     _, data = codec.encode_command(1, 1.0, -2.0, 30.0, 1.5, -4.0)
-    cmd = codec.decode_command(2, data)
+    cmd = codec.motor.decode_command(2, data)
     assert cmd.joint == 1 and cmd.kind == "command"
     assert cmd.p_des == pytest.approx(1.0, abs=4e-4) and cmd.t_ff == pytest.approx(-4.0, abs=5e-3)
     assert cmd.kp == pytest.approx(30.0, abs=0.07) and cmd.kd == pytest.approx(1.5, abs=7e-4)
     for kind in ("enter", "exit", "zero"):
-        assert codec.decode_command(3, codec.special(2, kind)[1]).kind == kind
-    assert isinstance(codec.decode_command(9, data), Rejected)
-    assert codec.decode_command(1, data[:5]).reason == "length"
+        assert codec.motor.decode_command(3, codec.special(2, kind)[1]).kind == kind
+    assert isinstance(codec.motor.decode_command(9, data), Rejected)
+    assert codec.motor.decode_command(1, data[:5]).reason == "length"

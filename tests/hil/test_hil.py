@@ -52,7 +52,7 @@ def test_kill_9_the_arm_faults_within_3_cycles_then_a_dead_daemon_is_reported(hi
         n, zero = _last_reply_then_exit(frames, reply_id, cmd_id)
         # the command computed from the last reply, at most two more on stale feedback, then zero torque
         assert n - 1 <= 3, (joint, n)
-        assert abs(codec.decode_command(cmd_id, zero).t_ff) < 0.005
+        assert abs(codec.motor.decode_command(cmd_id, zero).t_ff) < 0.005
     nd.signal(signal.SIGKILL)
     nd.p.wait(30)
     r = hil.ctl("status", check=False)

@@ -24,9 +24,11 @@ from ndoarm.motor.motor_side import MotorSide
 from ndoarm.motor.replies import ReplyDecoder
 
 
-class Codec(CommandEncoder, ReplyDecoder, MotorSide):
-    """Encode torque commands and decode replies for the 3 joints of a joint map, with a loaded DBC."""
+class Codec(CommandEncoder, ReplyDecoder):
+    """Encode torque commands and decode replies for the 3 joints of a joint map, with a loaded DBC;
+    ``motor``: the motors' side of the same frames (what a motor makes of a command, its reply)."""
 
     def __init__(self, db: Any, joints: tuple[JointMap, JointMap, JointMap], *, fast: bool = True) -> None:
         super().__init__(db, joints, fast=fast)
         self._init_torque_plan()
+        self.motor = MotorSide(self)

@@ -7,21 +7,27 @@ from ndoarm.motor.fields import CodecTables
 from ndoarm.motor.frames import SPECIAL_FRAMES, MotorCommand, Rejected
 
 
-class MotorSide(CodecTables):
+class MotorSide:
+    """The motor's view of a codec's frame layout (``codec.motor``): a value of its own, not a base of
+    the host-side Codec."""
+
+    def __init__(self, tables: CodecTables) -> None:
+        self.t = tables
+
     def decode_command(self, arbitration_id: int, data: bytes) -> MotorCommand | Rejected:
         """What a motor makes of a frame on its command id: a special frame or the five fields in motor
         units (no joint mapping: the motor knows nothing of the arm)."""
-        joint = self._joint_by_cmd_id.get(arbitration_id)
+        joint = self.t._joint_by_cmd_id.get(arbitration_id)
         if joint is None:
             return Rejected("unknown_id", arbitration_id, f"no joint is commanded on id {arbitration_id:#x}")
-        if len(data) != self._cmd_len[joint]:
+        if len(data) != self.t._cmd_len[joint]:
             return Rejected("length", arbitration_id, f"{len(data)} bytes on command id {arbitration_id:#x}")
         data = bytes(data)
         for kind, frame in SPECIAL_FRAMES.items():
             if data == frame:
                 return MotorCommand(joint, kind, 0.0, 0.0, 0.0, 0.0, 0.0)
         n = int.from_bytes(data, "big")
-        f = self._cmd_fields[joint]
+        f = self.t._cmd_fields[joint]
         v = [
             ((n >> f[k].shift) & f[k].mask) * f[k].scale + f[k].offset
             for k in ("p_des", "v_des", "kp", "kd", "t_ff")
@@ -39,8 +45,8 @@ class MotorSide(CodecTables):
     ) -> tuple[int, bytes]:
         """A motor's reply in its variant, from motor-side values (clamped to the frame's ranges, round to
         nearest). ``code``: CubeMars error code, or the Damiao status nibble (1 = enabled)."""
-        j = self.joints[joint]
-        f = self._reply_fields[(j.reply_id, j.can_id)]
+        j = self.t.joints[joint]
+        f = self.t._reply_fields[(j.reply_id, j.can_id)]
         vals: dict[str, float] = {
             "motor_id": j.can_id,
             "position": position,
@@ -60,4 +66,4 @@ class MotorSide(CodecTables):
                 v = fl.hi
             raw = int((v - fl.offset) / fl.scale + 0.5)
             n |= min(raw, fl.mask) << fl.shift
-        return j.reply_id, n.to_bytes(self._reply_len[j.reply_id], "big")
+        return j.reply_id, n.to_bytes(self.t._reply_len[j.reply_id], "big")

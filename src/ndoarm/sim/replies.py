@@ -62,7 +62,7 @@ class ReplyFaults:
         m = self.motors[i]
         p, v = self._motor_side(i, self.plant.q, self.plant.qd)
         tau_m = self.applied[i] / (j.direction * j.gear_ratio)
-        arb, data = self.codec.encode_reply(i, p - m.zero, v, tau_m, self.temperatures[i], m.code())
+        arb, data = self.codec.motor.encode_reply(i, p - m.zero, v, tau_m, self.temperatures[i], m.code())
         if f.reply_delay_s > 0.0:
             self.counters["delayed"] += 1
             self.pending.append((t + f.reply_delay_s, arb, data))

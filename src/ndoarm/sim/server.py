@@ -166,7 +166,7 @@ class SimArm(ReplyFaults, Injections):
             return
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
             return
-        cmd = self.codec.decode_command(msg.arbitration_id, bytes(msg.data))
+        cmd = self.codec.motor.decode_command(msg.arbitration_id, bytes(msg.data))
         if isinstance(cmd, Rejected):
             if cmd.reason != "unknown_id":  # other ids (our own replies, other nodes) are not for us
                 self.counters["rejected"] += 1
