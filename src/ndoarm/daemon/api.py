@@ -11,6 +11,7 @@ from typing import Any
 
 from ndoarm.control.base import friction_summary
 from ndoarm.daemon.errors import RequestError
+from ndoarm.daemon.gains import change
 from ndoarm.daemon.machine import Event
 from ndoarm.daemon.requests import Request
 from ndoarm.daemon.safety import State
@@ -91,7 +92,7 @@ class RequestApi:
             self._stop_loop.set()
 
     def start(self, name: str = "paper") -> Any:
-        self._guard(Event.START)  # before the plan is built (the loop checks again when it takes it)
+        self.guard(Event.START)  # before the plan is built (the loop checks again when it takes it)
         from_q = self.motion.hold_q
         plan, n = self.store.plan(name, from_q)
         return self._call("start", plan=plan, approach_n=n, name=name, from_q=from_q)
@@ -107,6 +108,13 @@ class RequestApi:
 
     def list_trajectories(self) -> list[dict[str, Any]]:
         return self.store.listing()
+
+    def gains(self, changes: dict[str, Any]) -> Any:
+        """In-process: validate ``changes`` ({"reaching.k2": [..], ...}) as ndod's service does, apply."""
+        c = self.controller.cfg
+        new, diff, ev = change(c, changes, self.cfg.safety.torque_limit, self.cfg.arm.scaled(c.hbar))
+        res = self._call("gains_set", config=new, diff=diff)
+        return {**res, "observer_eigenvalues": ev}
 
     def status(self) -> dict[str, Any]:
         fb = self.feedback

@@ -43,7 +43,7 @@ def on_contact(d: Any) -> str | None:
             f"beyond {c.threshold:.3g} N m"
         )
     d.motion.hold(d.feedback.position())
-    d._go(Event.CONTACT, f"contact on joint {c.joint} ({name}): holding the measured pose")
+    d.go(Event.CONTACT, f"contact on joint {c.joint} ({name}): holding the measured pose")
     d.controller.contact.reset()
     return None
 

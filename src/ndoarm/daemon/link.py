@@ -106,7 +106,7 @@ class LoopLink:
         elif kind == "stats":
             self._answer(rid, True, d.stats_summary())
         elif kind == "sp":  # a streaming setpoint: no answer (the service checked it)
-            d.take_setpoint(msg[2])
+            d.streams.take(msg[2])
         elif kind == "req":
             what, args = msg[2], msg[3]
             if what == "start":

@@ -12,10 +12,8 @@ One cycle (``cycle``): read -> request -> reference -> control -> limit -> write
 from __future__ import annotations
 
 import math
-import queue
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -25,20 +23,21 @@ from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.model import Vec3
 from ndoarm.daemon.api import RequestApi
-from ndoarm.daemon.calibrate import HomingRequests
+from ndoarm.daemon.calibrate import HomingDesk
 from ndoarm.daemon.config import DaemonConfig
 from ndoarm.daemon.contact import on_contact
+from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.homing import HomingError
-from ndoarm.daemon.machine import Event, Machine
+from ndoarm.daemon.machine import Event, Machine, RefusedError
 from ndoarm.daemon.motion import ZERO3, Motion
 from ndoarm.daemon.pacing import Pacing
 from ndoarm.daemon.plans import TrajectoryStore
-from ndoarm.daemon.requests import Request, RequestHandling
+from ndoarm.daemon.requests import RequestDesk
 from ndoarm.daemon.safety import ACTIVE, TRACKING, Safety, State
-from ndoarm.daemon.stream_requests import StreamRequests
+from ndoarm.daemon.stream_requests import StreamDesk
 from ndoarm.daemon.timing import LoopStats, PeriodicTimer
-from ndoarm.daemon.tuning import GainRequests
+from ndoarm.daemon.tuning import GainDesk
 from ndoarm.motor import Codec, JointReply
 from ndoarm.motor.joints import reply_lsb
 from ndoarm.telemetry import Ring
@@ -48,10 +47,11 @@ from ndoarm.trajectory.envelope import Envelope, Governor
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
-class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Pacing, RequestApi):
-    """The loop: its collaborators (feedback, calibration, motion, controller, safety, codec and bus,
-    ring), the cycle, and (from the mixins) request handling, homing, pacing and the in-process API, each
-    in its own module."""
+class Daemon(RequestApi, Pacing):
+    """The loop: its collaborators (feedback, motion and the governor, controller, safety, codec and
+    bus, ring), the state machine, the desks that own requests, homing, streaming and gains, and the
+    cycle. Its bases are its two faces: the in-process API (daemon/api.py) and the pacing of the cycle
+    (daemon/pacing.py)."""
 
     def __init__(
         self,
@@ -75,7 +75,9 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.controller = make_controller(cfg.controller, cfg.arm, reply_lsb=reply_lsb(cfg.joints))
         self.safety = Safety(cfg.safety, self.T)
         self.feedback = JointFeedback(cfg.safety, self.T)
-        self._init_homing(stored_calibration)
+        self.homing = HomingDesk(self, stored_calibration)  # the calibration and the homing run
+        self.streams = StreamDesk(self)  # the stream of STREAMING
+        self.gains_desk = GainDesk(self)
         self.motion = Motion(self.T)
         self.governor = Governor(Envelope.of(cfg.safety, self.T))
         self.store = TrajectoryStore(
@@ -87,8 +89,8 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.k = 0
         self.t = 0.0
         self.tau: Vec3 = ZERO3
-        self.requests: queue.SimpleQueue[Request] = queue.SimpleQueue()
-        self._pending: deque[Request] = deque()
+        self.requests_desk = RequestDesk(self)
+        self.requests = self.requests_desk.queue  # callers put their Request here
         self.link: Any = None  # the service process's pipes (ndod), pumped once per cycle
         self.ring = ring or Ring(cfg.ring_size)
         self.stats = LoopStats()
@@ -106,6 +108,11 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.trajectories.paper_duration_s, self.T))
 
     state = property(lambda self: self.machine.state)
+    # the desks' state, as status and the tests read it
+    cal = property(lambda self: self.homing.cal)
+    seek = property(lambda self: self.homing.seek)
+    seek_queue = property(lambda self: self.homing.seek_queue)
+    stream = property(lambda self: self.streams.stream)
 
     # joint feedback, as the hooks and tests read it
     q = property(lambda self: self.feedback.q)
@@ -140,7 +147,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         self._take(wall)
         self.feedback.end_read(self.k, self._truncated)
         self._truncated = False
-        self.power_fault = self._check_power_cycles()
+        self.homing.power_fault = self.homing.check_power_cycles()
         temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
         if not (self.warm or temps[0] >= w[0] or temps[1] >= w[1] or temps[2] >= w[2]):
             return  # the usual cycle: nothing warm
@@ -160,16 +167,16 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         acceleration and jerk limits, whatever the source proposes."""
         event = ""
         if self.state == State.HOMING:
-            prop = self._homing_reference()
+            prop = self.homing.reference()
         elif self.state == State.STREAMING:
-            prop = self._stream_reference()
+            prop = self.streams.reference()
         else:
             prop, event = self.motion.reference(self.k)
-        ref = self.governor.step(prop, self._limits_apply())
+        ref = self.governor.step(prop, self.homing.limits_apply())
         self.motion.ref = ref
         if event and self.state in (State.RUNNING, State.STOPPING):
             self.motion.hold_q = ref.q  # where the reference is (the source's end, unless braked short)
-            self._go(Event.FINISHED if self.state == State.RUNNING else Event.STOPPED, event)
+            self.go(Event.FINISHED if self.state == State.RUNNING else Event.STOPPED, event)
         return ref
 
     def _control(self, ref: RefSample, wall: float) -> list[tuple[int, bytes]]:
@@ -178,9 +185,9 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
         q, qd = fb.position(), fb.velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
-        homed = self._limits_apply()
+        homed = self.homing.limits_apply()
         why = (
-            self.power_fault
+            self.homing.power_fault
             or sf.check_feedback(
                 q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature, homed
             )
@@ -200,12 +207,12 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
                 why = sf.check_saturation()
             if why is None and self.state == State.HOMING:
                 try:
-                    tau = self._homing_cap(q, qd, tau)
+                    tau = self.homing.cap(q, qd, tau)
                 except HomingError as exc:
                     why = f"homing_failed: {exc}"
 
         if why is not None:
-            return self._fault(why)
+            return self.fault(why)
         return self._torque_frames(tau)
 
     def _torque_frames(self, tau: Vec3) -> list[tuple[int, bytes]]:
@@ -219,6 +226,36 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
             self.tau = ZERO3
             return [self.codec.special(i, "exit") for i in range(3)]
         return self._torque_frames(ZERO3)
+
+    def go(self, event: Event, why: str = "") -> None:
+        """A state change, through the one table (daemon/machine.py)."""
+        self.machine.fire(event, why, self.k)
+
+    def guard(self, event: Event) -> None:
+        """The table's guard for a request: RequestError bad_state naming what it needs."""
+        try:
+            self.machine.check(event)
+        except RefusedError as exc:
+            raise RequestError("bad_state", str(exc)) from None
+
+    def fault(self, reason: str) -> list[tuple[int, bytes]]:
+        self.fault_reason = reason
+        self.fault_k = self.k
+        self.safety.counters.faults += 1
+        self.motion.clear()
+        self.homing.seek = self.streams.stream = None
+        self.go(Event.FAULT, reason)
+        fb = self.feedback
+        self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))
+        return self.zero_and_exit()
+
+    def zero_and_exit(self) -> list[tuple[int, bytes]]:
+        """Zero torque at once, then exit motor mode (the order matters: a motor that misses the exit frame
+        still holds zero torque)."""
+        self.tau = ZERO3
+        return [self.codec.encode_torque(i, 0.0) for i in range(3)] + [
+            self.codec.special(i, "exit") for i in range(3)
+        ]
 
     # ------------------------------------------------------------------------------------------------
     # write and record
@@ -254,7 +291,7 @@ class Daemon(RequestHandling, HomingRequests, StreamRequests, GainRequests, Paci
     def cycle(self, wall: float) -> None:
         """One control cycle: read, request, reference, control + limit, write, record."""
         self._read(wall)
-        frames = self._poll_request()
+        frames = self.requests_desk.poll()
         if frames is None:
             frames = self._control(self._reference(), wall) if self.state in ACTIVE else self._idle_frames()
         self._write(frames)

@@ -44,7 +44,7 @@ class Pacing:
             unfreeze_gc(rt.gc_freeze)
             self.running = False
             self.final_frames()
-            self._fail_pending()
+            self.requests_desk.fail_pending()
             self.log.info("loop_stopped", cycles=self.stats.cycles, state=self.state.name)
 
     def _step(self, k: int, late: float, max_cycles: int | None, max_time: float | None) -> bool:
@@ -101,8 +101,8 @@ class Pacing:
         if self._exit_done.is_set():
             return
         if self.state in ACTIVE:
-            self._go(Event.LOOP_ENDED)
-            for arb, data in self._zero_and_exit():
+            self.go(Event.LOOP_ENDED)
+            for arb, data in self.zero_and_exit():
                 self.bus.send(arb, data)
             self.log.info("final_frames", frames="zero torque then exit motor mode, every joint")
         deadline = self.clock() + 0.02

@@ -1,6 +1,7 @@
-"""Requests and the state machine, on the loop's thread: the Request a caller waits on, and the mixin that
-takes one per cycle (an e-stop before anything else waiting) and carries it out: enable, disable, start,
-stop, estop, reset, shutdown, and a lost service process. Any failed check ends in ``_fault``: zero
+"""Requests, on the loop's thread: the Request a caller waits on, and the desk that takes one per cycle
+(an e-stop before anything else waiting) and carries it out: enable, disable, start, stop, estop, reset,
+shutdown, a lost service process here; homing, streaming and gains by their desks. The state changes
+through the daemon's machine (daemon/machine.py). Any failed check ends in ``Daemon.fault``: zero
 torque to every joint, then exit motor mode.
 
 States: IDLE (motors disabled, replies read) -> HOLD (enabled, tracking the position captured at enable)
@@ -12,14 +13,14 @@ from __future__ import annotations
 
 import queue
 import threading
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
 from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState
 from ndoarm.daemon.errors import RequestError
-from ndoarm.daemon.machine import Event, RefusedError
-from ndoarm.daemon.motion import ZERO3
+from ndoarm.daemon.machine import Event
 from ndoarm.daemon.safety import ACTIVE
 
 EXIT_SERVICE_LOST = 6  # ndod's exit code when its service process died
@@ -43,18 +44,24 @@ class Request:
         self.done.set()
 
 
-class RequestHandling:
-    """The loop's request side (a mixin of Daemon: it acts on the loop's own state)."""
+class RequestDesk:
+    """The requests of the daemon ``d``: the queue callers put them on, one taken per cycle (an e-stop
+    before anything else waiting), each carried out here or by the desk that owns what it changes
+    (homing, streaming, gains), the state changed through the daemon's machine."""
 
-    requests: queue.SimpleQueue[Request]
+    def __init__(self, d: Any) -> None:
+        self.d = d
+        self.queue: queue.SimpleQueue[Request] = queue.SimpleQueue()
+        self.pending: deque[Request] = deque()
 
-    def _poll_request(self) -> list[tuple[int, bytes]] | None:
-        if self.link is not None:
-            self.link.pump(self)
-        pend = self._pending
+    def poll(self) -> list[tuple[int, bytes]] | None:
+        d = self.d
+        if d.link is not None:
+            d.link.pump(d)
+        pend = self.pending
         while len(pend) < MAX_PENDING:
             try:
-                pend.append(self.requests.get_nowait())
+                pend.append(self.queue.get_nowait())
             except queue.Empty:
                 break
         if not pend:
@@ -63,142 +70,113 @@ class RequestHandling:
         pend.remove(req)
         frames: list[tuple[int, bytes]] | None = None
         try:
-            frames, req.result = self._handle(req)
+            frames, req.result = self.handle(req)
         except RequestError as exc:
             req.error = exc
         finally:
             req.finish()
         return frames
 
-    def _go(self, event: Event, why: str = "") -> None:
-        """A state change, through the one table (daemon/machine.py)."""
-        self.machine.fire(event, why, self.k)
-
-    def _guard(self, event: Event) -> None:
-        """The table's guard for a request: RequestError bad_state naming what it needs."""
-        try:
-            self.machine.check(event)
-        except RefusedError as exc:
-            raise RequestError("bad_state", str(exc)) from None
-
-    def _handle(self, req: Request) -> tuple[list[tuple[int, bytes]] | None, Any]:
+    def handle(self, req: Request) -> tuple[list[tuple[int, bytes]] | None, Any]:
+        d = self.d
         kind, a = req.kind, req.args
-        s = self.state
+        s = d.state
         if kind == "estop":
-            frames = self._fault("estop: requested by operator")
-            self.bus.purge()  # stale replies must not be mistaken for fresh ones
-            return frames, {"state": self.state.name}
+            frames = d.fault("estop: requested by operator")
+            d.bus.purge()  # stale replies must not be mistaken for fresh ones
+            return frames, {"state": d.state.name}
         if kind == "enable":
-            self._guard(Event.ENABLE)
-            fb = self.feedback
+            d.guard(Event.ENABLE)
+            fb = d.feedback
             why = (
-                self.safety.check_enable(
+                d.safety.check_enable(
                     fb.position(),
                     fb.ages,
                     fb.faults,
                     fb.have,
                     fb.temperature,
-                    self.cal.homed(),
+                    d.cal.homed(),
                 )
                 or fb.inconsistency
-                or (f"the bus is {self.bus.state}" if self.bus.state in BUS_FAULT_STATES else None)
+                or (f"the bus is {d.bus.state}" if d.bus.state in BUS_FAULT_STATES else None)
             )
             if why:
                 raise RequestError("refused", f"not enabling: {why}")
-            unhomed = self.cal.unhomed()
+            unhomed = d.cal.unhomed()
             if unhomed:
-                names = ", ".join(f"{i} ({self.cfg.joints[i].name}, {self.cal.method(i)})" for i in unhomed)
+                names = ", ".join(f"{i} ({d.cfg.joints[i].name}, {d.cal.method(i)})" for i in unhomed)
                 raise RequestError(
                     "refused",
                     f"not enabling: joints {names} are not homed in this motor power cycle: ndoctl home",
                 )
             q = fb.position()
-            self.motion.hold(q)
-            self.governor.reset(q)
-            self.safety.reset_saturation()
-            self.controller.reset(ArmState(q, fb.velocity()))
-            self._go(Event.ENABLE)
-            return [self.codec.special(i, "enter") for i in range(3)], {"state": "HOLD", "hold_q": list(q)}
+            d.motion.hold(q)
+            d.governor.reset(q)
+            d.safety.reset_saturation()
+            d.controller.reset(ArmState(q, fb.velocity()))
+            d.go(Event.ENABLE)
+            return [d.codec.special(i, "enter") for i in range(3)], {"state": "HOLD", "hold_q": list(q)}
         if kind == "disable":
-            self._guard(Event.DISABLE)
-            self.motion.clear()
-            self.seek = self.stream = None
-            self._go(Event.DISABLE)
-            return self._zero_and_exit(), {"state": "IDLE"}
+            d.guard(Event.DISABLE)
+            d.motion.clear()
+            d.homing.seek = d.streams.stream = None
+            d.go(Event.DISABLE)
+            return d.zero_and_exit(), {"state": "IDLE"}
         if kind == "start":
-            self._guard(Event.START)
-            if tuple(a["from_q"]) != self.motion.hold_q:
+            d.guard(Event.START)
+            if tuple(a["from_q"]) != d.motion.hold_q:
                 raise RequestError("retry", "the hold position changed while the plan was built; start again")
-            self.motion.run(a["plan"], a["approach_n"], a["name"], self.k)
-            self._go(Event.START, f"start {a['name']}")
-            return None, {"state": "RUNNING", "trajectory": a["name"], "approach_s": a["approach_n"] * self.T}
+            d.motion.run(a["plan"], a["approach_n"], a["name"], d.k)
+            d.go(Event.START, f"start {a['name']}")
+            return None, {"state": "RUNNING", "trajectory": a["name"], "approach_s": a["approach_n"] * d.T}
         if kind == "stop":
-            self._guard(Event.STOP)
-            stop_s = self.motion.begin_stop(self.k, self.cfg.safety.stop_time_s)
-            self._go(Event.STOP)
+            d.guard(Event.STOP)
+            stop_s = d.motion.begin_stop(d.k, d.cfg.safety.stop_time_s)
+            d.go(Event.STOP)
             return None, {"state": "STOPPING", "stop_s": stop_s}
         if kind == "reset":
-            self._guard(Event.RESET)
-            self.fault_reason = ""
-            self._go(Event.RESET)
+            d.guard(Event.RESET)
+            d.fault_reason = ""
+            d.go(Event.RESET)
             return None, {"state": "IDLE"}
         if kind == "gains_show":
-            return self._gains_show()
+            return d.gains_desk.show()
         if kind == "gains_set":
-            return self._gains_set(a)
+            return d.gains_desk.set(a)
         if kind == "setpoint":
-            return self._setpoint(a)
+            return d.streams.setpoint(a)
         if kind == "stream_begin":
-            return self._stream_begin()
+            return d.streams.begin()
         if kind == "stream_end":
-            return self._stream_end()
+            return d.streams.end()
         if kind == "home":
-            return self._home(a)
+            return d.homing.home(a)
         if kind == "zero":
-            return self._zero(a)
+            return d.homing.zero(a)
         if kind == "clear_faults":
-            return self._clear_faults()
+            return d.homing.clear_faults()
         if kind == "service_lost":  # nobody can reach the daemon (nor e-stop it) through its socket
-            frames = self._fault("service_lost: the control socket's process died") if s in ACTIVE else None
-            self.exit_code = EXIT_SERVICE_LOST
-            self._stop_loop.set()
+            frames = d.fault("service_lost: the control socket's process died") if s in ACTIVE else None
+            d.exit_code = EXIT_SERVICE_LOST
+            d._stop_loop.set()
             return frames, None
         if kind == "shutdown":
-            frames = self._zero_and_exit() if s in ACTIVE else None
+            frames = d.zero_and_exit() if s in ACTIVE else None
             if s in ACTIVE:
                 why = a.get("why", "shutdown")
-                self._go(Event.SHUTDOWN, why)
-                self.log.info("final_frames", why=why, frames="zero torque then exit motor mode, every joint")
-            self._stop_loop.set()
-            return frames, {"state": self.state.name}
+                d.go(Event.SHUTDOWN, why)
+                d.log.info("final_frames", why=why, frames="zero torque then exit motor mode, every joint")
+            d._stop_loop.set()
+            return frames, {"state": d.state.name}
         raise RequestError("unknown_request", f"unknown request {kind!r}")
 
-    def _fault(self, reason: str) -> list[tuple[int, bytes]]:
-        self.fault_reason = reason
-        self.fault_k = self.k
-        self.safety.counters.faults += 1
-        self.motion.clear()
-        self.seek = self.stream = None
-        self._go(Event.FAULT, reason)
-        fb = self.feedback
-        self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))
-        return self._zero_and_exit()
-
-    def _zero_and_exit(self) -> list[tuple[int, bytes]]:
-        """Zero torque at once, then exit motor mode (the order matters: a motor that misses the exit frame
-        still holds zero torque)."""
-        self.tau = ZERO3
-        return [self.codec.encode_torque(i, 0.0) for i in range(3)] + [
-            self.codec.special(i, "exit") for i in range(3)
-        ]
-
-    def _fail_pending(self) -> None:
+    def fail_pending(self) -> None:
         while True:
             try:
-                self._pending.append(self.requests.get_nowait())
+                self.pending.append(self.queue.get_nowait())
             except queue.Empty:
                 break
-        while self._pending:
-            req = self._pending.popleft()
+        while self.pending:
+            req = self.pending.popleft()
             req.error = RequestError("not_running", "the control loop has stopped")
             req.finish()

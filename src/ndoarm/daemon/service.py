@@ -20,7 +20,9 @@ from typing import TYPE_CHECKING, Any
 from ndoarm.daemon.api import now_iso
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.link import ServiceLink
+from ndoarm.daemon.machine import Event, allowed_by_name, reason
 from ndoarm.daemon.plans import TrajectoryStore, waypoints_from_request
+from ndoarm.daemon.safety import State
 from ndoarm.daemon.server import Server
 from ndoarm.daemon.slots import Session
 from ndoarm.daemon.streaming import check_setpoint
@@ -157,10 +159,9 @@ class Handler:
         first from the stream's newest target), answered at once, then forwarded to the loop without
         waiting for it, coalesced to one per loop period (daemon/link.py, daemon/streaming.py)."""
         st = self.link.snapshot("status")
-        if st["state"] != "STREAMING" or self.sp_last is None:
-            raise IpcError(
-                "bad_state", f"setpoints need STREAMING (stream_begin), the daemon is {st['state']}"
-            )
+        why = allowed_by_name(st["state"], Event.SETPOINT)  # the state table's guard (daemon/machine.py)
+        if why is not None or self.sp_last is None:
+            raise IpcError("bad_state", why or reason(State[st["state"]], Event.SETPOINT))
         sf = self.cfg.safety
         with self.sp_lock:
             prev = mine.get("sp_prev") if mine.get("sp_stream") == self.sp_stream else None
@@ -184,8 +185,9 @@ class Handler:
     def _start(self, name: str) -> Any:
         self.store.get(name)  # an unknown name is the first thing to say
         st = self.link.snapshot("status", max_age=0.0)
-        if st["state"] != "HOLD":
-            raise IpcError("bad_state", f"start needs HOLD, the daemon is {st['state']}")
+        why = allowed_by_name(st["state"], Event.START)  # before the plan is built; the loop checks again
+        if why is not None:
+            raise IpcError("bad_state", why)
         from_q = tuple(st["hold_q"])
         plan, n = self.store.plan(name, from_q)  # the heavy part, here and not in the loop
         pid = self.link.send_plan(plan)

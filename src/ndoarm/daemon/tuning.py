@@ -1,4 +1,4 @@
-"""The loop's runtime-gains side (a mixin of Daemon): show the controller's gains, and apply a change
+"""The loop's runtime-gains desk: show the controller's gains, and apply a change
 validated by daemon/gains.py (every key within its bound, control/bounds.py); only in IDLE, HOLD or
 FAULT (never while the arm follows a motion).
 
@@ -22,12 +22,11 @@ from ndoarm.control.controllers import make_controller
 from ndoarm.control.feedback import friction_model
 from ndoarm.control.gains import ControllerConfig
 from ndoarm.daemon.errors import RequestError
-from ndoarm.daemon.gains import as_section, change
+from ndoarm.daemon.gains import as_section
 from ndoarm.daemon.machine import Event
 from ndoarm.daemon.safety import State
 from ndoarm.motor.joints import reply_lsb
 
-SAFE_STATES = (State.IDLE, State.HOLD, State.FAULT)
 GAINS_RAMP_S = 0.2  # CHOSEN: s over which a change's torque law ramps in (200 steps at 1 kHz)
 # CHOSEN: rad, the saturation check's trial step on every joint (26 position LSBs of an AK80-9, a
 # small push in HOLD): a change that saturates there would slam the joint at the first disturbance
@@ -72,50 +71,54 @@ def ramp_in(new: Controller, old: Controller, duration_s: float = GAINS_RAMP_S) 
     return n
 
 
-class GainRequests:
-    """Needs the Daemon's cfg, controller, feedback, motion, state, tau, log, k."""
+class GainDesk:
+    """Shows and changes the controller of the daemon ``d`` (its cfg, controller, feedback, motion,
+    machine, tau, log, k)."""
 
-    def _gains_show(self) -> tuple[None, Any]:
-        return None, {"controller": self.controller.name, "gains": as_section(self.controller.cfg)}
+    def __init__(self, d: Any) -> None:
+        self.d = d
 
-    def _gains_set(self, a: dict[str, Any]) -> tuple[None, Any]:
-        self._guard(Event.GAINS_SET)
+    def show(self) -> tuple[None, Any]:
+        return None, {"controller": self.d.controller.name, "gains": as_section(self.d.controller.cfg)}
+
+    def set(self, a: dict[str, Any]) -> tuple[None, Any]:
+        self.d.guard(Event.GAINS_SET)
         new_cfg: ControllerConfig = a["config"]
-        old = self.controller
-        new = make_controller(new_cfg, self.cfg.arm, reply_lsb=reply_lsb(self.cfg.joints))
+        old = self.d.controller
+        new = make_controller(new_cfg, self.d.cfg.arm, reply_lsb=reply_lsb(self.d.cfg.joints))
         why = self._saturates(new, old)
         if why is not None:
             raise RequestError("bad_argument", f"gains: {why}; refused, nothing changed")
         if new.observer is not None and old.observer is not None and new_cfg.observer == old.cfg.observer:
             new.observer = old.observer  # the same observer: its state goes on as it was
         elif new.observer is not None:
-            qd = self.feedback.velocity()
+            qd = self.d.feedback.velocity()
             qd = qd if all(x == x for x in qd) else (0.0, 0.0, 0.0)
             new.observer.reset(qd, old.last_dhat)  # re-initialized at the current estimate
         new.carry_from(old)
         ramp_in(new, old)
-        self.controller = new
+        self.d.controller = new
         diff = a.get("diff", {})
-        self.log.info("gains", changed={k: {"old": o, "new": n} for k, (o, n) in diff.items()}, k=self.k)
+        self.d.log.info("gains", changed={k: {"old": o, "new": n} for k, (o, n) in diff.items()}, k=self.d.k)
         changed = {k: [o, n] for k, (o, n) in diff.items()}
-        return None, {"changed": changed, "state": self.state.name, "k": self.k}
+        return None, {"changed": changed, "state": self.d.state.name, "k": self.d.k}
 
     def _saturates(self, new: Controller, old: Controller) -> str | None:
         """Where the candidate's torque reaches its limit at the current state (HOLD: the held reference
         and the running D-hat; IDLE / FAULT: the pose the next enable holds, D-hat 0), also with a trial
         step of +-TRIAL_STEP on every joint; None if nowhere. Nothing of ``old`` changes."""
-        q, qd = self.feedback.position(), self.feedback.velocity()
+        q, qd = self.d.feedback.position(), self.d.feedback.velocity()
         if not all(math.isfinite(x) for x in q):
             return None  # no state to judge by (no replies yet): enable refuses until there is
         qd = qd if all(math.isfinite(x) for x in qd) else _ZERO
-        if self.state == State.HOLD:
-            ref: RefSample = self.motion.ref
+        if self.d.state == State.HOLD:
+            ref: RefSample = self.d.motion.ref
             fo = _ff(old, ref.qd)
             dh = old.last_dhat
             dhat = (dh[0] + fo[0], dh[1] + fo[1], dh[2] + fo[2])  # the observer's D-hat (8i)
         else:
             ref, dhat = RefSample(q, _ZERO, _ZERO), _ZERO
-        lim = [min(a, b) for a, b in zip(new.tau_limit, self.cfg.safety.torque_limit, strict=True)]
+        lim = [min(a, b) for a, b in zip(new.tau_limit, self.d.cfg.safety.torque_limit, strict=True)]
         fn = _ff(new, ref.qd)
         for dq in (0.0, TRIAL_STEP, -TRIAL_STEP):
             x = ArmState((q[0] + dq, q[1] + dq, q[2] + dq), qd)
@@ -126,14 +129,7 @@ class GainRequests:
                     where = f" with a trial step of {dq:+g} rad on every joint" if dq else ""
                     return (
                         f"at the current state{where} the new gains command joint {i} "
-                        f"({self.cfg.joints[i].name}) {tau:.1f} N m, at or beyond its torque limit "
-                        f"{lim[i]:g} N m (now {self.tau[i]:.2f} N m)"
+                        f"({self.d.cfg.joints[i].name}) {tau:.1f} N m, at or beyond its torque limit "
+                        f"{lim[i]:g} N m (now {self.d.tau[i]:.2f} N m)"
                     )
         return None
-
-    def gains(self, changes: dict[str, Any]) -> Any:
-        """In-process: validate ``changes`` ({"reaching.k2": [..], ...}) as ndod's service does, apply."""
-        c = self.controller.cfg
-        new, diff, ev = change(c, changes, self.cfg.safety.torque_limit, self.cfg.arm.scaled(c.hbar))
-        res = self._call("gains_set", config=new, diff=diff)
-        return {**res, "observer_eigenvalues": ev}
