@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import select
 import shutil
 import socket
@@ -283,13 +282,20 @@ def test_the_protocols_bounds_are_the_daemons():
 
 
 def _csv(path: Path, n: int) -> Path:
-    with path.open("w") as f:  # full precision, as a planner writes
-        f.write("t,q1,q2,q3\n")
-        for k in range(n):
-            t = k / 1000.0
-            q = (0.2 * math.sin(0.05 * t), -1.2 + 0.1 * math.sin(0.03 * t), 0.1 * math.sin(0.02 * t))
-            f.write(f"{t!r},{q[0]!r},{q[1]!r},{q[2]!r}\n")
-    return path
+    """A full-precision CSV, as a planner writes it: bench/bench_load.py's writer (one copy)."""
+    import importlib.util
+    import sys
+
+    bench = str(Path(__file__).parents[1] / "bench")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)  # bench_load imports its neighbour ndod_proc
+    spec = importlib.util.spec_from_file_location(
+        "bench_load", Path(__file__).parents[1] / "bench" / "bench_load.py"
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.csv(path, n)
 
 
 def test_ndoctl_refuses_beyond_max_waypoints_before_sending(tmp_path, capsys):

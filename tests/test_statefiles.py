@@ -106,25 +106,19 @@ def test_a_calibration_nested_just_under_the_bound_is_parsed_and_refused_by_cont
     assert nesting_depth('{"a": "[[[[", "b": [[1]]}') == 3  # brackets inside strings do not count
 
 
-def test_a_fifo_as_the_calibration_file_does_not_hang(tmp_path):
-    p = calibration_path(tmp_path, CHANNEL)
+@pytest.mark.parametrize("which", ["calibration", "gains"])
+def test_a_fifo_as_a_state_file_does_not_hang(tmp_path, which):
+    if which == "calibration":
+        p = calibration_path(tmp_path, CHANNEL)
+        read = lambda log: _bounded(load_calibration, p, NAMES, log)  # noqa: E731
+    else:
+        base = load_config(CONFIGS / "platform.yaml").controller
+        p = gains_path(tmp_path, CHANNEL)
+        read = lambda log: _bounded(load_saved, p, base, log)  # noqa: E731
     os.mkfifo(p)
     log = Log()
     try:
-        assert _bounded(load_calibration, p, NAMES, log) is None
-    finally:
-        _unblock(p)
-    _warned(log, p, "not a regular file (a FIFO)")
-    assert not p.exists() and len(_set_aside(tmp_path, p.name)) == 1
-
-
-def test_a_fifo_as_the_gains_file_does_not_hang(tmp_path):
-    base = load_config(CONFIGS / "platform.yaml").controller
-    p = gains_path(tmp_path, CHANNEL)
-    os.mkfifo(p)
-    log = Log()
-    try:
-        assert _bounded(load_saved, p, base, log) is None
+        assert read(log) is None
     finally:
         _unblock(p)
     _warned(log, p, "not a regular file (a FIFO)")
