@@ -441,7 +441,10 @@ def test_unit_files_pass_systemd_analyze_verify(tmp_path):
     ("yaml_text", "message"),
     [
         ("arm: {link_masses: [1, 1]}", r"arm\.link_masses: expected 3 numbers"),
-        ("controller: {observer: {gain: -1}}", r"controller\.observer\.gain: expected a number > 0 <= 10000, got -1"),
+        (
+            "controller: {observer: {gain: -1}}",
+            r"controller\.observer\.gain: expected a number > 0 <= 10000, got -1",
+        ),
         ("controller: {name: pid}", r"controller\.name: expected one of ndo-bgftsmc"),
         ("joints: [{motor: ak80-9, can_id: 1}]", r"joints: expected a list of 3 joints"),
         ("bus: {bitrate: 500000}", r"bus\.bitrate: 6 frames .* 500 kbit/s"),
