@@ -22,6 +22,7 @@ from ndoarm.trajectory.envelope import (
     JointEnvelope,
     first_outside,
     safe,
+    safe_exact,
     stop_extent,
     stop_sample,
 )
@@ -61,6 +62,18 @@ def test_the_stop_extent_is_the_sampled_stops_extremes(v: float, a: float) -> No
         assert hi >= v * v / (2 * A) - 1e-12
     elif v < 0:
         assert lo <= -v * v / (2 * A) + 1e-12
+
+
+@settings(max_examples=3000, deadline=None)
+@given(
+    p=st.floats(-3.0, 3.0, allow_nan=False),
+    v=st.floats(-10, 10, allow_nan=False),
+    a=st.floats(-50, 50, allow_nan=False),
+)
+def test_the_screen_never_passes_what_the_exact_extent_refuses(p: float, v: float, a: float) -> None:
+    e = env1().joints[0]
+    if safe(e, e.lo, e.hi, p, v, a):
+        assert safe_exact(e, e.lo, e.hi, p, v, a), (p, v, a)
 
 
 def _source(kind: int, rng: np.random.Generator, p0: float, n: int) -> list[tuple[float, float, float]]:
@@ -195,3 +208,36 @@ def test_governor_sizes(n: int) -> None:
     g.reset([0.1] * n)
     assert g.ref.q == (0.1,) * n
     assert isinstance(e.joints[0], JointEnvelope)
+
+
+@pytest.mark.parametrize(("amax", "reported"), [(1.0, 0.0), (50.0, 50.0)])
+def test_a_source_cannot_accelerate_beyond_the_limit_through_the_continuity_slack(amax, reported) -> None:
+    """Review: each cycle's velocity slip (J T^2 / 2) was unchecked against A, so a source could speed up
+    while reporting qdd = 0 (A = 1: 2.5 rad/s^2 of real acceleration), or reach 52.5 rad/s^2 at A = 50."""
+    g = Governor(env1(a=amax))
+    g.reset((0.0,))
+    p = v = 0.0
+    g.p[0], g.v[0], g.a[0] = p, v, reported
+    vs = []
+    for _ in range(150):
+        p += v * T + reported * T * T / 2  # exact for the reported qdd ...
+        v += reported * T + 0.999 * J * T * T / 2  # ... but the velocity slips ahead, within the slack
+        r = g.step(ref1(p, v, reported), (True,))
+        vs.append(r.qd[0])
+    acc = np.diff(vs) / T  # the real acceleration of the reference
+    assert acc.max() <= amax + 1e-6, acc.max()
+
+
+def test_a_joint_homed_while_enabled_is_not_frozen_inside_the_margin() -> None:
+    """Review: after homing shifted a joint into the margin, its range (set at reset) froze it: every
+    proposal was braked, moves inward too."""
+    e = Envelope.from_limits([(-1.0, 1.0)], [V], [A], [J], 0.1, T)
+    g = Governor(e)
+    g.reset((0.3,))
+    g.step(ref1(0.3, 0.0, 0.0), (False,))  # seeking its stop: limits do not apply
+    g.shift(0, 0.68)  # homed: its angles moved by +0.68 (0.98, inside the 0.1 margin)
+    r = g.step(ref1(0.98, 0.0, 0.0), (True,))
+    assert r.q[0] == 0.98
+    for _ in range(2000):
+        r = g.step(ref1(0.5, 0.0, 0.0), (True,))
+    assert abs(r.q[0] - 0.5) < 1e-6

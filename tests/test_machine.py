@@ -20,7 +20,7 @@ GRID = """
 enable               H - - - - - -
 disable              - I I I - I I
 start                - R - - - - -
-stop                 - - S - - - -
+stop                 - - S - - - S
 estop                F F F F F F F
 reset                - - - - I - -
 home                 I - - - - - -

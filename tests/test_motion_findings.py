@@ -133,3 +133,20 @@ def test_a_plan_error_names_the_time_in_the_file(cfg):
     assert " s in the file" in msg, msg
     t_file = float(msg.split("t=")[1].split(" s in the file")[0])
     assert 1.0 < t_file < 2.0, msg
+
+
+def test_the_operators_stop_ends_a_stream_smoothly(rig):  # noqa: F811
+    """Review: `stop` was refused while STREAMING ("stop needs RUNNING"); it now ends the stream as
+    stream_end does (the smooth stop, then HOLD)."""
+    r = rig(SimConfig(pace="lockstep", q0=HANG))
+    d = r.daemon
+    d.enable()
+    d.stream_begin()
+    t0 = d.t
+    for i in range(1, 11):
+        r.wait_sim_time(t0 + i / 100.0)
+        d.setpoint((0.005 * i, HANG[1], 0.0))
+    res = d.stop_motion()
+    assert res["state"] == "STOPPING"
+    r.wait(lambda d: d.state in (State.HOLD, State.FAULT), "the stop", timeout=60)
+    assert d.state == State.HOLD, d.fault_reason

@@ -78,6 +78,8 @@ def test_no_torque_jump_at_the_end_of_the_paper_trajectory():
         r.wait(lambda d: d.state == State.HOLD, "the end of the trajectory", timeout=300)
         r.wait_sim_time(d.t + 0.5)
         rows, _, _ = d.ring.read(first)
+        # the validated plan (approach, trajectory, appended stop) passed the governor unchanged
+        assert d.governor.shaped == 0 and d.governor.braked == 0, (d.governor.shaped, d.governor.braked)
     finally:
         r.close()
     state = rows[:, COLUMNS.index("state")]

@@ -129,7 +129,9 @@ class HomingDesk:
             self.cal.set(i, off, "stop", self.home_at)
             fb.set_offset(i, off)
             self.d.governor.shift(i, delta)
-            s.found(delta, q[i], self.d.cfg.safety.position_limits[i])
+            lo, hi = self.d.cfg.safety.position_limits[i]
+            m = self.d.cfg.safety.limit_margin  # back off into the governed range, not just the limits
+            s.found(delta, q[i], (lo + m, hi - m))
             self.d.log.info("homed", joint=i, by="stop", offset=off, q=fb.q[i], k=self.d.k)
         elif s.phase == "done":
             if self.seek_queue:

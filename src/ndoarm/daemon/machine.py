@@ -67,7 +67,7 @@ TABLE: dict[Event, dict[State, State]] = {
     E.ENABLE: {IDLE: HOLD},
     E.DISABLE: {s: IDLE for s in ACTIVE},
     E.START: {HOLD: RUNNING},
-    E.STOP: {RUNNING: STOPPING},
+    E.STOP: {RUNNING: STOPPING, STREAMING: STOPPING},  # STREAMING: as stream_end
     E.ESTOP: {s: FAULT for s in _ALL},
     E.RESET: {FAULT: IDLE},
     E.HOME: {IDLE: IDLE},

@@ -21,7 +21,7 @@ from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.machine import Event
-from ndoarm.daemon.safety import ACTIVE
+from ndoarm.daemon.safety import ACTIVE, State
 
 EXIT_SERVICE_LOST = 6  # ndod's exit code when its service process died
 MAX_PENDING = 64  # requests taken off the queue per cycle to look for an e-stop among them
@@ -131,6 +131,8 @@ class RequestDesk:
             return None, {"state": "RUNNING", "trajectory": a["name"], "approach_s": a["approach_n"] * d.T}
         if kind == "stop":
             d.guard(Event.STOP)
+            if s == State.STREAMING:  # the operator's stop ends a stream as stream_end does
+                return d.streams.end("stop")
             stop_s = d.motion.begin_stop(d.k, d.cfg.safety.stop_time_s)
             d.go(Event.STOP)
             return None, {"state": "STOPPING", "stop_s": stop_s}

@@ -133,7 +133,7 @@ def parse_safety(
         position_limits=(lims[0], lims[1], lims[2]),
         velocity_limit=vec3(d, "velocity_limit", path, (10.0, 10.0, 10.0), lo=0.0, lo_open=True),
         acceleration_limit=vec3(d, "acceleration_limit", path, (50.0, 50.0, 50.0), lo=0.0, lo_open=True),
-        jerk_limit=vec3(d, "jerk_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True),
+        jerk_limit=vec3(d, "jerk_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True, hi=1e6),
         limit_margin=margin,
         approach_margin=number(d, "approach_margin", path, 0.8, lo=0.0, hi=3.0),
         max_missed_replies=mm,

@@ -146,11 +146,24 @@ def stop_sample(p: float, v: float, a: float, A: float, J: float, t: float) -> t
 
 
 def safe(e: JointEnvelope, lo: float, hi: float, p: float, v: float, a: float) -> bool:
-    """The state is inside [lo, hi] and within the bounds, and so is the whole stop from it."""
+    """The state is inside [lo, hi] and within the bounds, and so is the whole stop from it. A
+    conservative screen first (speed at most |v| + a^2 / 2J over the longest the stop can last), the
+    exact extent only where the screen cannot tell."""
     if not (lo - EPS <= p <= hi + EPS and abs(v) <= e.v + EPS and abs(a) <= e.a + EPS):
         return False
     if v == 0.0 and a == 0.0:
         return True
+    s = abs(v) + a * a / (2.0 * e.j)
+    reach = s * (abs(a) / e.j + s / e.a + 2.0 * e.a / e.j)
+    if lo <= p - reach and p + reach <= hi and s <= e.v:
+        return True
+    return safe_exact(e, lo, hi, p, v, a)
+
+
+def safe_exact(e: JointEnvelope, lo: float, hi: float, p: float, v: float, a: float) -> bool:
+    """``safe`` without the screen: the stop's exact extent."""
+    if not (lo - EPS <= p <= hi + EPS and abs(v) <= e.v + EPS and abs(a) <= e.a + EPS):
+        return False
     dlo, dhi, vmax = stop_extent(v, a, e.a, e.j)
     return lo - EPS <= p + dlo and p + dhi <= hi + EPS and vmax <= e.v + EPS
 
@@ -184,6 +197,7 @@ class Governor:
         self.hi = [j.hi for j in env.joints]
         self.ref = RefSample(tuple(self.p), tuple(self.v), tuple(self.a))  # type: ignore[arg-type]
         self.mode = [PASSED] * n  # this cycle's, per joint
+        self.was_bounded = [True] * n
         self.shaped = 0  # cycles in which some joint's proposal was shaped (tracked within the bounds)
         self.braked = 0  # cycles in which some joint braked to stay inside
 
@@ -207,8 +221,11 @@ class Governor:
         any_shaped = any_braked = False
         for i in range(self.n):
             e = self.env.joints[i]
-            lo, hi = (self.lo[i], self.hi[i]) if bounded[i] else (-math.inf, math.inf)
             p, v, a = self.p[i], self.v[i], self.a[i]
+            if bounded[i] and not self.was_bounded[i]:  # limits apply from now: from where it is
+                self.lo[i], self.hi[i] = min(e.lo, p), max(e.hi, p)
+            self.was_bounded[i] = bounded[i]
+            lo, hi = (self.lo[i], self.hi[i]) if bounded[i] else (-math.inf, math.inf)
             pp, pv, pa = prop.q[i], prop.qd[i], prop.qdd[i]
             if _continuous(e, T, p, v, a, pp, pv, pa) and safe(e, lo, hi, pp, pv, pa):
                 out, mode = (pp, pv, pa), PASSED
@@ -234,6 +251,10 @@ def _continuous(
     if not (math.isfinite(pp) and math.isfinite(pv) and math.isfinite(pa)):
         return False
     if abs(pa - a) > e.j * T + EPS:
+        return False
+    # the motion between the samples, not only the values they report: the slack below must not let a
+    # source accelerate (or move) beyond the limits while reporting qdd = 0 (or qd = 0)
+    if abs(pv - v) > e.a * T + EPS or abs(pp - p) > e.v * T + EPS:
         return False
     if abs(pv - v - (a + pa) * T / 2.0) > e.j * T * T / 2.0 + EPS:
         return False
@@ -298,6 +319,11 @@ def first_outside(
             (np.abs(pv) > e.v + EPS, f"velocity beyond {e.v:g} rad/s"),
             (np.abs(pa) > e.a + EPS, f"acceleration beyond {e.a:g} rad/s^2"),
             (np.abs(pa - a) > e.j * T + EPS, f"jerk beyond {e.j:g} rad/s^3"),
+            (~(np.isfinite(pp) & np.isfinite(pv) & np.isfinite(pa)), "not finite"),
+            (
+                (np.abs(pv - v) > e.a * T + EPS) | (np.abs(pp - p) > e.v * T + EPS),
+                "moves faster between samples than the velocity or acceleration limit",
+            ),
             (
                 (np.abs(pv - v - (a + pa) * T / 2) > e.j * T * T / 2 + EPS)
                 | (np.abs(pp - p - v * T - (2 * a + pa) * T * T / 6) > e.j * T**3 / 6 + EPS),
