@@ -95,15 +95,18 @@ def naive(n: int, chan: str) -> dict:
     T = d.T
     late, comp = np.zeros(n), np.zeros(n)
     t_start = time.monotonic()
+    extra = 0  # the cycles run while the enable goes through: each a cycle of its own (k advances)
     try:
         for k in range(n):
             if k == 10:  # let the enable request through
                 while d.state.name == "IDLE" and time.monotonic() - t_start < 5:
+                    d.k = k + extra
+                    extra += 1
                     d.cycle(time.monotonic())
                     time.sleep(T)
             t0 = time.perf_counter()
             late[k] = (time.monotonic() - (t_start + k * T)) * 1e6
-            d.k = k
+            d.k = k + extra
             d.cycle(time.monotonic())
             comp[k] = (time.perf_counter() - t0) * 1e6
             time.sleep(T)
@@ -172,13 +175,16 @@ def isolated(n: int) -> dict:
     d.cycle(0.0)
     d.running = True
     threading.Thread(target=d.enable, daemon=True).start()
+    k0 = 1
     while d.state.name != "HOLD":
-        d.cycle(0.0)
+        d.k = k0  # every cycle a cycle of its own
+        k0 += 1
+        d.cycle(k0 * 1e-3)
     comp = np.zeros(n)
     for k in range(n):
         t0 = time.perf_counter()
-        d.k = k
-        d.cycle(k * 1e-3)
+        d.k = k0 + k
+        d.cycle((k0 + k) * 1e-3)
         comp[k] = (time.perf_counter() - t0) * 1e6
     d.running = False
     nan = float("nan")

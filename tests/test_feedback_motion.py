@@ -88,3 +88,18 @@ def test_a_new_zero_or_calibration_moves_the_window_with_it():
     assert _first_refusal(fb, [0.0] * 60, [0.0] * 60, range(30, 90)) is None
     fb.forget(1)  # the motor's own zero moved: its next reply starts a new history
     assert _first_refusal(fb, [0.3] * 60, [0.0] * 60, range(90, 150)) is None
+
+
+def test_replies_read_again_at_one_cycle_cannot_raise():
+    """Issue 25 item 3: a rig calling the cycle again and again at one k filled the window with replies
+    of one instant, and the check divided by a span of 0 (ZeroDivisionError in the loop). A check in the
+    loop must not be able to raise: replies of an instant already seen add nothing to the window."""
+    fb = JointFeedback(CFG, T)
+    for n in range(3 * MOTION_WINDOW):  # the plant moves on between the reads; the cycle does not
+        _feed(fb, 7, (0.0, 0.1 + 0.02 * n, 0.0), (0.0, 0.0, 0.0))  # may be refused; must not raise
+    # and the window goes on from there as usual
+    fb = JointFeedback(CFG, T)
+    for _ in range(3 * MOTION_WINDOW):
+        assert _feed(fb, 7, (0.0, 0.1, 0.0), (0.0, 0.0, 0.0)) is None
+    qs = np.full(MOTION_WINDOW + 10, 0.1)
+    assert _first_refusal(fb, qs, np.zeros(len(qs)), ks=list(range(8, 8 + len(qs)))) is None

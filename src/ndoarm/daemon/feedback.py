@@ -133,6 +133,8 @@ class JointFeedback:
             h.append((k, qi, vi, 0.0, 0.0))
             return
         kp, _, vp, ip, sp = h[-1]
+        if k <= kp:  # a reply of an instant already in the window (a rig re-running one cycle): no motion
+            return
         dt = (k - kp) * self.T
         ik, sk = ip + 0.5 * (vp + vi) * dt, sp + dt * dt
         h.append((k, qi, vi, ik, sk))  # drops the oldest once the window is full
