@@ -150,8 +150,10 @@ def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
     print("steady-state max |e| (rad):", err.max(axis=0), "rms:", np.sqrt((err**2).mean(axis=0)))
     assert err.max() < 0.01, err.max(axis=0)
     # the simulated arm's ground truth agrees (it is what the joints really did)
+    t_before = d.t  # the loop runs on while this reads: bracket the arm's last time between two reads
     truth = np.array(r.sim.truth)
-    assert truth[-1, 0] == pytest.approx(d.t, abs=0.01)
+    t_after = d.t
+    assert t_before - 0.01 <= truth[-1, 0] <= t_after + 0.01, (t_before, truth[-1, 0], t_after)
     # stop from HOLD is refused, disable works and the motors leave motor mode
     with pytest.raises(RequestError, match="stop needs RUNNING"):
         d.stop_motion()

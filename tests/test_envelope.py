@@ -20,12 +20,12 @@ from ndoarm.trajectory.envelope import (
     Envelope,
     Governor,
     JointEnvelope,
-    first_outside,
     safe,
     safe_exact,
     stop_extent,
     stop_sample,
 )
+from ndoarm.trajectory.validate import first_outside
 
 T = 1e-3
 LIM = (-3.0, 3.0)

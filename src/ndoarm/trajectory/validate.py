@@ -3,12 +3,13 @@ nominal model needs. Pure."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from ndoarm.control.model import consts, coriolis_times, mass_times, terms
-from ndoarm.trajectory.envelope import Envelope, first_outside
+from ndoarm.trajectory.envelope import EPS, Envelope, safe
 from ndoarm.trajectory.sources import Sampled, TrajectoryError
 
 
@@ -67,3 +68,68 @@ def validate(tr: Sampled, safety: Any, nominal: Any, start: Any = None) -> None:
                     " (too fast or too far)",
                     t=k * tr.period,
                 )
+
+
+def first_outside(
+    env: Envelope, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, start: Sequence[float] | None = None
+) -> tuple[int, int, str] | None:
+    """The first sample (index, joint, why) a governor would not pass unchanged, or None. ``start``: the
+    pose at rest the plan starts from (its first sample is checked against it); else the first sample is
+    taken as given. Vectorised for the bounds and continuity; the stop's extent is exact per sample."""
+    T = env.period
+    for j, e in enumerate(env.joints):
+        if start is not None:  # the plan's first sample against the pose at rest it starts from
+            P = np.concatenate([[float(start[j])], q[:, j]])
+            V = np.concatenate([[0.0], qd[:, j]])
+            Acc = np.concatenate([[0.0], qdd[:, j]])
+            off = 0
+        else:  # the first sample as given
+            P, V, Acc = q[:, j], qd[:, j], qdd[:, j]
+            off = 1
+        p, v, a, pp, pv, pa = P[:-1], V[:-1], Acc[:-1], P[1:], V[1:], Acc[1:]
+        checks = (
+            (np.abs(pv) > e.v + EPS, f"velocity beyond {e.v:g} rad/s"),
+            (np.abs(pa) > e.a + EPS, f"acceleration beyond {e.a:g} rad/s^2"),
+            (np.abs(pa - a) > e.j * T + EPS, f"jerk beyond {e.j:g} rad/s^3"),
+            (~(np.isfinite(pp) & np.isfinite(pv) & np.isfinite(pa)), "not finite"),
+            (
+                (np.abs(pv - v) > e.a * T + EPS) | (np.abs(pp - p) > e.v * T + EPS),
+                "moves faster between samples than the velocity or acceleration limit",
+            ),
+            (
+                (np.abs(pv - v - (a + pa) * T / 2) > e.j * T * T / 2 + EPS)
+                | (np.abs(pp - p - v * T - (2 * a + pa) * T * T / 6) > e.j * T**3 / 6 + EPS),
+                "a jump (position or velocity not continuous with the sample before)",
+            ),
+            (
+                (pp < e.lo - EPS) | (pp > e.hi + EPS),
+                f"position outside [{e.lo:g}, {e.hi:g}] (limits less margin)",
+            ),
+        )
+        bad = [(int(np.argmax(m)), why) for m, why in checks if m.any()]
+        # the stop from each sample: a conservative screen first (|v| + a^2/2J over the longest stop
+        # time), the exact extent only where the screen cannot tell
+        s = np.abs(pv) + pa * pa / (2 * e.j)
+        t_stop = np.abs(pa) / e.j + s / e.a + 2 * e.a / e.j
+        reach = s * t_stop
+        near = np.nonzero((pp - reach < e.lo) | (pp + reach > e.hi) | (s > e.v))[0]
+        for k in near:
+            if not safe(e, e.lo, e.hi, float(pp[k]), float(pv[k]), float(pa[k])):
+                bad.append((int(k), f"cannot stop inside [{e.lo:g}, {e.hi:g}] from it (stopping distance)"))
+                break
+        if start is None:  # the first sample's own bounds
+            e0 = (
+                (abs(V[0]) > e.v + EPS) or (abs(Acc[0]) > e.a + EPS) or not (e.lo - EPS <= P[0] <= e.hi + EPS)
+            )
+            if e0 or not safe(e, e.lo, e.hi, float(P[0]), float(V[0]), float(Acc[0])):
+                bad.append(
+                    (
+                        -1,
+                        "outside the envelope (position within limits less margin, velocity,"
+                        " acceleration, stopping distance)",
+                    )
+                )
+        if bad:
+            k, why = min(bad)
+            return k + off, j, why
+    return None
