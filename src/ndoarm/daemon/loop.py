@@ -15,9 +15,8 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
-
-import can
 
 from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
@@ -44,6 +43,18 @@ from ndoarm.telemetry import Ring
 from ndoarm.trajectory import Sinusoid, sample_sinusoid
 from ndoarm.trajectory.envelope import Envelope, Governor
 
+Frame = tuple[int, bytes, bool, bool, float]  # (arbitration id, data, extended, remote, bus timestamp)
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """What the core decided this cycle, for the shell to carry out."""
+
+    frames: list[tuple[int, bytes]]
+    purge: bool  # drop the receive queue before sending (an e-stop: stale replies must not pass as fresh)
+    row: tuple[float, ...]  # the telemetry row
+
+
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
@@ -67,6 +78,8 @@ class Daemon(RequestApi, Pacing):
     ) -> None:
         self.cfg = cfg
         self.bus = bus
+        self.bus_state: str = getattr(bus, "state", "error-active")  # as the shell last read it
+        self.purge = False  # the core asks the shell to drop the receive queue (e-stop)
         self.codec = codec
         self.log = log
         self.pacing = pacing or cfg.timing.pacing
@@ -125,28 +138,38 @@ class Daemon(RequestApi, Pacing):
     # ------------------------------------------------------------------------------------------------
     # read
 
-    def _on_frame(self, msg: can.Message, wall: float) -> None:
-        if msg.is_error_frame:
-            changed = self.bus.on_error_frame(msg)
-            if changed is not None:
-                self.log.warning("bus_state", state=changed, channel=self.cfg.bus.channel, k=self.k)
-            return
-        r = self.codec.decode(
-            msg.arbitration_id, bytes(msg.data), is_extended=msg.is_extended_id, is_remote=msg.is_remote_frame
-        )
-        if isinstance(r, JointReply):  # a Rejected frame is counted by the codec, never trusted
-            self.feedback.on_reply(r, self.bus.stamp(msg), wall)
+    def _drain(self) -> list[Frame]:
+        """The shell's read: every frame received so far (up to the drain's budget). Error frames go to
+        the bus's own health tracking here; every other frame becomes a value with its bus timestamp."""
+        out: list[Frame] = []
+        bus = self.bus
+        for msg in bus.drain():
+            if msg.is_error_frame:
+                changed = bus.on_error_frame(msg)
+                if changed is not None:
+                    self.log.warning("bus_state", state=changed, channel=self.cfg.bus.channel, k=self.k)
+                continue
+            out.append(
+                (msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_remote_frame, bus.stamp(msg))
+            )
+        self._truncated = self._truncated or bus.truncated
+        return out
 
     def _take(self, wall: float) -> None:
-        """Every frame received so far (up to the drain's budget)."""
-        for msg in self.bus.drain():
-            self._on_frame(msg, wall)
-        self._truncated = self._truncated or self.bus.truncated
+        """The shell: drain the bus and hand the frames to the core (also while replies pacing waits)."""
+        self.receive(self._drain(), wall)
 
-    def _read(self, wall: float) -> None:
-        self._take(wall)
-        self.feedback.end_read(self.k, self._truncated)
-        self._truncated = False
+    def receive(self, frames: list[Frame], wall: float) -> None:
+        """Core: frames as values -> the feedback (a Rejected frame is counted by the codec, never
+        trusted)."""
+        decode, on_reply = self.codec.decode, self.feedback.on_reply
+        for arb, data, ext, rtr, stamp in frames:
+            r = decode(arb, data, is_extended=ext, is_remote=rtr)
+            if isinstance(r, JointReply):
+                on_reply(r, stamp, wall)
+
+    def _end_read(self, truncated: bool) -> None:
+        self.feedback.end_read(self.k, truncated)
         self.homing.power_fault = self.homing.check_power_cycles()
         temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
         if not (self.warm or temps[0] >= w[0] or temps[1] >= w[1] or temps[2] >= w[2]):
@@ -193,8 +216,8 @@ class Daemon(RequestApi, Pacing):
             )
             or fb.inconsistency
         )
-        if why is None and self.bus.state in BUS_FAULT_STATES:
-            why = f"bus_error: the bus went {self.bus.state} ({self.cfg.bus.channel})"
+        if why is None and self.bus_state in BUS_FAULT_STATES:
+            why = f"bus_error: the bus went {self.bus_state} ({self.cfg.bus.channel})"
         if why is None and not fb.all_fresh:
             sf.counters.stale_cycles += 1  # a reply missing or old: no torque from it, zero this cycle
             self.controller.skip(ref)  # the observer starts a new interval, the zero is remembered
@@ -266,33 +289,49 @@ class Daemon(RequestApi, Pacing):
         for arb, data in frames:
             send(arb, data)
 
-    def _record(self) -> None:
+    def _row(self) -> tuple[float, ...]:
+        """This cycle's telemetry row (telemetry.COLUMNS)."""
         fb, c, ref = self.feedback, self.controller, self.motion.ref
-        self.ring.push(
-            (
-                self.k,
-                self.t,
-                int(self.state),
-                self.lateness * 1e6,
-                self.compute * 1e6,
-                *fb.q,
-                *fb.qd,
-                *ref.q,
-                *ref.qd,
-                *self.tau,
-                *c.last_dhat,
-                *c.last_s,
-            )
+        return (
+            self.k,
+            self.t,
+            int(self.state),
+            self.lateness * 1e6,
+            self.compute * 1e6,
+            *fb.q,
+            *fb.qd,
+            *ref.q,
+            *ref.qd,
+            *self.tau,
+            *c.last_dhat,
+            *c.last_s,
         )
 
     # ------------------------------------------------------------------------------------------------
     # the cycle
 
     def cycle(self, wall: float) -> None:
-        """One control cycle: read, request, reference, control + limit, write, record."""
-        self._read(wall)
+        """One control cycle. The shell reads the bus (frames to the core) and pumps the service link;
+        the core decides; the shell purges the receive queue if told to, writes the frames and records
+        the row."""
+        self._take(wall)
+        truncated, self._truncated = self._truncated, False
+        if self.link is not None:
+            self.link.pump(self)
+        dec = self.decide(truncated, self.bus.state, wall)
+        if dec.purge:
+            self.bus.purge()
+        self._write(dec.frames)
+        self.ring.push(dec.row)
+
+    def decide(self, truncated: bool, bus_state: str, wall: float) -> Decision:
+        """The core, with no IO: the feedback received so far, whether the drain hit its budget, the bus
+        state and the wall time -> the frames to send (read, request, reference, control, limit) and
+        the telemetry row. The bus, the link and the ring are the shell's."""
+        self.bus_state = bus_state
+        self.purge = False
+        self._end_read(truncated)
         frames = self.requests_desk.poll()
         if frames is None:
             frames = self._control(self._reference(), wall) if self.state in ACTIVE else self._idle_frames()
-        self._write(frames)
-        self._record()
+        return Decision(frames, self.purge, self._row())

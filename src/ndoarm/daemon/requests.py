@@ -55,9 +55,6 @@ class RequestDesk:
         self.pending: deque[Request] = deque()
 
     def poll(self) -> list[tuple[int, bytes]] | None:
-        d = self.d
-        if d.link is not None:
-            d.link.pump(d)
         pend = self.pending
         while len(pend) < MAX_PENDING:
             try:
@@ -83,7 +80,7 @@ class RequestDesk:
         s = d.state
         if kind == "estop":
             frames = d.fault("estop: requested by operator")
-            d.bus.purge()  # stale replies must not be mistaken for fresh ones
+            d.purge = True  # the shell drops the receive queue: stale replies must not pass as fresh
             return frames, {"state": d.state.name}
         if kind == "enable":
             d.guard(Event.ENABLE)
@@ -98,7 +95,7 @@ class RequestDesk:
                     d.cal.homed(),
                 )
                 or fb.inconsistency
-                or (f"the bus is {d.bus.state}" if d.bus.state in BUS_FAULT_STATES else None)
+                or (f"the bus is {d.bus_state}" if d.bus_state in BUS_FAULT_STATES else None)
             )
             if why:
                 raise RequestError("refused", f"not enabling: {why}")
