@@ -274,13 +274,6 @@ def test_client_refuses_beyond_the_bounds_before_sending(tmp_path):
     assert e.value.code == "limit" and f"at most {MAX_DURATION_S:g} s" in e.value.message
 
 
-def test_the_protocols_bounds_are_the_daemons():
-    from ndoarm.daemon import plans
-    from ndoarm.ipc import MAX_DURATION_S, MAX_WAYPOINTS
-
-    assert (MAX_WAYPOINTS, MAX_DURATION_S) == (plans.MAX_WAYPOINTS, plans.MAX_DURATION_S)
-
-
 def _csv(path: Path, n: int) -> Path:
     """A full-precision CSV, as a planner writes it: bench/bench_load.py's writer (one copy)."""
     import importlib.util

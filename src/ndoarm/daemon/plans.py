@@ -11,6 +11,7 @@ import numpy as np
 from ndoarm.control.model import ArmParams, Vec3
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.safety import SafetyConfig
+from ndoarm.ipc import MAX_DURATION_S, MAX_WAYPOINTS  # the protocol's bounds (ipc/schema.py), one copy
 from ndoarm.trajectory import (
     Sampled,
     TrajectoryError,
@@ -23,8 +24,6 @@ from ndoarm.trajectory import (
     with_stop,
 )
 
-MAX_WAYPOINTS = 300_000  # rows of one waypoint set (CHOSEN: a 1 kHz file of 300 s)
-MAX_DURATION_S = 600.0  # one trajectory (CHOSEN)
 MAX_PLANS = 16  # stored trajectories, the built-in paper one included (CHOSEN)
 MAX_TOTAL_SAMPLES = 4_000_000  # all stored trajectories at the loop rate: ~290 MB of float64 (CHOSEN)
 
