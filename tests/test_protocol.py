@@ -8,6 +8,7 @@ import math
 import random
 import subprocess
 import sys
+import zlib
 
 import can
 import cantools
@@ -106,10 +107,18 @@ def codec_for(model: str, fast: bool = True, reply_ids=(0x11, 0x12, 0x13)) -> Co
 MODELS = sorted(MOTORS)
 
 
+def _seed(model: str, fast: bool, what: str) -> int:
+    """A fixed seed per case (zlib.crc32, not hash(): Python randomizes str hashes per process, so a
+    failure could not be replayed), printed for the record."""
+    seed = zlib.crc32(f"{model}/{fast}/{what}".encode())
+    print(f"seed {seed} ({model}, fast={fast}, {what})")
+    return seed
+
+
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("fast", [True, False])
 def test_command_bytes_match_firmware_packing(model, fast):
-    rnd = random.Random(hash((model, fast)) & 0xFFFF)
+    rnd = random.Random(_seed(model, fast, "c"))
     codec = codec_for(model, fast)
     m = MOTORS[model]
     r = ranges(m)
@@ -131,7 +140,7 @@ def test_command_bytes_match_firmware_packing(model, fast):
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("fast", [True, False])
 def test_reply_decoding_matches_firmware_packing(model, fast):
-    rnd = random.Random(hash((model, fast, "r")) & 0xFFFF)
+    rnd = random.Random(_seed(model, fast, "r"))
     codec = codec_for(model, fast)
     m = MOTORS[model]
     for _ in range(N):
