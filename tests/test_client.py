@@ -8,7 +8,7 @@ import pytest
 
 from ndoarm.client import Arm, ArmError
 
-from .test_ipc import Ndod
+from .support import Ndod
 
 
 @pytest.fixture(scope="module")

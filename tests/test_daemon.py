@@ -29,18 +29,11 @@ from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
 from ndoarm.trajectory import TrajectoryError
 
 from .conftest import CONFIGS
+from .support import Spy
 
 PLATFORM = CONFIGS / "platform.yaml"
 _chan = itertools.count()
 LOG = setup_logs("warning", json=True)
-
-
-class Spy(can.Listener):
-    def __init__(self) -> None:
-        self.frames: list[can.Message] = []
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self.frames.append(msg)
 
 
 class Rig:

@@ -26,19 +26,12 @@ from ndoarm.sim.config import SimConfig
 from ndoarm.sim.server import SimArm
 
 from .conftest import CONFIGS
+from .support import Spy
 
 PLATFORM = CONFIGS / "platform.yaml"
 REPLY_IDS = {0x11, 0x12, 0x13}
 LOG = setup_logs("warning", json=True)
 _chan = itertools.count()
-
-
-class Spy(can.Listener):
-    def __init__(self) -> None:
-        self.frames: list[can.Message] = []
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self.frames.append(msg)
 
 
 class ClockRig:

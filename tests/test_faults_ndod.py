@@ -21,7 +21,7 @@ import pytest
 
 from ndoarm.ipc import MAX_CLIENTS, SCHEMA, Client, IpcError, check_dir
 
-from .test_ipc import BIN, Ndod, _config, _raw, run
+from .support import BIN, Ndod, _config, _raw, run
 
 ROOT_ONLY = pytest.mark.skipif(os.getuid() != 0, reason="needs root to act as another uid")
 

@@ -16,8 +16,8 @@ from ndoarm.daemon.safety import State
 from ndoarm.sim.config import Disturbance, SimConfig
 
 from .conftest import CONFIGS
+from .support import Ndod, run
 from .test_daemon import LOG, _tracking, rig  # noqa: F401  (the fixture)
-from .test_ipc import Ndod, run
 
 HANG = (0.0, -1.5707963, 0.0)
 

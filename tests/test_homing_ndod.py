@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import time
 
-from .test_ipc import Ndod, run
+from .support import Ndod, run
 
 SIM_BAND = """
 homing:

@@ -11,7 +11,7 @@ import yaml
 from ndoarm.cli import main as ndoctl
 from ndoarm.identify.friction import fit, sweep
 
-from .test_ipc import Ndod
+from .support import Ndod
 
 HOLD = (0.0, -1.2, 0.3)
 

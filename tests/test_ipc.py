@@ -10,7 +10,6 @@ import os
 import shutil
 import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -19,84 +18,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ndoarm.cli import main as ndoctl
 from ndoarm.config import ConfigError
 from ndoarm.daemon import load_config
 from ndoarm.ipc import MAX_LINE, Client, IpcError, validate
 
 from .conftest import CONFIGS, ROOT
-
-BIN = Path(sys.executable).parent
-
-
-def _config(tmp: Path, throttle: bool = False, extra: str = "") -> Path:
-    p = tmp / "test-sim.yaml"
-    p.write_text(
-        f"extends: {CONFIGS / 'sim.yaml'}\n"
-        f"timing: {{throttle: {str(throttle).lower()}}}\n"
-        "safety: {approach_speed: 2.0}\n" + extra
-    )
-    return p
-
-
-class Ndod:
-    def __init__(
-        self,
-        tmp: Path,
-        env: dict[str, str] | None = None,
-        throttle: bool = False,
-        pacing: str | None = None,
-        yaml: str = "",
-        args: tuple[str, ...] = (),
-    ) -> None:
-        self.sock = tmp / "ndod.sock"
-        self.cfg = _config(tmp, throttle, yaml)
-        self.log = (tmp / "ndod.log").open("w")
-        extra = [*(["--pacing", pacing] if pacing else []), *args]
-        self.proc = subprocess.Popen(
-            [str(BIN / "ndod"), "--config", str(self.cfg), "--socket", str(self.sock), *extra],
-            stdout=self.log,
-            stderr=subprocess.STDOUT,
-            env={**os.environ, **(env or {})},
-        )
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:
-            if self.sock.exists():
-                try:
-                    with Client(self.sock) as c:
-                        if all(j["reply_age_cycles"] is not None for j in c.call("status")["joints"]):
-                            return
-                except IpcError:
-                    pass
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise RuntimeError(f"ndod did not come up: {(tmp / 'ndod.log').read_text()[-2000:]}")
-
-    def ctl(self, *args: str) -> list[str]:
-        return [*args, "--socket", str(self.sock)]
-
-    def status(self) -> dict:
-        with Client(self.sock) as c:
-            return c.call("status")
-
-    def wait_state(self, state: str, timeout: float = 60) -> None:
-        t_end = time.monotonic() + timeout
-        while self.status()["state"] != state:
-            if time.monotonic() > t_end:
-                raise AssertionError(f"state {self.status()['state']} != {state}")
-            time.sleep(0.05)
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
-        return self.proc.returncode
+from .support import BIN, Ndod, _config, _raw, run
 
 
 @pytest.fixture(scope="module")
@@ -104,12 +31,6 @@ def ndod(tmp_path_factory):
     d = Ndod(tmp_path_factory.mktemp("ndod"))
     yield d
     d.stop()
-
-
-def run(capsys, argv: list[str]) -> tuple[int, str, str]:
-    rc = ndoctl(argv)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def test_every_verb_human_and_json(ndod, capsys, tmp_path):
@@ -267,27 +188,6 @@ def test_a_client_with_foreign_credentials_is_refused():
     reply = json.loads(raw)
     assert reply["ok"] is False and reply["error"]["code"] == "permission_denied", raw
     assert calls == ["status"] and srv.counters["refused"] == 1
-
-
-def _raw(path: Path, data: bytes, timeout: float = 5.0) -> list[dict]:
-    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    s.settimeout(timeout)
-    s.connect(str(path))
-    try:
-        s.sendall(data)
-        s.shutdown(socket.SHUT_WR)
-        buf = b""
-        while True:
-            try:
-                chunk = s.recv(65536)
-            except TimeoutError:
-                break
-            if not chunk:
-                break
-            buf += chunk
-    finally:
-        s.close()
-    return [json.loads(x) for x in buf.splitlines() if x.strip()]
 
 
 def _is_valid(obj) -> bool:

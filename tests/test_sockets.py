@@ -28,7 +28,7 @@ from ndoarm.ipc import MAX_CLIENTS, Client, IpcError
 from ndoarm.logs import setup as setup_logs
 
 from .conftest import CONFIGS
-from .test_ipc import Ndod
+from .support import Ndod
 
 LOG = setup_logs("error", json=True)
 

@@ -22,7 +22,7 @@ from ndoarm.daemon.main import load_state
 from ndoarm.daemon.statefile import MAX_BYTES, MAX_DEPTH, nesting_depth
 
 from .conftest import CONFIGS
-from .test_ipc import Ndod
+from .support import Ndod
 
 CHANNEL = "can7"
 NAMES = ["yaw", "shoulder", "elbow"]

@@ -14,7 +14,7 @@ import numpy as np
 from ndoarm.client import Arm
 from ndoarm.daemon.safety import State
 
-from .test_ipc import Ndod
+from .support import Ndod
 
 STREAMER = r"""
 import json, math, sys, time

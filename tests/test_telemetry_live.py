@@ -15,7 +15,7 @@ from ndoarm.config import ConfigError
 from ndoarm.telemetry import COLUMNS, load_recording
 from ndoarm.telemetry.live import parse_live
 
-from .test_ipc import Ndod, run
+from .support import Ndod, run
 
 
 def test_the_stream_goes_to_loopback_unless_allowed():

@@ -13,7 +13,7 @@ import time
 
 from ndoarm.client import Arm
 
-from .test_ipc import BIN, Ndod
+from .support import BIN, Ndod
 
 
 def _read_pty(fd: int, seconds: float) -> bytes:
