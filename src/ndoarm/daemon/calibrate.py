@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ndoarm.control.controllers import ArmState, RefSample
+from ndoarm.control.controllers import RefSample
 from ndoarm.control.model import Vec3
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.homing import Calibration, HomingError, StopSeek
@@ -103,10 +103,7 @@ class HomingDesk:
         self.home_at = at
         self.seek_queue = stops[1:]
         self.seek = StopSeek(self.d.cfg.homing, stops[0], fb_q, self.d.T)
-        self.d.motion.hold(fb_q)
-        self.d.governor.reset(fb_q)
-        self.d.safety.reset_saturation()
-        self.d.controller.reset(ArmState(fb_q, fb.velocity()))
+        self.d.hold_here(fb_q)
         self.d.go(Event.SEEK, f"home: guided moves to the stops of joints {stops}")
         return [self.d.codec.special(i, "enter") for i in range(3)], {**result, "state": "HOMING"}
 

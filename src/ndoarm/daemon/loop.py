@@ -183,7 +183,7 @@ class Daemon(RequestApi, Pacing):
     # ------------------------------------------------------------------------------------------------
     # reference, control and limits
 
-    def _reference(self) -> RefSample:
+    def _reference(self, bounded: list[bool]) -> RefSample:
         """This cycle's reference: the active source's proposal (the guided homing move, the stream, or
         the motion: held pose, plan, stop) through the governor, the only way to the controller
         (trajectory/envelope.py): inside the limits with the stopping distance, within the velocity,
@@ -195,20 +195,19 @@ class Daemon(RequestApi, Pacing):
             prop = self.streams.reference()
         else:
             prop, event = self.motion.reference(self.k)
-        ref = self.governor.step(prop, self.homing.limits_apply())
+        ref = self.governor.step(prop, bounded)
         self.motion.ref = ref
         if event and self.state in (State.RUNNING, State.STOPPING):
             self.motion.hold_q = ref.q  # where the reference is (the source's end, unless braked short)
             self.go(Event.FINISHED if self.state == State.RUNNING else Event.STOPPED, event)
         return ref
 
-    def _control(self, ref: RefSample, wall: float) -> list[tuple[int, bytes]]:
+    def _control(self, ref: RefSample, homed: list[bool], wall: float) -> list[tuple[int, bytes]]:
         """Torque from feedback the loop can vouch for, limited; else zero torque, or a FAULT."""
         fb = self.feedback
         q, qd = fb.position(), fb.velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
-        homed = self.homing.limits_apply()
         why = (
             self.homing.power_fault
             or sf.check_feedback(
@@ -261,12 +260,23 @@ class Daemon(RequestApi, Pacing):
         except RefusedError as exc:
             raise RequestError("bad_state", str(exc)) from None
 
+    def hold_here(self, q: Vec3) -> None:
+        """Enabling (HOLD or HOMING): held pose, governor, saturation timers, controller start at q."""
+        self.motion.hold(q)
+        self.governor.reset(q)
+        self.safety.reset_saturation()
+        self.controller.reset(ArmState(q, self.feedback.velocity()))
+
+    def end_sources(self) -> None:
+        """Disabled or faulted: no plan, stop, guided move or stream goes on."""
+        self.motion.clear()
+        self.homing.seek = self.streams.stream = None
+
     def fault(self, reason: str) -> list[tuple[int, bytes]]:
         self.fault_reason = reason
         self.fault_k = self.k
         self.safety.counters.faults += 1
-        self.motion.clear()
-        self.homing.seek = self.streams.stream = None
+        self.end_sources()
         self.go(Event.FAULT, reason)
         fb = self.feedback
         self.log.error("fault", reason=reason, k=self.k, q=list(fb.q), ages=list(fb.ages))
@@ -332,6 +342,9 @@ class Daemon(RequestApi, Pacing):
         self.purge = False
         self._end_read(truncated)
         frames = self.requests_desk.poll()
-        if frames is None:
-            frames = self._control(self._reference(), wall) if self.state in ACTIVE else self._idle_frames()
+        if frames is None and self.state in ACTIVE:
+            homed = self.homing.limits_apply()  # whose position limits apply this cycle (once)
+            frames = self._control(self._reference(homed), homed, wall)
+        elif frames is None:
+            frames = self._idle_frames()
         return Decision(frames, self.purge, self._row())

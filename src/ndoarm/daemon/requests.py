@@ -18,7 +18,6 @@ from collections.abc import Callable
 from typing import Any
 
 from ndoarm.bus import BUS_FAULT_STATES
-from ndoarm.control.controllers import ArmState
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.machine import Event
 from ndoarm.daemon.safety import ACTIVE, State
@@ -107,16 +106,12 @@ class RequestDesk:
                     f"not enabling: joints {names} are not homed in this motor power cycle: ndoctl home",
                 )
             q = fb.position()
-            d.motion.hold(q)
-            d.governor.reset(q)
-            d.safety.reset_saturation()
-            d.controller.reset(ArmState(q, fb.velocity()))
+            d.hold_here(q)
             d.go(Event.ENABLE)
             return [d.codec.special(i, "enter") for i in range(3)], {"state": "HOLD", "hold_q": list(q)}
         if kind == "disable":
             d.guard(Event.DISABLE)
-            d.motion.clear()
-            d.homing.seek = d.streams.stream = None
+            d.end_sources()
             d.go(Event.DISABLE)
             return d.zero_and_exit(), {"state": "IDLE"}
         if kind == "start":
