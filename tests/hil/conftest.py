@@ -198,7 +198,15 @@ class Hil:
 
         def ok() -> bool:
             nonlocal last
-            last = self.status()
+            try:
+                last = self.status()
+            except ArmError as exc:
+                # the loop answers status between its cycles: under software emulation, a cycle that
+                # waits out its replies' timeout (motors just killed) can keep it past the 2 s snapshot
+                # bound; the state asked for must still come within this wait's own timeout
+                if exc.code != "timeout":
+                    raise
+                return False
             return last["state"] == state
 
         self.wait_for(ok, f"state {state}", timeout)
