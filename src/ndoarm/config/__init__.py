@@ -1,0 +1,44 @@
+"""The configuration: YAML files with ``extends:`` (config/files.py) checked against one schema, whose
+sections are frozen dataclasses owned by the modules that use them, each key's description, unit and
+bounds on its field (config/schema.py); the whole file's schema is ndoarm/schema.py."""
+
+from ndoarm.config.files import (  # noqa: F401 (going)
+    SECTIONS,
+    ConfigError,
+    DuplicateKey,
+    as_number,
+    builtin_config_path,
+    check_keys,
+    choice,
+    deep_merge,
+    flag,
+    flatten,
+    load_yaml,
+    number,
+    parse_yaml,
+    read_yaml,
+    resolve_config,
+    section,
+    vec3,
+)
+from ndoarm.config.schema import JOINTS, FieldError, Key, Pair, Vec3, errors, load
+
+__all__ = [
+    "JOINTS",
+    "SECTIONS",
+    "ConfigError",
+    "DuplicateKey",
+    "FieldError",
+    "Key",
+    "Pair",
+    "Vec3",
+    "builtin_config_path",
+    "deep_merge",
+    "errors",
+    "flatten",
+    "load",
+    "load_yaml",
+    "parse_yaml",
+    "read_yaml",
+    "resolve_config",
+]

@@ -1,0 +1,535 @@
+"""The config schema's machinery. A config section is a frozen dataclass whose fields carry their schema in
+``Annotated[..., Key(...)]`` (description, unit, bounds, choices, where the bound comes from) and their
+default; ``load(cls, data, path)`` checks a mapping against it and returns the dataclass, the value the
+loop uses. Each key is written once: its field.
+
+msgspec does the checking (types, bounds, unknown keys at every depth): a Struct is generated from each
+dataclass (once, cached), the data converted to it, then the dataclass built from it: a single number
+given for a per-joint triple broadcast to the three joints, a non-finite number refused unless the key
+takes ``inf``, and each dataclass's ``__post_init__`` run for the checks across keys (``FieldError``
+names the key). Every failure is a ConfigError naming the path, the value and the bound (``explain``).
+
+Why msgspec and not pydantic: measured here (docs/results/2026-12-21-config-schema.md), importing and
+building pydantic's validators costs ndoctl's start-up ~180 ms against msgspec's ~30 ms, and the issue's
+bound is 50 ms; msgspec validates into the stdlib dataclasses themselves and exports JSON Schema.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+import importlib
+import math
+import re
+import types
+import typing
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal, Union
+
+import msgspec
+
+from ndoarm.config.files import ConfigError
+
+Vec3 = tuple[float, float, float]
+Pair = tuple[float, float]
+JOINTS = 3  # the joints of a per-joint triple (Vec3)
+INF_WORDS = ("inf", ".inf", "infinity")
+
+
+@dataclass(frozen=True, slots=True)
+class Key:
+    """The schema of one config key, beside its type and default."""
+
+    why: str  # the description: what the key does (the JSON Schema's and the reference's)
+    unit: str = ""  # "rad", "N m", "1/s", "" for a plain number or a word
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False  # lo itself is outside
+    inf: bool = False  # the number may be inf (YAML .inf, or the word inf)
+    choices: tuple[str, ...] | str | None = None  # the allowed words, or "module:NAME" of a registry
+    source: str = ""  # CHOSEN, FOUND or derived: where the bound comes from
+    default_note: str = ""  # where the default comes from when it is not a constant
+    expect: str = ""  # how an error names what was expected, where the generated words fall short
+
+
+class FieldError(ValueError):
+    """A check across keys in a section's ``__post_init__`` failed; ``key`` is the key to blame."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+# --- the schema tree ------------------------------------------------------------------------------------
+
+
+class Node:
+    key: Key | None = None
+
+    def spec(self) -> Any:  # the msgspec type
+        raise NotImplementedError
+
+    def prepare(self, v: Any) -> Any:
+        """The data as msgspec is to check it (a single number broadcast, the word inf a float)."""
+        return v
+
+    def build(self, v: Any, path: str) -> Any:
+        return v
+
+    def expect(self) -> str:
+        raise NotImplementedError
+
+    def child(self, token: str | int) -> Node | None:
+        return None
+
+
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+@dataclass(eq=False)
+class Num(Node):
+    kind: type  # float or int
+    key: Key | None = None
+
+    def _meta(self) -> msgspec.Meta:
+        k = self.key or Key("")
+        kw: dict[str, Any] = {}
+        if k.lo is not None:
+            kw["gt" if k.lo_open else "ge"] = self.kind(k.lo) if self.kind is int else k.lo
+        if k.hi is not None:
+            kw["le"] = self.kind(k.hi) if self.kind is int else k.hi
+        return msgspec.Meta(**kw)
+
+    def spec(self) -> Any:
+        return Annotated[self.kind, self._meta()]
+
+    def prepare(self, v: Any) -> Any:
+        if self.key and self.key.inf and isinstance(v, str) and v.strip().lower() in INF_WORDS:
+            return math.inf
+        return v
+
+    def build(self, v: Any, path: str) -> Any:
+        if self.kind is float:
+            v = float(v)
+            if math.isnan(v) or (math.isinf(v) and not (self.key and self.key.inf)):
+                raise ConfigError(path, f"expected {self.expect()}, got {v!r}")
+            if math.isinf(v) and self.key and self.key.lo is not None and v < 0:
+                raise ConfigError(path, f"expected {self.expect()}, got {v!r}")
+        return v
+
+    def bounds(self) -> str:
+        k = self.key or Key("")
+        s = ""
+        if k.lo is not None:
+            s += f" {'>' if k.lo_open else '>='} {_g(k.lo)}"
+        if k.hi is not None:
+            s += f" <= {_g(k.hi)}"
+        return s
+
+    def expect(self) -> str:
+        if self.key and self.key.expect:
+            return self.key.expect
+        if self.kind is int:
+            k = self.key or Key("")
+            if k.lo is not None and k.hi is not None and not k.lo_open:
+                return f"an integer {int(k.lo)}..{int(k.hi)}"
+            return "an integer" + self.bounds()
+        return "a number" + self.bounds() + (" or inf" if self.key and self.key.inf else "")
+
+
+@dataclass(eq=False)
+class Word(Node):
+    kind: type  # bool or str
+    key: Key | None = None
+
+    def choices(self) -> tuple[str, ...] | None:
+        c = self.key.choices if self.key else None
+        if isinstance(c, str):  # a registry elsewhere: its keys (read when first needed, no import edge)
+            mod, name = c.split(":")
+            c = tuple(getattr(importlib.import_module(mod), name))
+        return c
+
+    def spec(self) -> Any:
+        c = self.choices()
+        if c:
+            return Literal[c]
+        return bool if self.kind is bool else Annotated[str, msgspec.Meta(min_length=1, max_length=4096)]
+
+    def build(self, v: Any, path: str) -> Any:
+        if self.kind is str and "\0" in v:
+            raise ConfigError(path, "expected a string without NUL")
+        return v
+
+    def expect(self) -> str:
+        if self.key and self.key.expect:
+            return self.key.expect
+        if self.kind is bool:
+            return "true or false"
+        c = self.choices()
+        return f"one of {', '.join(c)}" if c else "a string"
+
+
+@dataclass(eq=False)
+class Lit(Node):
+    values: tuple[Any, ...]
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        return Literal[self.values]
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or f"one of {', '.join(map(str, self.values))}"
+
+
+@dataclass(eq=False)
+class Joints(Node):
+    """A per-joint triple: three numbers, or one for all three."""
+
+    item: Num
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        # not a union with the single number (msgspec 0.19-0.23 crash at exit on a union of a constrained
+        # float and a tuple of them): ``prepare`` broadcasts it first; the JSON Schema says both
+        e = self.item.spec()
+        return Annotated[tuple[e, e, e], msgspec.Meta(extra_json_schema={"x-joints": True})]
+
+    def prepare(self, v: Any) -> Any:
+        v = self.item.prepare(v)
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            return [v] * JOINTS
+        return [self.item.prepare(x) for x in v] if isinstance(v, list | tuple) else v
+
+    def build(self, v: Any, path: str) -> Any:
+        return tuple(self.item.build(x, f"{path}[{i}]") for i, x in enumerate(v))
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or (
+            f"3 numbers{self.item.bounds()} (one per joint) or one number"
+        )
+
+    def child(self, token: str | int) -> Node | None:
+        return self.item if isinstance(token, int) else None
+
+
+@dataclass(eq=False)
+class Fixed(Node):
+    items: tuple[Node, ...]
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        return tuple[tuple(i.spec() for i in self.items)]  # type: ignore[misc]
+
+    def prepare(self, v: Any) -> Any:
+        if isinstance(v, list | tuple) and len(v) == len(self.items):
+            return [n.prepare(x) for n, x in zip(self.items, v, strict=True)]
+        return v
+
+    def build(self, v: Any, path: str) -> Any:
+        return tuple(n.build(x, f"{path}[{i}]") for i, (n, x) in enumerate(zip(self.items, v, strict=True)))
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or f"a list of {len(self.items)}"
+
+    def child(self, token: str | int) -> Node | None:
+        return self.items[token] if isinstance(token, int) and token < len(self.items) else None
+
+
+@dataclass(eq=False)
+class Many(Node):
+    item: Node
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        return tuple[self.item.spec(), ...]  # type: ignore[misc]
+
+    def prepare(self, v: Any) -> Any:
+        return [self.item.prepare(x) for x in v] if isinstance(v, list | tuple) else v
+
+    def build(self, v: Any, path: str) -> Any:
+        return tuple(self.item.build(x, f"{path}[{i}]") for i, x in enumerate(v))
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or "a list"
+
+    def child(self, token: str | int) -> Node | None:
+        return self.item if isinstance(token, int) else None
+
+
+@dataclass(eq=False)
+class Opt(Node):
+    inner: Node
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        return Union[self.inner.spec(), None]  # noqa: UP007
+
+    def prepare(self, v: Any) -> Any:
+        return None if v is None else self.inner.prepare(v)
+
+    def build(self, v: Any, path: str) -> Any:
+        return None if v is None else self.inner.build(v, path)
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or f"{self.inner.expect()}, or null"
+
+    def child(self, token: str | int) -> Node | None:
+        return self.inner.child(token)
+
+
+@dataclass(eq=False)
+class Free(Node):
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        return Any
+
+    def expect(self) -> str:
+        return "anything"
+
+
+@dataclass(eq=False)
+class Section(Node):
+    """A dataclass: its fields by name, each (node, required)."""
+
+    cls: type
+    fields: dict[str, tuple[Node, bool]]
+    key: Key | None = None
+    _struct: Any = None
+
+    def spec(self) -> Any:
+        if self._struct is None:
+            specs = []
+            for name, (node, required) in self.fields.items():
+                t = node.spec()
+                if node.key is not None and (node.key.why or node.key.unit):
+                    t = Annotated[t, msgspec.Meta(description=describe(node))]
+                specs.append((name, t) if required else (name, Union[t, msgspec.UnsetType], msgspec.UNSET))  # noqa: UP007
+            self._struct = msgspec.defstruct(
+                self.cls.__name__, specs, kw_only=True, forbid_unknown_fields=True, module=self.cls.__module__
+            )
+        return self._struct
+
+    def prepare(self, v: Any) -> Any:
+        if not isinstance(v, dict):
+            return v
+        out = dict(v)
+        for name, x in v.items():
+            f = self.fields.get(name) if isinstance(name, str) else None
+            if f is not None:
+                out[name] = f[0].prepare(x)
+        return out
+
+    def build(self, v: Any, path: str) -> Any:
+        kw = {}
+        for name, (node, _) in self.fields.items():
+            x = getattr(v, name)
+            if x is not msgspec.UNSET:
+                kw[name] = node.build(x, f"{path}.{name}" if path else name)
+        try:
+            return self.cls(**kw)
+        except FieldError as exc:
+            raise ConfigError(f"{path}.{exc.key}" if path else exc.key, str(exc)) from None
+        except (ValueError, TypeError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(path or self.cls.__name__, str(exc)) from None
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or "a mapping"
+
+    def child(self, token: str | int) -> Node | None:
+        f = self.fields.get(token) if isinstance(token, str) else None
+        return f[0] if f else None
+
+
+def describe(node: Node) -> str:
+    k = node.key
+    if k is None:
+        return ""
+    return k.why + (f" [{k.unit}]" if k.unit else "")
+
+
+# --- from type hints to the tree -------------------------------------------------------------------------
+
+
+def _node(tp: Any, key: Key | None) -> Node:
+    origin = typing.get_origin(tp)
+    if origin is Annotated:
+        base, *meta = typing.get_args(tp)
+        k = next((m for m in meta if isinstance(m, Key)), key)
+        return _node(base, k)
+    if tp is float or tp is int:
+        return Num(tp, key)
+    if tp is bool or tp is str:
+        return Word(tp, key)
+    if tp is Any:
+        return Free(key)
+    if origin is Literal:
+        return Lit(typing.get_args(tp), key)
+    if origin in (Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1 and len(typing.get_args(tp)) == 2:
+            return Opt(_node(args[0], key), key)
+        raise TypeError(f"unsupported union {tp}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return Many(_node(args[0], _leaf(key)), key)
+        if len(args) == JOINTS and all(a is float for a in args):
+            return Joints(Num(float, _leaf(key)), key)
+        return Fixed(tuple(_node(a, _leaf(key)) for a in args), key)
+    if dataclasses.is_dataclass(tp):
+        return section_of(tp)  # type: ignore[arg-type]
+    raise TypeError(f"unsupported config type {tp!r}")
+
+
+def _leaf(key: Key | None) -> Key | None:
+    """The key of a container's items: its bounds and inf, not its words."""
+    if key is None:
+        return None
+    return Key("", key.unit, key.lo, key.hi, key.lo_open, key.inf)
+
+
+@functools.cache
+def section_of(cls: type) -> Section:
+    hints = typing.get_type_hints(cls, include_extras=True)
+    fields: dict[str, tuple[Node, bool]] = {}
+    sec = Section(cls, fields)
+    for f in dataclasses.fields(cls):
+        if not f.init or f.metadata.get("config") is False:
+            continue
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        fields[f.name] = (_node(hints[f.name], None), required)
+    return sec
+
+
+# --- loading and explaining ------------------------------------------------------------------------------
+
+_TOKEN = re.compile(r"\.([^.\[\]]+)|\[(\d+)\]")
+
+
+def _tokens(where: str) -> list[str | int]:
+    return [int(i) if i else k for k, i in _TOKEN.findall(where.removeprefix("$"))]
+
+
+def _join(path: str, tokens: list[str | int]) -> str:
+    out = path
+    for t in tokens:
+        out = f"{out}[{t}]" if isinstance(t, int) else (f"{out}.{t}" if out else t)
+    return out
+
+
+_MISSING = object()
+
+
+def _at(data: Any, tokens: list[str | int]) -> Any:
+    for t in tokens:
+        try:
+            data = data[t]
+        except (KeyError, IndexError, TypeError):
+            return _MISSING
+    return data
+
+
+def show(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def explain(
+    root: Node, data: Any, exc: msgspec.ValidationError, path: str, raw: Any = _MISSING
+) -> tuple[ConfigError, list[str | int]]:
+    """The ConfigError of a msgspec error (path, what was expected, what was given), and the tokens of
+    the key to drop before looking for the next error. ``raw``: the data as given (a number broadcast to
+    three joints is named without an index)."""
+    text = str(exc)
+    msg, _, where = text.rpartition(" - at `")
+    if not _:
+        msg, where = text, "$"
+    tokens = _tokens(where.rstrip("`"))
+    if tokens and isinstance(tokens[-1], int) and raw is not _MISSING:
+        given = _at(raw, tokens[:-1])
+        if isinstance(given, int | float | str) and not isinstance(given, bool):
+            tokens = tokens[:-1]
+            at: Node | None = root
+            for t in tokens:
+                at = at.child(t) if at is not None else None
+            leaf = at.item if isinstance(at, Joints) else (at or root)
+            return ConfigError(_join(path, tokens), f"expected {leaf.expect()}, got {show(given)}"), tokens
+    node: Node | None = root
+    for t in tokens:
+        node = node.child(t) if node is not None else None
+    m = re.match(r"Object (contains unknown|missing required) field `(.*)`$", msg)
+    if m and isinstance(node, Section):
+        name = m.group(2)
+        if m.group(1) == "contains unknown":
+            allowed = ", ".join(sorted(node.fields))
+            return ConfigError(_join(path, [*tokens, name]), f"unknown key (allowed: {allowed})"), [
+                *tokens,
+                name,
+            ]
+        sub = node.fields[name][0]
+        return ConfigError(_join(path, [*tokens, name]), f"missing (expected {sub.expect()})"), tokens
+    given = _at(data, tokens)
+    if node is None:
+        return ConfigError(_join(path, tokens), msg), tokens
+    got = "nothing" if given is _MISSING else show(given)
+    return ConfigError(_join(path, tokens), f"expected {node.expect()}, got {got}"), tokens
+
+
+def load(cls: type, data: Any, path: str = "") -> Any:
+    """``data`` (a mapping; None for an absent section) as the dataclass ``cls``; ConfigError naming the
+    path otherwise."""
+    sec = section_of(cls)
+    if data is None:
+        data = {}
+    ready = sec.prepare(data)
+    try:
+        s = msgspec.convert(ready, sec.spec())
+    except msgspec.ValidationError as exc:
+        raise explain(sec, ready, exc, path, data)[0] from None
+    return sec.build(s, path)
+
+
+def errors(cls: type, data: Any, path: str = "", limit: int = 200) -> tuple[list[ConfigError], Any]:
+    """Every error of ``data`` against ``cls`` (msgspec stops at the first: each is recorded, its key
+    dropped, and the data checked again), and the dataclass when there were none."""
+    sec = section_of(cls)
+    data = copy.deepcopy({} if data is None else data)
+    out: list[ConfigError] = []
+    for _ in range(limit):
+        ready = sec.prepare(data)
+        try:
+            s = msgspec.convert(ready, sec.spec())
+            return out, (sec.build(s, path) if not out else None)
+        except msgspec.ValidationError as exc:
+            err, tokens = explain(sec, ready, exc, path, data)
+        except ConfigError as exc:
+            err, tokens = exc, _tokens("." + exc.path[len(path) :].lstrip("."))
+        out.append(err)
+        if not _drop(data, tokens):
+            break
+    return out, None
+
+
+def _drop(data: Any, tokens: list[str | int]) -> bool:
+    """Remove the innermost mapping key on ``tokens`` (its default then applies); False if none."""
+    for i in range(len(tokens) - 1, -1, -1):
+        if isinstance(tokens[i], str):
+            parent = _at(data, tokens[:i])
+            if isinstance(parent, dict) and tokens[i] in parent:
+                del parent[tokens[i]]
+                return True
+    return False
+
+
+def default_of(cls: type, name: str) -> Any:
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return dataclasses.MISSING
