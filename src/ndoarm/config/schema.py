@@ -280,6 +280,19 @@ class Opt(Node):
 
 
 @dataclass(eq=False)
+class Table(Node):
+    """A mapping of names to anything (its own code checks the values: ``gains set``)."""
+
+    key: Key | None = None
+
+    def spec(self) -> Any:
+        return dict[str, Any]
+
+    def expect(self) -> str:
+        return (self.key and self.key.expect) or "a mapping"
+
+
+@dataclass(eq=False)
 class Free(Node):
     key: Key | None = None
 
@@ -381,6 +394,8 @@ def _node(tp: Any, key: Key | None) -> Node:
         if len(args) == JOINTS and all(a is float for a in args):
             return Joints(Num(float, _leaf(key)), key)
         return Fixed(tuple(_node(a, _leaf(key)) for a in args), key)
+    if origin is dict:
+        return Table(key)
     if dataclasses.is_dataclass(tp):
         return section_of(tp)  # type: ignore[arg-type]
     raise TypeError(f"unsupported config type {tp!r}")
@@ -463,6 +478,8 @@ def explain(
     for t in tokens:
         node = node.child(t) if node is not None else None
     m = re.match(r"Object (contains unknown|missing required) field `(.*)`$", msg)
+    if isinstance(node, Opt) and m:
+        node = node.inner
     if m and isinstance(node, Section):
         name = m.group(2)
         if m.group(1) == "contains unknown":

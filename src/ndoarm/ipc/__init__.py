@@ -26,9 +26,11 @@ import os
 import socket
 import struct
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
+from ndoarm.config.schema import Key, load
 from ndoarm.ipc.schema import (  # noqa: F401 (the protocol's names, one import for both ends)
     BODY_COLUMNS,
     MAX_DURATION_S,
@@ -90,19 +92,28 @@ def socket_path_for(channel: str, client: bool = False) -> Path:
     return (Path(xdg) / "ndod" if xdg else Path(f"/tmp/ndod-{os.getuid()}")) / f"{channel}.sock"
 
 
+@dataclass(frozen=True, slots=True)
+class IpcConfig:
+    """The ``ipc:`` section."""
+
+    socket: Annotated[
+        str | None,
+        Key(
+            "the control socket's path (default: CHANNEL.sock in /run/ndod or $XDG_RUNTIME_DIR/ndod)",
+            expect="a path",
+        ),
+    ] = None
+    group: Annotated[
+        str | None, Key("the group whose members may use the socket (mode 0660)", expect="a group name")
+    ] = None
+
+
 def ipc_settings(config_path: Path, channel: str, client: bool = False) -> tuple[Path, str | None]:
     """(socket path, group) from the config's ``ipc:`` section, else ``socket_path_for``."""
-    from ndoarm.config import ConfigError, check_keys, load_yaml, section  # yaml: only when asked
+    from ndoarm.config import load_yaml  # yaml: only when asked
 
-    d = section(load_yaml(config_path).get("ipc"), "ipc", required=False)
-    check_keys(d, "ipc", {"socket", "group"})
-    sock = d.get("socket")
-    group = d.get("group")
-    if sock is not None and not isinstance(sock, str):
-        raise ConfigError("ipc.socket", f"expected a path, got {sock!r}")
-    if group is not None and not isinstance(group, str):
-        raise ConfigError("ipc.group", f"expected a group name, got {group!r}")
-    return (Path(sock) if sock else socket_path_for(channel, client)), group
+    ipc = load(IpcConfig, load_yaml(config_path).get("ipc"), "ipc")
+    return (Path(ipc.socket) if ipc.socket else socket_path_for(channel, client)), ipc.group
 
 
 def config_socket(name_or_path: str, channel: str | None = None) -> Path:

@@ -1,9 +1,14 @@
-"""The control socket's requests: the schema every request is validated against before a handler sees
-it, the bounds of a trajectory the clients check before they send one, and the protocol's error."""
+"""The control socket's requests: the schema every request's arguments are checked against before a
+handler sees them (dataclasses, on config/schema.py's machinery, as the config file's), the bounds of a
+trajectory the clients check before they send one, and the protocol's error."""
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass, fields
+from typing import Annotated, Any
+
+from ndoarm.config.files import ConfigError
+from ndoarm.config.schema import FieldError, Key, load
 
 # the daemon's bounds of one trajectory (daemon/plans.py holds the same; tests/test_sockets.py checks it):
 # clients check them before sending
@@ -11,37 +16,95 @@ MAX_WAYPOINTS = 300_000  # rows of one waypoint set (CHOSEN: a 1 kHz file of 300
 MAX_DURATION_S = 600.0  # one trajectory (CHOSEN)
 BODY_COLUMNS = (4, 7, 10)  # t, q[, qd[, qdd]]
 
-# cmd -> {arg: (type, required)}
-SCHEMA: dict[str, dict[str, tuple[type, bool]]] = {
-    "status": {},
-    "enable": {},
-    "disable": {},
-    "start": {"trajectory": (str, False)},
-    "stop": {},
-    "estop": {},
-    "reset": {},
-    "load": {  # t and q as JSON lists, or a binary body (binary: {rows, columns}): _check_load
-        "name": (str, True),
-        "t": (list, False),
-        "q": (list, False),
-        "binary": (dict, False),
-        "qd": (list, False),
-        "qdd": (list, False),
-        "replace": (bool, False),
-    },
-    "unload": {"name": (str, True)},
-    "list": {},
-    "stats": {},
-    "record": {},
-    "home": {"joints": (list, False)},
-    "zero": {"joint": (int, True), "pose": (float, False), "frame": (bool, False)},
-    "clear_faults": {},
-    "gains": {"set": (dict, False), "save": (bool, False)},
-    "stream_begin": {},
-    "stream_end": {},
-    "setpoint": {"q": (list, True), "qd": (list, False), "qdd": (list, False)},
-    "ping": {},
+Text = Annotated[str, Key("a name", expect="a non-empty string without NUL, <= 4096 chars")]
+Numbers = Annotated[tuple[Any, ...], Key("a list of numbers (checked by the trajectory's validation)")]
+
+
+@dataclass(frozen=True, slots=True)
+class NoArgs:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class StartArgs:
+    trajectory: Annotated[str | None, Key("the loaded trajectory to run (default: the last loaded)")] = None
+
+
+@dataclass(frozen=True, slots=True)
+class BinarySpec:
+    rows: Annotated[int, Key("waypoints in the body", "rows", 1)]
+    columns: Annotated[int, Key("t, q[, qd[, qdd]]", "columns", choices=None, expect="4, 7 or 10")]
+
+    def __post_init__(self) -> None:
+        if self.columns not in BODY_COLUMNS:
+            raise FieldError("columns", f"expected 4, 7 or 10, got {self.columns!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class LoadArgs:  # t and q as JSON lists, or a binary body (binary: {rows, columns}): _check_load
+    name: Text
+    t: Numbers | None = None
+    q: Numbers | None = None
+    binary: BinarySpec | None = None
+    qd: Numbers | None = None
+    qdd: Numbers | None = None
+    replace: Annotated[bool, Key("replace a trajectory of that name")] = False
+
+
+@dataclass(frozen=True, slots=True)
+class NameArgs:
+    name: Text
+
+
+@dataclass(frozen=True, slots=True)
+class HomeArgs:
+    joints: Annotated[tuple[Any, ...] | None, Key("the joints to home (default: all)")] = None
+
+
+@dataclass(frozen=True, slots=True)
+class ZeroArgs:
+    joint: Annotated[int, Key("the joint held at its pose", expect="an integer (a joint index)")]
+    pose: Annotated[float | None, Key("its angle there (default: the configured pose)", "rad")] = None
+    frame: Annotated[bool, Key("zero the arm's frame rather than one joint")] = False
+
+
+@dataclass(frozen=True, slots=True)
+class GainsArgs:
+    set: Annotated[dict[str, Any] | None, Key("gains to change: {'reaching.k2': [..], ..}")] = None
+    save: Annotated[bool, Key("write them to the state directory")] = False
+
+
+@dataclass(frozen=True, slots=True)
+class SetpointArgs:  # the numbers' own checks (finite, limits, step): daemon/streaming.py check_setpoint
+    q: Annotated[tuple[Any, ...], Key("joint angles", "rad")]
+    qd: Annotated[tuple[Any, ...] | None, Key("joint velocities", "rad/s")] = None
+    qdd: Annotated[tuple[Any, ...] | None, Key("joint accelerations", "rad/s^2")] = None
+
+
+# cmd -> its arguments' schema (config/schema.py: the same machinery as the config file's)
+REQUESTS: dict[str, type] = {
+    "status": NoArgs,
+    "enable": NoArgs,
+    "disable": NoArgs,
+    "start": StartArgs,
+    "stop": NoArgs,
+    "estop": NoArgs,
+    "reset": NoArgs,
+    "load": LoadArgs,
+    "unload": NameArgs,
+    "list": NoArgs,
+    "stats": NoArgs,
+    "record": NoArgs,
+    "home": HomeArgs,
+    "zero": ZeroArgs,
+    "clear_faults": NoArgs,
+    "gains": GainsArgs,
+    "stream_begin": NoArgs,
+    "stream_end": NoArgs,
+    "setpoint": SetpointArgs,
+    "ping": NoArgs,
 }
+SCHEMA: dict[str, tuple[str, ...]] = {c: tuple(f.name for f in fields(a)) for c, a in REQUESTS.items()}
 
 
 class IpcError(Exception):
@@ -71,21 +134,19 @@ def validate(req: Any) -> tuple[str, dict[str, Any], Any]:
         args = {}
     if not isinstance(args, dict):
         raise IpcError("bad_request", f"args must be an object, got {type(args).__name__}")
-    schema = SCHEMA[cmd]
-    for k, v in args.items():
-        if k not in schema:
-            allowed = ", ".join(schema) or "none"
-            raise IpcError("bad_argument", f"{cmd}: unknown argument {str(k)[:40]!r} (allowed: {allowed})")
-        typ, _ = schema[k]
-        if not isinstance(v, typ) or (isinstance(v, bool) and typ is not bool):
-            raise IpcError("bad_argument", f"{cmd}: {k} must be a {typ.__name__}, got {type(v).__name__}")
-        if typ is str and (not v or len(v) > 4096 or "\0" in v):
+    try:
+        load(REQUESTS[cmd], args, cmd)
+    except ConfigError as exc:
+        what = exc.path.removeprefix(cmd).lstrip(".")
+        msg = str(exc).removeprefix(f"{exc.path}: ")
+        if msg.startswith("unknown key"):
+            allowed = ", ".join(SCHEMA[cmd]) or "none"
             raise IpcError(
-                "bad_argument", f"{cmd}: {k} must be a non-empty string without NUL, <= 4096 chars"
-            )
-    for k, (_, required) in schema.items():
-        if required and k not in args:
-            raise IpcError("bad_argument", f"{cmd}: missing argument {k!r}")
+                "bad_argument", f"{cmd}: unknown argument {what[:40]!r} (allowed: {allowed})"
+            ) from None
+        if msg.startswith("missing"):
+            raise IpcError("bad_argument", f"{cmd}: missing argument {what!r}") from None
+        raise IpcError("bad_argument", f"{cmd}: {what or 'args'}: {msg}") from None
     if cmd == "load":
         _check_load(args)
     return cmd, args, rid
@@ -103,12 +164,6 @@ def _check_load(args: dict[str, Any]) -> None:
         return
     if lists:
         raise IpcError("bad_argument", f"load: a binary body or {', '.join(lists)} as lists, not both")
-    if set(spec) != {"rows", "columns"}:
-        raise IpcError("bad_argument", "load: binary must be {rows: N, columns: 4 | 7 | 10}")
-    rows, cols = spec["rows"], spec["columns"]
-    if isinstance(rows, bool) or not isinstance(rows, int) or rows < 1:
-        raise IpcError("bad_argument", f"load: binary rows must be a positive integer, got {rows!r:.40}")
-    if isinstance(cols, bool) or cols not in BODY_COLUMNS:
-        raise IpcError("bad_argument", f"load: binary columns must be 4, 7 or 10, got {cols!r:.40}")
+    rows = spec["rows"]  # a positive integer, columns 4, 7 or 10: the schema's (BinarySpec)
     if rows > MAX_WAYPOINTS:
         raise IpcError("limit", f"load: {rows} waypoints: at most {MAX_WAYPOINTS} per trajectory")
