@@ -101,7 +101,7 @@ def test_a_calibration_nested_just_under_the_bound_is_parsed_and_refused_by_cont
     p.write_text("[" * MAX_DEPTH + "]" * MAX_DEPTH)
     log = Log()
     assert load_calibration(p, NAMES, log) is None
-    _warned(log, p, "TypeError")  # a list, not the expected mapping: still set aside
+    _warned(log, p, "expected a mapping")  # a list, not the expected mapping: still set aside
     assert len(_set_aside(tmp_path, p.name)) == 1
     assert nesting_depth('{"a": "[[[[", "b": [[1]]}') == 3  # brackets inside strings do not count
 
@@ -205,4 +205,40 @@ def test_other_bad_calibrations_are_set_aside_too(tmp_path, text):
     p.write_text(text)
     log = Log()
     assert load_calibration(p, NAMES, log) is None and log.warnings()
+    assert len(_set_aside(tmp_path, p.name)) == 1
+
+
+@pytest.mark.parametrize(
+    ("body", "named"),
+    [
+        ('{"joints": [{"name": "yaw", "offset": 0.1, "ofset": 0.2}]}', "joints[0].ofset: unknown key"),
+        ('{"joints": [{"name": "yaw", "offset": "0.1"}]}', "joints[0].offset: expected a number"),
+        ('{"joints": [{"name": "yaw"}]}', "joints[0].offset: missing"),
+        ('{"joint": []}', "joint: unknown key (allowed: joints, written)"),
+    ],
+)
+def test_a_calibration_file_is_checked_by_its_schema_naming_the_key(tmp_path, body, named):
+    p = calibration_path(tmp_path, CHANNEL)
+    p.write_text(body)
+    log = Log()
+    assert load_calibration(p, NAMES, log) is None
+    _warned(log, p, named)
+    assert len(_set_aside(tmp_path, p.name)) == 1
+
+
+@pytest.mark.parametrize(
+    ("body", "named"),
+    [
+        ("controller: {reaching: {k11: 1}}\n", "controller.reaching.k11: unknown key (allowed: k1, k2"),
+        ("controller: {reaching: {k1: -5}}\n", "controller.reaching.k1: expected a number >= 0, got -5"),
+        ("contoller: {}\n", "contoller: unknown key (allowed: controller)"),
+    ],
+)
+def test_a_gains_file_is_checked_by_the_controller_schema_naming_the_key(tmp_path, body, named):
+    base = load_config(CONFIGS / "sim.yaml").controller
+    p = gains_path(tmp_path, CHANNEL)
+    p.write_text(body)
+    log = Log()
+    assert load_saved(p, base, log) is None
+    _warned(log, p, named)
     assert len(_set_aside(tmp_path, p.name)) == 1

@@ -7,14 +7,17 @@ offset after a power cycle, an absolute joint's as is, a band joint's modulo its
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import math
 import os
 import threading
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
+from ndoarm.config import Key
+from ndoarm.config import load as load_section
 from ndoarm.daemon.statefile import read as read_state_file
 from ndoarm.daemon.statefile import set_aside
 
@@ -33,6 +36,21 @@ def calibration_path(d: Path, channel: str) -> Path:
     return d / f"calibration-{channel}.json"
 
 
+@dataclass(frozen=True, slots=True)
+class CalJoint:
+    name: Annotated[str, Key("the joint's name in the config")]
+    offset: Annotated[float, Key("the joint angle at the motor's zero that homing found", "rad")]
+    method: Annotated[str | None, Key("the joint's homing method when it was written")] = None
+    by: Annotated[str | None, Key("how it was homed (band, stop, manual, absolute)")] = None
+    at: Annotated[str | None, Key("when (UTC, ISO 8601)")] = None
+
+
+@dataclass(frozen=True, slots=True)
+class CalibrationFile:
+    joints: Annotated[tuple[CalJoint, ...], Key("one entry per joint, in the config's order")]
+    written: Annotated[str | None, Key("when the file was written (UTC, ISO 8601)")] = None
+
+
 def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] | None:
     """The stored per-joint calibrations, or None: no file, or a bad one (daemon/statefile.py: not a
     regular file in the state directory, too large or too deep; not JSON; not for this arm), which is
@@ -41,20 +59,16 @@ def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] |
         text = read_state_file(path, path.parent)
         if text is None:
             return None
-        data = json.loads(text)
-        joints = data["joints"]
-        if [j["name"] for j in joints] != joint_names:
-            raise ValueError(f"its joints {[j['name'] for j in joints]} are not this config's {joint_names}")
-        for j in joints:
-            if not isinstance(j["offset"], int | float) or not math.isfinite(j["offset"]):
-                raise ValueError(f"joint {j['name']}: offset {j['offset']!r} is not a finite number")
-            if not isinstance(j.get("by", ""), str):
-                raise ValueError(f"joint {j['name']}: 'by' is not a string")
-    except (ValueError, KeyError, TypeError, RecursionError) as exc:  # StateFileError is a ValueError
+        cal = load_section(CalibrationFile, json.loads(text), path.name)
+        names = [j.name for j in cal.joints]
+        if names != joint_names:
+            raise ValueError(f"its joints {names} are not this config's {joint_names}")
+    except (ValueError, RecursionError) as exc:  # StateFileError, ConfigError and JSON's are ValueErrors
         set_aside(path, log, "calibration_set_aside", f"{type(exc).__name__}: {exc}")
         return None
-    log.info("calibration_loaded", path=str(path), written=data.get("written"), joints=joints)
-    return [{"by": j.get("by", ""), "offset": float(j["offset"]), "at": j.get("at", "")} for j in joints]
+    joints = [dataclasses.asdict(j) for j in cal.joints]
+    log.info("calibration_loaded", path=str(path), written=cal.written, joints=joints)
+    return [{"by": j.by or "", "offset": j.offset, "at": j.at or ""} for j in cal.joints]
 
 
 def save(path: Path, status: dict[str, Any]) -> None:

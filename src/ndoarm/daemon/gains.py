@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from ndoarm.config import ConfigError, flatten, parse_yaml
+from ndoarm.config import ConfigError, Key, deep_merge, flatten, load, parse_yaml
 from ndoarm.control.bounds import check_torque
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
@@ -82,6 +83,13 @@ def change(
     return new, diff, ev
 
 
+@dataclass(frozen=True, slots=True)
+class GainsFile:
+    """``gains-<channel>.yaml``: the controller keys ``--save`` wrote, over the config's section."""
+
+    controller: Annotated[dict[str, Any], Key("controller keys, as in the config's section")]
+
+
 def gains_path(state_dir: Path, channel: str) -> Path:
     return state_dir / f"gains-{channel}.yaml"
 
@@ -111,18 +119,11 @@ def load_saved(path: Path, base: ControllerConfig, log: Any) -> ControllerConfig
         text = read_state_file(path, path.parent)
         if text is None:
             return None
-        d = parse_yaml(text) or {}
-        if not isinstance(d, dict):
-            raise ConfigError(str(path), f"expected a 'controller' mapping, got {type(d).__name__}")
-        sec = as_section(base)
-        for k, v in (d.get("controller") or {}).items():
-            if k in NOT_RUNTIME:
-                continue
-            if isinstance(v, dict) and isinstance(sec.get(k), dict):
-                sec[k].update(v)
-            else:
-                sec[k] = v
-        return parse_controller(sec, hbar=base.hbar)
-    except (ValueError, yaml.YAMLError, AttributeError, TypeError, RecursionError) as exc:
+        saved = load(GainsFile, parse_yaml(text) or {}, path.name)
+        over = {k: v for k, v in saved.controller.items() if k not in NOT_RUNTIME}
+        return parse_controller(
+            deep_merge(as_section(base), over), f"{path.name}: controller", hbar=base.hbar
+        )
+    except (ValueError, yaml.YAMLError, RecursionError) as exc:  # ConfigError, StateFileError: ValueErrors
         set_aside(path, log, "gains_set_aside", f"{type(exc).__name__}: {exc}")
         return None
