@@ -101,6 +101,57 @@ SECTIONS = (
 )
 
 
+Where = dict[tuple[str | int, ...], tuple[str, int, int]]  # a key's path -> (file, line, column)
+
+
+def positions(text: str, name: str) -> Where:
+    """Where each key and item of a YAML text is (1-based line and column): a key's own position, an
+    item's start. Empty when the text is not YAML (the loader says why)."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return {}
+    out: Where = {}
+
+    def walk(node: yaml.Node, path: tuple[str | int, ...]) -> None:
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                sub = (*path, k.value)
+                out[sub] = (name, k.start_mark.line + 1, k.start_mark.column + 1)
+                walk(v, sub)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                sub = (*path, i)
+                out[sub] = (name, v.start_mark.line + 1, v.start_mark.column + 1)
+                walk(v, sub)
+
+    if root is not None:
+        walk(root, ())
+    return out
+
+
+def located(path: str | Path, _depth: int = 0) -> Where:
+    """``positions`` of a config file and the files it extends, the file's own winning (as its keys do)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError:
+        return {}
+    own = positions(text, str(p))
+    try:
+        base = (parse_yaml(text) or {}).get("extends")
+    except (yaml.YAMLError, AttributeError):
+        base = None
+    if not isinstance(base, str) or _depth > 4:
+        return own
+    rel = p.parent / base
+    try:
+        target = rel if rel.suffix in (".yaml", ".yml") and rel.exists() else resolve_config(base)
+    except ConfigError:
+        return own
+    return {**located(target, _depth + 1), **own}
+
+
 def read_yaml(path: Path) -> Any:
     """One YAML file as it is (no ``extends``); ConfigError naming the file when it cannot be read, is not
     YAML or gives a key twice."""

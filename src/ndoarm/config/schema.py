@@ -106,8 +106,10 @@ class Num(Node):
         return Annotated[self.kind, self._meta()]
 
     def prepare(self, v: Any) -> Any:
-        if self.key and self.key.inf and isinstance(v, str) and v.strip().lower() in INF_WORDS:
-            return math.inf
+        if self.key and self.key.inf and isinstance(v, str):
+            w = v.strip().lower()
+            if w.lstrip("-") in INF_WORDS:
+                return -math.inf if w.startswith("-") else math.inf
         return v
 
     def build(self, v: Any, path: str) -> Any:
@@ -310,6 +312,7 @@ class Section(Node):
     cls: type
     fields: dict[str, tuple[Node, bool]]
     key: Key | None = None
+    defaults: dict[str, Any] = dataclasses.field(default_factory=dict)  # the dataclass's, for the docs
     _struct: Any = None
 
     def spec(self) -> Any:
@@ -317,8 +320,11 @@ class Section(Node):
             specs = []
             for name, (node, required) in self.fields.items():
                 t = node.spec()
+                extra = {} if name not in self.defaults else {"default": plain(self.defaults[name])}
                 if node.key is not None and (node.key.why or node.key.unit):
-                    t = Annotated[t, msgspec.Meta(description=describe(node))]
+                    t = Annotated[t, msgspec.Meta(description=describe(node), extra_json_schema=extra)]
+                elif extra:
+                    t = Annotated[t, msgspec.Meta(extra_json_schema=extra)]
                 specs.append((name, t) if required else (name, Union[t, msgspec.UnsetType], msgspec.UNSET))  # noqa: UP007
             self._struct = msgspec.defstruct(
                 self.cls.__name__, specs, kw_only=True, forbid_unknown_fields=True, module=self.cls.__module__
@@ -418,7 +424,18 @@ def section_of(cls: type) -> Section:
             continue
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         fields[f.name] = (_node(hints[f.name], None), required)
+        if f.default is not dataclasses.MISSING and not dataclasses.is_dataclass(f.default):
+            sec.defaults[f.name] = f.default
     return sec
+
+
+def plain(v: Any) -> Any:
+    """A default as JSON and YAML write it: lists for tuples, the word inf for infinity."""
+    if isinstance(v, tuple | list):
+        return [plain(x) for x in v]
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return v
 
 
 # --- loading and explaining ------------------------------------------------------------------------------
