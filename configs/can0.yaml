@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema.json
 # A real arm on can0 (1 Mbit/s; see systemd/80-can0.network). Installed as /etc/ndoarm/can0.yaml for
 # the unit ndod@can0.service. Review every limit against your arm before the first enable.
 extends: platform

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema.json
 # Parameter set "paper-sim" (docs/controller.md decision 6): the simulation model of the paper,
 # Tables 1 and 2 as reconstructed in docs/controller.md sections 2.5 and 2.6.
 # Labels: FOUND (paper text or a standard form found in public code), INFERRED, CHOSEN (no evidence).

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema.json
 # Parameter set "platform" (docs/controller.md decision 6): the paper's physical arm (link masses and
 # lengths FOUND) driven by quasi-direct-drive MIT-mode joint motors whose reflected rotor inertia,
 # friction and torque limits are CHOSEN to be those of a realistic AK80-9 / DM-J4310-class motor.

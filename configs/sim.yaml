@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema.json
 # The embedded default: ndod with the simulated arm inside its own process on python-can's `virtual`
 # bus. No root, no vcan, no hardware. The arm, motors and gains are the platform's.
 # Pacing: `replies` (each cycle waits for the simulated motors' answers; the arm advances in lockstep),

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema.json
 # ndod on a virtual SocketCAN bus (vcan0) with ndo-simarm as a separate process on the same bus:
 #   sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up
 #   ndo-simarm --config configs/vcan.yaml --pace lockstep &

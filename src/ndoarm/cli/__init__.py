@@ -5,7 +5,8 @@ home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, watch [--ra
 identify friction [--joint J] [--speeds V,V] [--band RAD] [--out FILE],
 gains show | set KEY=VALUE... [--save],
 load FILE [--name N] [--replace], unload NAME, list, stats, record start FILE | stop | run FILE
-[--duration S]. Local verbs: plot FILE, simulate, dbc. ndoctl reads trajectory files and writes
+[--duration S]. Local verbs: plot FILE, simulate, dbc, config check FILE | show [FILE] | schema
+[--write]. ndoctl reads trajectory files and writes
 recordings itself, as its user. Human tables by default, ``--json`` for scripts (every verb); the
 global options (--json, --socket, --config, --bus, --timeout) go before or after the verb.
 
@@ -21,6 +22,7 @@ import argparse
 import contextlib
 from collections.abc import Sequence
 
+from ndoarm.cli import config_verbs
 from ndoarm.cli.daemon_verbs import _cmd_daemon
 from ndoarm.cli.local import _cmd_dbc, _cmd_plot, _cmd_simulate
 from ndoarm.cli.output import EXIT_OK
@@ -211,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("action", choices=["generate", "check"])
     d.add_argument("--dir", default="dbc", help="directory of the DBC files")
     d.set_defaults(func=_cmd_dbc)
+    config_verbs.add_parser(sub, common)
     return p
 
 

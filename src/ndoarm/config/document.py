@@ -10,6 +10,7 @@ from typing import Any
 import msgspec
 
 from ndoarm.config.schema import (
+    INF_WORDS,
     Fixed,
     Free,
     Joints,
@@ -29,8 +30,12 @@ SCHEMA_ID = "https://ndoarm.invalid/configs/schema.json"  # a name, not a place:
 
 
 def _joints(node: Any) -> Any:
-    """A per-joint triple takes one number too: the JSON Schema says so (the Struct has only the array)."""
+    """A per-joint triple takes one number too, a number that may be inf the word too: the JSON Schema
+    says so (the Struct has only the array and the float: the loader's ``prepare`` does the rest)."""
     if isinstance(node, dict):
+        if node.pop("x-inf", False):
+            number = {k: node.pop(k) for k in ("type", "minimum", "exclusiveMinimum", "maximum") if k in node}
+            node["anyOf"] = [number, {"enum": [*INF_WORDS, "-inf"]}]
         if node.pop("x-joints", False):
             item = dict(node["prefixItems"][0])
             array = {
@@ -45,8 +50,33 @@ def _joints(node: Any) -> Any:
     return node
 
 
+def _lenient(node: Any) -> Any:
+    """No ``required``: a file may give part of a section and take the rest from the file it extends
+    (the loader checks what is required after the merge). ``node`` is a schema; its ``properties`` and
+    ``$defs`` map names (a key may be called "required") to schemas."""
+    if isinstance(node, dict):
+        if isinstance(node.get("required"), list):
+            del node["required"]
+        for k, v in node.items():
+            if k in ("properties", "$defs") and isinstance(v, dict):
+                for sub in v.values():
+                    _lenient(sub)
+            elif isinstance(v, dict | list):
+                _lenient(v)
+    elif isinstance(node, list):
+        for v in node:
+            _lenient(v)
+    return node
+
+
 def json_schema(cls: type, title: str) -> dict[str, Any]:
-    out = _joints(msgspec.json.schema(section_of(cls).spec()))
+    out = _lenient(_joints(msgspec.json.schema(section_of(cls).spec())))
+    root = out["$defs"][out["$ref"].rsplit("/", 1)[1]]
+    root["properties"]["extends"] = {
+        "type": "string",
+        "description": "a shipped config's name or a path (relative to this file) loaded first; this file's"
+        " keys are merged over it",
+    }
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": SCHEMA_ID,

@@ -103,7 +103,10 @@ class Num(Node):
         return msgspec.Meta(**kw)
 
     def spec(self) -> Any:
-        return Annotated[self.kind, self._meta()]
+        t = Annotated[self.kind, self._meta()]
+        if self.key is not None and self.key.inf:  # the JSON Schema also takes the words (config/document.py)
+            t = Annotated[t, msgspec.Meta(extra_json_schema={"x-inf": True})]
+        return t
 
     def prepare(self, v: Any) -> Any:
         if self.key and self.key.inf and isinstance(v, str):
@@ -157,7 +160,10 @@ class Word(Node):
         c = self.choices()
         if c:
             return Literal[c]
-        return bool if self.kind is bool else Annotated[str, msgspec.Meta(min_length=1, max_length=4096)]
+        if self.kind is bool:
+            return bool
+        shortest = int(self.key.lo) if self.key and self.key.lo else None  # a string's lo: its least length
+        return Annotated[str, msgspec.Meta(min_length=shortest, max_length=4096)]
 
     def build(self, v: Any, path: str) -> Any:
         if self.kind is str and "\0" in v:
@@ -325,7 +331,10 @@ class Section(Node):
                     t = Annotated[t, msgspec.Meta(description=describe(node), extra_json_schema=extra)]
                 elif extra:
                     t = Annotated[t, msgspec.Meta(extra_json_schema=extra)]
-                specs.append((name, t) if required else (name, Union[t, msgspec.UnsetType], msgspec.UNSET))  # noqa: UP007
+                if required and not (node.key and node.key.default_note):
+                    specs.append((name, t))
+                else:  # a default of the dataclass's, or one the loader fills in from another section
+                    specs.append((name, Union[t, msgspec.UnsetType], msgspec.UNSET))  # noqa: UP007
             self._struct = msgspec.defstruct(
                 self.cls.__name__, specs, kw_only=True, forbid_unknown_fields=True, module=self.cls.__module__
             )
@@ -343,10 +352,14 @@ class Section(Node):
 
     def build(self, v: Any, path: str) -> Any:
         kw = {}
-        for name, (node, _) in self.fields.items():
+        for name, (node, required) in self.fields.items():
             x = getattr(v, name)
+            where = f"{path}.{name}" if path else name
             if x is not msgspec.UNSET:
-                kw[name] = node.build(x, f"{path}.{name}" if path else name)
+                kw[name] = node.build(x, where)
+            elif required:  # a default from elsewhere (Key.default_note) that nobody filled in
+                note = node.key.default_note if node.key else ""
+                raise ConfigError(where, f"missing (its default, {note}, could not be worked out)")
         try:
             return self.cls(**kw)
         except FieldError as exc:
@@ -433,6 +446,8 @@ def plain(v: Any) -> Any:
     """A default as JSON and YAML write it: lists for tuples, the word inf for infinity."""
     if isinstance(v, tuple | list):
         return [plain(x) for x in v]
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {k: plain(getattr(v, k)) for k in section_of(type(v)).fields}
     if isinstance(v, float) and math.isinf(v):
         return "inf" if v > 0 else "-inf"
     return v
@@ -511,6 +526,12 @@ def explain(
     if node is None:
         return ConfigError(_join(path, tokens), msg), tokens
     got = "nothing" if given is _MISSING else show(given)
+    if isinstance(given, str) and isinstance(node, Num | Joints):
+        try:
+            float(given)
+            got += " (a string: write the number without quotes)"
+        except ValueError:
+            pass
     return ConfigError(_join(path, tokens), f"expected {node.expect()}, got {got}"), tokens
 
 
@@ -534,6 +555,7 @@ def errors(cls: type, data: Any, path: str = "", limit: int = 200) -> tuple[list
     sec = section_of(cls)
     data = copy.deepcopy({} if data is None else data)
     out: list[ConfigError] = []
+    dropped: set[str] = set()  # a key dropped after its error: its "missing" is no second error
     for _ in range(limit):
         ready = sec.prepare(data)
         try:
@@ -543,21 +565,24 @@ def errors(cls: type, data: Any, path: str = "", limit: int = 200) -> tuple[list
             err, tokens = explain(sec, ready, exc, path, data)
         except ConfigError as exc:
             err, tokens = exc, _tokens("." + exc.path[len(path) :].lstrip("."))
-        out.append(err)
-        if not _drop(data, tokens):
+        if err.path not in dropped:
+            out.append(err)
+        gone = _drop(data, tokens)
+        if gone is None:
             break
+        dropped.add(_join(path, gone))
     return out, None
 
 
-def _drop(data: Any, tokens: list[str | int]) -> bool:
-    """Remove the innermost mapping key on ``tokens`` (its default then applies); False if none."""
+def _drop(data: Any, tokens: list[str | int]) -> list[str | int] | None:
+    """Remove the innermost mapping key on ``tokens`` (its default then applies): its tokens, or None."""
     for i in range(len(tokens) - 1, -1, -1):
         if isinstance(tokens[i], str):
             parent = _at(data, tokens[:i])
             if isinstance(parent, dict) and tokens[i] in parent:
                 del parent[tokens[i]]
-                return True
-    return False
+                return tokens[: i + 1]
+    return None
 
 
 def default_of(cls: type, name: str) -> Any:

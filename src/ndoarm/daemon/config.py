@@ -1,14 +1,16 @@
-"""ndod's configuration: one file (with ``extends:``) to the frozen DaemonConfig; each section is parsed
-by the module that owns it."""
+"""ndod's configuration: one file (with ``extends:``) to the frozen DaemonConfig; each section is checked
+against its schema by the module that owns it (``telemetry`` and ``trajectories`` here); the defaults
+one section takes from another (``with_defaults``) and the checks across sections are here."""
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from ndoarm.config import ConfigError, check_keys, choice, load_yaml, number, resolve_config, section
+from ndoarm.config import Key, load, load_yaml, resolve_config
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
@@ -19,7 +21,7 @@ from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
 from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
-from ndoarm.telemetry.live import PlotJugglerConfig, parse_live
+from ndoarm.telemetry.live import LiveConfig, PlotJugglerConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,61 +43,93 @@ class DaemonConfig:
 
 
 END_POLICIES = ("stop", "refuse")
+HOMING_TORQUE = 2.0  # N m: a homing joint's default seek torque, capped at its torque limit (CHOSEN)
 
 
 @dataclass(frozen=True, slots=True)
 class TrajectoriesConfig:
-    paper_duration_s: float = 10.0  # the built-in paper trajectory's length
-    end: str = "stop"  # a trajectory that ends moving: append a smooth stop, or refuse it
+    paper_duration_s: Annotated[float, Key("the built-in paper trajectory's length", "s", 0.1, 3600.0)] = 10.0
+    end: Annotated[
+        str, Key("a trajectory that ends moving: append a smooth stop, or refuse it", choices=END_POLICIES)
+    ] = "stop"
 
 
-def parse_trajectories(d: Any, path: str = "trajectories") -> TrajectoriesConfig:
-    d = section(d, path, required=False)
-    check_keys(d, path, {"paper_duration_s", "end"})
-    return TrajectoriesConfig(
-        paper_duration_s=number(d, "paper_duration_s", path, 10.0, lo=0.1, hi=3600.0),
-        end=choice(d, "end", path, END_POLICIES, "stop"),
-    )
+@dataclass(frozen=True, slots=True)
+class TelemetryConfig:
+    ring_size: Annotated[
+        int,
+        Key(
+            "rows of telemetry the loop keeps for record and the live streams (2^16: 65 s at 1 kHz)",
+            "rows",
+            1000,
+            1 << 22,
+        ),
+    ] = 1 << 16
+    live: LiveConfig = field(default_factory=LiveConfig)
+
+
+def motor_limits(joints: tuple[JointMap, ...]) -> tuple[list[float], list[float], list[float]]:
+    """(peak torque at the joint, warning and fault temperatures) per joint, from the motor table: the
+    defaults of safety.torque_limit and its temperature limits (inf: no sensor)."""
+    peak = [j.motor.peak_torque * j.gear_ratio for j in joints]  # the motor's peak, through the gear
+    warn = [
+        math.inf if j.motor.temperature_warning_c is None else j.motor.temperature_warning_c for j in joints
+    ]
+    fault = [math.inf if j.motor.temperature_fault_c is None else j.motor.temperature_fault_c for j in joints]
+    return peak, warn, fault
+
+
+def with_defaults(raw: dict[str, Any], joints: tuple[JointMap, ...] | None) -> dict[str, Any]:
+    """``raw`` with the defaults that come from other sections filled in where they are not given."""
+    d = copy.deepcopy(raw)
+    if joints is None:
+        return d
+    peak, warn, fault = motor_limits(joints)
+    safety = d.get("safety")
+    if safety is None:
+        safety = d["safety"] = {}
+    if isinstance(safety, dict):
+        safety.setdefault("torque_limit", peak)
+        safety.setdefault("temperature_warning_c", warn)
+        safety.setdefault("temperature_fault_c", fault)
+        limit = safety["torque_limit"]
+    else:
+        limit = peak
+    homing = d.get("homing")
+    if isinstance(homing, dict) and isinstance(homing.get("joints"), list):
+        lims = limit if isinstance(limit, list) and len(limit) == len(joints) else [limit] * len(joints)
+        for e, lim in zip(homing["joints"], lims, strict=False):
+            if isinstance(e, dict) and isinstance(lim, int | float) and not isinstance(lim, bool):
+                e.setdefault("torque", min(HOMING_TORQUE, lim))
+    return d
 
 
 def load_config(name_or_path: str | Path) -> DaemonConfig:
+    """ndod's config: each section against the schema (ndoarm/schema.py is the whole file's), the
+    defaults that come from other sections filled in (``with_defaults``), then the checks across
+    sections (the bus load, the torque bounds against the safety's limit, homing)."""
     path = resolve_config(str(name_or_path))
-    d = load_yaml(path)
-    hbar = parse_hbar(d.get("model_error"))
-    ctrl = parse_controller(d.get("controller"), hbar=hbar)
-    arm = parse_arm(d.get("arm"))
-    joints = parse_joints(d.get("joints"))
+    raw = load_yaml(path)
+    hbar = parse_hbar(raw.get("model_error"))
+    ctrl = parse_controller(raw.get("controller"), hbar=hbar)
+    arm = parse_arm(raw.get("arm"))
+    joints = parse_joints(raw.get("joints"))
+    d = with_defaults(raw, joints)
     bus = parse_bus(d.get("bus"))
     check_bus_load(joints, ctrl.rate_hz, bus.bitrate)
-    peak = (joints[0].motor.peak_torque, joints[1].motor.peak_torque, joints[2].motor.peak_torque)
-    # the motor's peak torque is on its output; the joint sees it through the gear ratio
-    peak = tuple(p * j.gear_ratio for p, j in zip(peak, joints, strict=True))
-    temps = tuple(
-        tuple(
-            math.inf if x is None else x for x in (j.motor.temperature_warning_c, j.motor.temperature_fault_c)
-        )
-        for j in joints
-    )
+    peak, warn, fault = motor_limits(joints)
     safety = parse_safety(
         d.get("safety"),
-        peak,  # type: ignore[arg-type]
-        default_temperatures=(tuple(t[0] for t in temps), tuple(t[1] for t in temps)),  # type: ignore[arg-type]
+        (peak[0], peak[1], peak[2]),
+        default_temperatures=((warn[0], warn[1], warn[2]), (fault[0], fault[1], fault[2])),
         fault_variants=(joints[0].motor.reply, joints[1].motor.reply, joints[2].motor.reply),
     )
     ctrl = replace(
         ctrl,
         torque_limit=tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True)),
     )
-    tel = section(d.get("telemetry"), "telemetry", required=False)
-    check_keys(tel, "telemetry", {"ring_size", "live"})
-    ring = tel.get("ring_size", 1 << 16)
-    if isinstance(ring, bool) or not isinstance(ring, int) or not 1000 <= ring <= 1 << 22:
-        raise ConfigError("telemetry.ring_size", f"expected an integer 1000..4194304, got {ring!r}")
-    sim_d = d.get("sim")
-    embedded = isinstance(sim_d, dict) and bool(sim_d.get("embedded"))
-    sim = parse_sim(sim_d) if embedded else None
-    if isinstance(sim_d, dict) and not isinstance(sim_d.get("embedded", False), bool):
-        raise ConfigError("sim.embedded", f"expected true or false, got {sim_d['embedded']!r}")
+    tel = load(TelemetryConfig, d.get("telemetry"), "telemetry")
+    sim = parse_sim(d.get("sim")) if d.get("sim") is not None else None
     ev = eigenvalue_range(arm.scaled(hbar), ctrl.observer.gain, ctrl.observer.structure, n=100)
     return DaemonConfig(
         path=path,
@@ -105,11 +139,11 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         bus=bus,
         timing=parse_timing(d.get("timing")),
         safety=safety,
-        ring_size=ring,
-        trajectories=parse_trajectories(d.get("trajectories")),
-        sim=sim,
+        ring_size=tel.ring_size,
+        trajectories=load(TrajectoriesConfig, d.get("trajectories"), "trajectories"),
+        sim=sim if sim is not None and sim.embedded else None,
         observer_eigenvalues=ev,
         homing=parse_homing(d.get("homing"), joints, safety.torque_limit),
-        live=parse_live(tel.get("live")),
+        live=tel.live.plotjuggler,
         streaming=parse_streaming(d.get("streaming")),
     )

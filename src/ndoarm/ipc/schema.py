@@ -16,7 +16,7 @@ MAX_WAYPOINTS = 300_000  # rows of one waypoint set (CHOSEN: a 1 kHz file of 300
 MAX_DURATION_S = 600.0  # one trajectory (CHOSEN)
 BODY_COLUMNS = (4, 7, 10)  # t, q[, qd[, qdd]]
 
-Text = Annotated[str, Key("a name", expect="a non-empty string without NUL, <= 4096 chars")]
+Text = Annotated[str, Key("a name", lo=1, expect="a non-empty string without NUL, <= 4096 chars")]
 Numbers = Annotated[tuple[Any, ...], Key("a list of numbers (checked by the trajectory's validation)")]
 
 
