@@ -2,24 +2,17 @@
 sections are frozen dataclasses owned by the modules that use them, each key's description, unit and
 bounds on its field (config/schema.py); the whole file's schema is ndoarm/schema.py."""
 
-from ndoarm.config.files import (  # noqa: F401 (going)
+from ndoarm.config.files import (
     SECTIONS,
     ConfigError,
     DuplicateKey,
-    as_number,
     builtin_config_path,
-    check_keys,
-    choice,
     deep_merge,
-    flag,
     flatten,
     load_yaml,
-    number,
     parse_yaml,
     read_yaml,
     resolve_config,
-    section,
-    vec3,
 )
 from ndoarm.config.schema import JOINTS, FieldError, Key, Pair, Vec3, errors, load
 

@@ -1,16 +1,12 @@
-"""The config file loader (YAML, ``extends:``, shipped names, paths) and the helpers every section's
-parser uses. Every error names the key path, the bad value and what was expected, e.g.
+"""The config files: YAML (a key given twice refused, YAML 1.2's floats), ``extends:`` (a shipped name or
+a path, merged under the file), the shipped configs, and where each key is (``located``: file, line,
+column) for the errors. What the keys may be is the schema's (config/schema.py; the whole file's:
+ndoarm/schema.py); every error is a ConfigError whose message starts with the key's path, e.g.
 ``controller.reaching.k2[1]: expected a number >= 0, got 'abc'``.
-
-Each section is parsed next to the dataclass it fills: ``arm`` and ``model_error`` in control/params.py,
-``controller`` in control/gains.py, ``joints`` in motor/joints.py, ``bus`` and ``sim`` in sim/config.py,
-``safety`` in daemon/safety.py, ``timing`` in daemon/timing.py, ``scenario`` in offline/scenario.py,
-the daemon's file in daemon/config.py.
 """
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from importlib import resources
@@ -90,7 +86,8 @@ def flatten(d: Mapping[str, Any], pre: str = "") -> dict[str, Any]:
     return out
 
 
-# every section a config file may have, and who parses it (a misspelt one must not be ignored)
+# every section a config file may have, and who owns its schema (a misspelt one must not be ignored;
+# tests/test_config_schema.py keeps this list the schema's)
 SECTIONS = (
     "arm",  # control/params.py
     "model_error",  # control/params.py
@@ -104,7 +101,7 @@ SECTIONS = (
     "safety",  # daemon/safety.py
     "telemetry",  # daemon/config.py
     "trajectories",  # daemon/config.py
-    "ipc",  # daemon/main.py
+    "ipc",  # ipc/__init__.py
     "homing",  # daemon/homing_config.py
     "streaming",  # daemon/streaming.py
     "note",  # free text
@@ -217,116 +214,3 @@ def resolve_config(name_or_path: str) -> Path:
     if not b.exists():
         raise ConfigError(name_or_path, "neither a config file nor a shipped config name")
     return b
-
-
-def section(d: Any, path: str, *, required: bool = True) -> Mapping[str, Any]:
-    if d is None and not required:
-        return {}
-    if not isinstance(d, Mapping):
-        raise ConfigError(path, f"expected a mapping, got {_show(d)}")
-    return d
-
-
-def check_keys(d: Mapping[str, Any], path: str, allowed: set[str]) -> None:
-    unknown = sorted(set(d) - allowed)
-    if unknown:
-        raise ConfigError(f"{path}.{unknown[0]}", f"unknown key (allowed: {', '.join(sorted(allowed))})")
-
-
-def _show(v: Any) -> str:
-    s = repr(v)
-    return s if len(s) <= 60 else s[:57] + "..."
-
-
-def number(
-    d: Mapping[str, Any],
-    key: str,
-    path: str,
-    default: float | None = None,
-    *,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_open: bool = False,
-    allow_inf: bool = False,
-) -> float:
-    p = f"{path}.{key}"
-    if key not in d or d[key] is None:
-        if default is None:
-            raise ConfigError(p, "missing (expected a number)")
-        return default
-    return as_number(d[key], p, lo=lo, hi=hi, lo_open=lo_open, allow_inf=allow_inf)
-
-
-def as_number(
-    v: Any,
-    p: str,
-    *,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_open: bool = False,
-    allow_inf: bool = False,
-) -> float:
-    want = "a number"
-    if lo is not None:
-        want += f" {'>' if lo_open else '>='} {lo:g}"
-    if hi is not None:
-        want += f" <= {hi:g}"
-    if isinstance(v, str) and allow_inf and v.strip().lower() in ("inf", ".inf", "infinity"):
-        v = math.inf
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(p, f"expected {want}, got {_show(v)}")
-    x = float(v)
-    if math.isnan(x) or (math.isinf(x) and not allow_inf):
-        raise ConfigError(p, f"expected {want}, got {_show(v)}")
-    if lo is not None and (x < lo or (lo_open and x == lo)):
-        raise ConfigError(p, f"expected {want}, got {_show(v)}")
-    if hi is not None and x > hi:
-        raise ConfigError(p, f"expected {want}, got {_show(v)}")
-    return x
-
-
-def vec3(
-    d: Mapping[str, Any],
-    key: str,
-    path: str,
-    default: Vec3 | None = None,
-    *,
-    lo: float | None = None,
-    lo_open: bool = False,
-    allow_inf: bool = False,
-    hi: float | None = None,
-) -> Vec3:
-    """Three numbers; a single number is broadcast to all three joints."""
-    p = f"{path}.{key}"
-    if key not in d or d[key] is None:
-        if default is None:
-            raise ConfigError(p, "missing (expected 3 numbers, one per joint)")
-        return default
-    v = d[key]
-    if isinstance(v, int | float | str) and not isinstance(v, bool):
-        x = as_number(v, p, lo=lo, hi=hi, lo_open=lo_open, allow_inf=allow_inf)
-        return (x, x, x)
-    if not isinstance(v, list | tuple) or len(v) != 3:
-        raise ConfigError(p, f"expected 3 numbers (one per joint) or one number, got {_show(v)}")
-    a, b, c = (
-        as_number(x, f"{p}[{i}]", lo=lo, hi=hi, lo_open=lo_open, allow_inf=allow_inf) for i, x in enumerate(v)
-    )
-    return (a, b, c)
-
-
-def flag(d: Mapping[str, Any], key: str, path: str, default: bool) -> bool:
-    """A true / false key; ConfigError naming ``path.key`` otherwise."""
-    v = d.get(key, default)
-    if not isinstance(v, bool):
-        raise ConfigError(f"{path}.{key}", f"expected true or false, got {v!r}")
-    return v
-
-
-def choice(d: Mapping[str, Any], key: str, path: str, options: tuple[str, ...], default: str | None) -> str:
-    p = f"{path}.{key}"
-    v = d.get(key, default)
-    if v is None:
-        raise ConfigError(p, f"missing (expected one of {', '.join(options)})")
-    if v not in options:
-        raise ConfigError(p, f"expected one of {', '.join(options)}, got {_show(v)}")
-    return str(v)
