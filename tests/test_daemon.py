@@ -23,7 +23,7 @@ from ndoarm.daemon.timing import PeriodicTimer, parse_timing
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor import EXIT_MOTOR_MODE, JointReply
 from ndoarm.motor.dbcgen import codec_for_config
-from ndoarm.sim.config import FaultConfig, JointEvent, SimConfig
+from ndoarm.sim.config import ErrorEvent, FaultConfig, JointEvent, SimConfig
 from ndoarm.sim.server import SimArm
 from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
 from ndoarm.trajectory import TrajectoryError
@@ -310,7 +310,7 @@ def test_enable_is_refused_when_a_joint_is_silent(rig):
 
 
 def test_enable_is_refused_when_a_motor_reports_an_error(rig):
-    r = rig(SimConfig(pace="lockstep", faults=FaultConfig(errors=(JointEvent(0, 0.0, code=2),))))
+    r = rig(SimConfig(pace="lockstep", faults=FaultConfig(errors=(ErrorEvent(0, 0.0, code=2),))))
     r.wait_sim_time(0.02)
     with pytest.raises(RequestError, match="joint 0 reports fault code 0x2"):
         r.daemon.enable()
@@ -369,7 +369,7 @@ def test_timing_config_errors():
 
 
 def test_a_motor_fault_faults_with_its_name(rig):
-    r = rig(SimConfig(pace="lockstep", faults=FaultConfig(errors=(JointEvent(0, 1.0, code=2),))))
+    r = rig(SimConfig(pace="lockstep", faults=FaultConfig(errors=(ErrorEvent(0, 1.0, code=2),))))
     d = r.daemon
     _tracking(r)
     r.wait(lambda d: d.state == State.FAULT, "fault", timeout=60)

@@ -190,7 +190,7 @@ def test_bad_arm_values_are_refused():
 def test_load_arm_names_the_bad_key(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("arm:\n  link_masses: [1, 2, x]\n  link_lengths: [1, 1, 1]\n  yaw_inertia: 0.1\n")
-    with pytest.raises(ConfigError, match=r"arm\.link_masses\[2\]: expected a number >= 0, got 'x'"):
+    with pytest.raises(ConfigError, match=r"arm\.link_masses\[2\]: expected a number >= 0 <= 1000, got 'x'"):
         load_arm(str(p))
     p.write_text(
         "arm:\n  link_masses: [1, 2, 3]\n  link_lengths: [1, 1, 1]\n  yaw_inertia: 0.1\n  colour: red\n"

@@ -16,7 +16,15 @@ from ndoarm.control.params import parse_arm
 from ndoarm.motor import JointReply, Rejected, parse_joints
 from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.cli import main as simarm_main
-from ndoarm.sim.config import Disturbance, FaultConfig, JointEvent, SimConfig, parse_sim
+from ndoarm.sim.config import (
+    Disturbance,
+    DropBurst,
+    ErrorEvent,
+    FaultConfig,
+    JointEvent,
+    SimConfig,
+    parse_sim,
+)
 from ndoarm.sim.plant import SimPlant, disturbance_at
 from ndoarm.sim.server import TRUTH_COLUMNS, SimArm
 
@@ -200,7 +208,7 @@ def test_fault_drop_probability(rig):
 
 
 def test_fault_drop_burst(rig):
-    r = rig(SimConfig(faults=FaultConfig(drop_bursts=(JointEvent(0, 0.01, count=5),))))
+    r = rig(SimConfig(faults=FaultConfig(drop_bursts=(DropBurst(0, 0.01, count=5),))))
     r.enter_all()
     missing = []
     for n in range(40):
@@ -232,7 +240,7 @@ def test_fault_silent_joint_and_lockstep_goes_on(rig):
 
 def test_fault_motor_error_code(rig):
     r = rig(
-        SimConfig(faults=FaultConfig(errors=(JointEvent(0, 0.003, code=1), JointEvent(2, 0.003, code=0xB))))
+        SimConfig(faults=FaultConfig(errors=(ErrorEvent(0, 0.003, code=1), ErrorEvent(2, 0.003, code=0xB))))
     )
     r.enter_all()
     for _ in range(10):

@@ -1,54 +1,146 @@
-"""The ``arm`` (the true plant's parameters) and ``model_error`` (hbar) config sections."""
+"""The ``arm`` (the true plant's parameters) and ``model_error`` (hbar) config sections. ``ArmSection`` is
+the section as written (friction nested, a free note); ``ArmSection.params()`` is the ArmParams the loop
+and the plant use."""
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Annotated, Any
 
-from ndoarm.config import ConfigError, check_keys, load_yaml, number, section, vec3
+from ndoarm.config import Key, Vec3, load, load_yaml
 from ndoarm.control.model import ArmParams
+
+MAX_MASS_KG = 1000.0  # CHOSEN: far above any tabletop arm; a larger number is a typo (grams, a unit slip)
+MAX_LENGTH_M = 10.0  # CHOSEN
+MAX_INERTIA = 100.0  # kg m^2, CHOSEN: a 1000 kg point mass at 0.3 m
+MAX_FRICTION = 1000.0  # CHOSEN: far above any joint's friction (the motors deliver tens of N m)
+
+
+@dataclass(frozen=True, slots=True)
+class ArmFriction:
+    """The true plant's joint friction (section 2.3): part of the disturbance D, not of the model."""
+
+    viscous: Annotated[
+        Vec3,
+        Key(
+            f"viscous friction eta_f per joint (bound {MAX_FRICTION:g}: CHOSEN)",
+            "N m s/rad",
+            0.0,
+            MAX_FRICTION,
+        ),
+    ] = (0.0, 0.0, 0.0)
+    coulomb: Annotated[
+        Vec3,
+        Key(f"Coulomb friction mu_f per joint (bound {MAX_FRICTION:g}: CHOSEN)", "N m", 0.0, MAX_FRICTION),
+    ] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class ArmSection:
+    """The ``arm`` section: the true plant's physical parameters (control/model.py ArmParams)."""
+
+    link_masses: Annotated[
+        Vec3,
+        Key(
+            f"m1 (the column: enters only through yaw_inertia), m2, m3 (bound {MAX_MASS_KG:g} kg: CHOSEN)",
+            "kg",
+            0.0,
+            MAX_MASS_KG,
+            source="CHOSEN",
+        ),
+    ]
+    link_lengths: Annotated[
+        Vec3,
+        Key(
+            "l1 (unused by the dynamics with a vertical yaw axis), l2, l3"
+            f" (bound {MAX_LENGTH_M:g} m: CHOSEN)",
+            "m",
+            0.0,
+            MAX_LENGTH_M,
+            source="CHOSEN",
+        ),
+    ]
+    yaw_inertia: Annotated[
+        float,
+        Key(
+            f"I1: link 1 (and what turns with it) about the yaw axis (bound {MAX_INERTIA:g}: CHOSEN)",
+            "kg m^2",
+            0.0,
+            MAX_INERTIA,
+            source="CHOSEN",
+        ),
+    ]
+    gravity: Annotated[
+        float,
+        Key(
+            "the gravitational acceleration (bound 0..30: CHOSEN, three times the Earth's)",
+            "m/s^2",
+            0.0,
+            30.0,
+            source="CHOSEN",
+        ),
+    ] = 9.8
+    rotor_inertia: Annotated[
+        Vec3,
+        Key(
+            "reflected armature inertia per joint, added to diag(M) (CHOSEN: the standard armature model;"
+            f" bound {MAX_INERTIA:g}: CHOSEN)",
+            "kg m^2",
+            0.0,
+            MAX_INERTIA,
+            source="CHOSEN",
+        ),
+    ] = (0.0, 0.0, 0.0)
+    friction: ArmFriction = field(default_factory=ArmFriction)
+    payload_mass: Annotated[
+        float,
+        Key(
+            f"point mass at the tip of link 3 (CHOSEN model of a payload; bound {MAX_MASS_KG:g} kg: CHOSEN)",
+            "kg",
+            0.0,
+            MAX_MASS_KG,
+            source="CHOSEN",
+        ),
+    ] = 0.0
+    note: Annotated[str, Key("free text: where the numbers come from")] = ""
+
+    def __post_init__(self) -> None:
+        self.params()  # ArmParams' own checks across keys (M11, M33 not singular): ConfigError at the section
+
+    def params(self) -> ArmParams:
+        return ArmParams(
+            link_masses=self.link_masses,
+            link_lengths=self.link_lengths,
+            yaw_inertia=self.yaw_inertia,
+            gravity=self.gravity,
+            rotor_inertia=self.rotor_inertia,
+            viscous=self.friction.viscous,
+            coulomb=self.friction.coulomb,
+            payload_mass=self.payload_mass,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class ModelErrorSection:
+    """The ``model_error`` section: the controller's model is hbar times the true plant (eq. 2)."""
+
+    hbar: Annotated[
+        float, Key("M0 = hbar M, C0 = hbar C, G0 = hbar G (eq. 2); FOUND: 0.98", "", 0.0, 2.0, lo_open=True)
+    ] = 0.98
+    note: Annotated[str, Key("free text")] = ""
 
 
 def parse_arm(d: Any, path: str = "arm") -> ArmParams:
-    d = section(d, path)
-    check_keys(
-        d,
-        path,
-        {
-            "link_masses",
-            "link_lengths",
-            "yaw_inertia",
-            "gravity",
-            "rotor_inertia",
-            "friction",
-            "payload_mass",
-            "note",
-        },
-    )
-    fr = section(d.get("friction"), f"{path}.friction", required=False)
-    check_keys(fr, f"{path}.friction", {"viscous", "coulomb"})
-    try:
-        return ArmParams(
-            link_masses=vec3(d, "link_masses", path, lo=0.0),
-            link_lengths=vec3(d, "link_lengths", path, lo=0.0),
-            yaw_inertia=number(d, "yaw_inertia", path, lo=0.0),
-            gravity=number(d, "gravity", path, 9.8),
-            rotor_inertia=vec3(d, "rotor_inertia", path, (0.0, 0.0, 0.0), lo=0.0),
-            viscous=vec3(fr, "viscous", f"{path}.friction", (0.0, 0.0, 0.0), lo=0.0),
-            coulomb=vec3(fr, "coulomb", f"{path}.friction", (0.0, 0.0, 0.0), lo=0.0),
-            payload_mass=number(d, "payload_mass", path, 0.0, lo=0.0),
-        )
-    except ValueError as exc:
-        if isinstance(exc, ConfigError):
-            raise
-        raise ConfigError(path, str(exc)) from exc
+    return load(ArmSection, d, path).params()
 
 
 def parse_hbar(d: Any, path: str = "model_error") -> float:
-    d = section(d, path, required=False)
-    check_keys(d, path, {"hbar", "note"})
-    return number(d, "hbar", path, 0.98, lo=0.0, lo_open=True, hi=2.0)
+    return load(ModelErrorSection, d, path).hbar
 
 
 def load_arm(path: str) -> ArmParams:
     """Read the `arm:` section of a YAML config into ArmParams (errors name the key path)."""
     return parse_arm(load_yaml(path).get("arm"), "arm")
+
+
+__all__ = ["ArmFriction", "ArmSection", "ModelErrorSection", "load_arm", "parse_arm", "parse_hbar"]

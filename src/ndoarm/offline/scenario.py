@@ -3,33 +3,28 @@ file's arm, nominal model, controller and motors."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+import math
+from dataclasses import dataclass, field
+from typing import Annotated, Any, Literal
 
-from ndoarm.config import (
-    ConfigError,
-    check_keys,
-    choice,
-    deep_merge,
-    flag,
-    load_yaml,
-    number,
-    resolve_config,
-    section,
-    vec3,
-)
+from ndoarm.config import ConfigError, Key, Vec3, deep_merge, load, load_yaml, resolve_config
 from ndoarm.control.gains import ControllerConfig, parse_controller
-from ndoarm.control.model import ArmParams, Vec3
+from ndoarm.control.model import ArmParams
 from ndoarm.control.params import parse_arm, parse_hbar
 from ndoarm.motor.joints import parse_joints
 from ndoarm.motor.table import MotorModel
 from ndoarm.trajectory import Sinusoid
 
 MODES = ("continuous", "sampled")
+_SINE = Sinusoid()  # the paper's reference (INFERRED): the trajectory's defaults
+MAX_TORQUE = 1000.0  # N m, CHOSEN: far above any joint's (the paper's steps are 10, 8, 5 N m)
+_ANGLE = 2.0 * math.pi  # rad: one turn either way (CHOSEN bound of an angle)
 
 
 @dataclass(frozen=True, slots=True)
 class Scenario:
+    """The run the offline simulator does (built from ``ScenarioConfig``, where each key's meaning is)."""
+
     duration: float
     q0: Vec3
     trajectory: Sinusoid
@@ -38,11 +33,122 @@ class Scenario:
     plant_rate_hz: float
     continuous_dt: float
     use_motor_torque_limits: bool
-    clean_step_time: float = 3.0  # CHOSEN: mid-motion (qd_d = cos 3 = -0.99), far from any reversal
-    clean_step_torque: Vec3 = (0.0, 0.0, 0.0)  # the known external step (N m); zero: no clean-step run
-    hold_s: float = 3.0  # CHOSEN: the static hold run (the last 2 s are judged)
-    quantize: bool = True  # sampled mode: replies quantized as the motors' MIT-mode encoding
-    continuous_coarsen: int = 2  # continuous mode: steps of this many continuous_dt away from reversals
+    clean_step_time: float
+    clean_step_torque: Vec3
+    hold_s: float
+    quantize: bool
+    continuous_coarsen: int
+
+
+@dataclass(frozen=True, slots=True)
+class TrajectoryConfig:
+    """q_d,i(t) = offset_i + amplitude_i sin(omega_i t + phase_i) (trajectory/sources.py Sinusoid)."""
+
+    kind: Annotated[Literal["sinusoid"], Key("the reference's shape")] = "sinusoid"
+    amplitude: Annotated[
+        Vec3, Key("per joint (bound one turn either way: CHOSEN)", "rad", -_ANGLE, _ANGLE, source="CHOSEN")
+    ] = _SINE.amplitude
+    omega: Annotated[
+        Vec3, Key("per joint (bound 100 rad/s: CHOSEN, far above any arm's)", "rad/s", 0.0, 100.0)
+    ] = _SINE.omega
+    phase: Annotated[Vec3, Key("per joint (bound one turn either way: CHOSEN)", "rad", -_ANGLE, _ANGLE)] = (
+        _SINE.phase
+    )
+    offset: Annotated[Vec3, Key("per joint (bound one turn either way: CHOSEN)", "rad", -_ANGLE, _ANGLE)] = (
+        _SINE.offset
+    )
+
+    def sinusoid(self) -> Sinusoid:
+        return Sinusoid(amplitude=self.amplitude, omega=self.omega, phase=self.phase, offset=self.offset)
+
+
+_STEP_TORQUE = Key(
+    f"the external joint torque from time on, per joint (bound {MAX_TORQUE:g}: CHOSEN)",
+    "N m",
+    -MAX_TORQUE,
+    MAX_TORQUE,
+    source="CHOSEN",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class DisturbanceStep:
+    """The optional explicit disturbance step of the runs (--disturbance-step)."""
+
+    time: Annotated[
+        float, Key("when the step starts (bound 3600 s: CHOSEN, the longest duration)", "s", 0.0, 3600.0)
+    ] = 1.57
+    torque: Annotated[Vec3, _STEP_TORQUE] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class CleanStep:
+    """The metric's known external step (docs/controller.md 5.5)."""
+
+    time: Annotated[
+        float,
+        Key(
+            "when the step starts (CHOSEN: 3 s, mid-motion (qd_d = cos 3 = -0.99), far from any reversal;"
+            " bound 3600 s: CHOSEN, the longest duration)",
+            "s",
+            1.0,
+            3600.0,
+            source="CHOSEN",
+        ),
+    ] = 3.0
+    torque: Annotated[Vec3, _STEP_TORQUE] = (0.0, 0.0, 0.0)  # zero: no clean-step run
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioConfig:
+    """The ``scenario`` section; ``scenario()`` is the Scenario the offline simulator runs."""
+
+    trajectory: TrajectoryConfig
+    duration: Annotated[float, Key("the run's length", "s", 0.5, 3600.0)] = 10.0
+    q0: Annotated[
+        Vec3, Key("the initial joint angles (bound one turn either way: CHOSEN)", "rad", -_ANGLE, _ANGLE)
+    ] = (0.0, 0.0, 0.0)
+    disturbance_step: DisturbanceStep = field(default_factory=DisturbanceStep)
+    plant_rate_hz: Annotated[
+        float, Key("sampled mode: the plant's RK4 rate (bound 1 MHz: CHOSEN)", "Hz", 1000.0, 1e6)
+    ] = 10000.0
+    continuous_dt: Annotated[
+        float,
+        Key("continuous mode: the RK4 step with the controller in the RHS", "s", 0.0, 1e-4, lo_open=True),
+    ] = 1e-4
+    use_motor_torque_limits: Annotated[bool, Key("clamp each joint's torque at its motor's peak")] = False
+    clean_step: CleanStep = field(default_factory=CleanStep)
+    hold_s: Annotated[
+        float,
+        Key("the static hold run (CHOSEN: 3 s; the last 2 s are judged)", "s", 2.5, 60.0, source="CHOSEN"),
+    ] = 3.0
+    quantize: Annotated[bool, Key("sampled mode: replies quantized as the motors' MIT-mode encoding")] = True
+    continuous_coarsen: Annotated[
+        int,
+        Key(
+            "continuous mode: steps of this many continuous_dt away from reversals",
+            lo=1,
+            hi=8,
+            expect="a whole number 1..8",
+        ),
+    ] = 2
+
+    def scenario(self) -> Scenario:
+        return Scenario(
+            duration=self.duration,
+            q0=self.q0,
+            trajectory=self.trajectory.sinusoid(),
+            step_time=self.disturbance_step.time,
+            step_torque=self.disturbance_step.torque,
+            plant_rate_hz=self.plant_rate_hz,
+            continuous_dt=self.continuous_dt,
+            use_motor_torque_limits=self.use_motor_torque_limits,
+            clean_step_time=self.clean_step.time,
+            clean_step_torque=self.clean_step.torque,
+            hold_s=self.hold_s,
+            quantize=self.quantize,
+            continuous_coarsen=self.continuous_coarsen,
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,65 +166,7 @@ class SimSetup:
 
 
 def parse_scenario(d: Any, path: str = "scenario") -> Scenario:
-    d = section(d, path)
-    check_keys(
-        d,
-        path,
-        {
-            "duration",
-            "q0",
-            "trajectory",
-            "disturbance_step",
-            "plant_rate_hz",
-            "continuous_dt",
-            "use_motor_torque_limits",
-            "clean_step",
-            "hold_s",
-            "quantize",
-            "continuous_coarsen",
-        },
-    )
-    tp = f"{path}.trajectory"
-    tr = section(d.get("trajectory"), tp)
-    check_keys(tr, tp, {"kind", "amplitude", "omega", "phase", "offset"})
-    choice(tr, "kind", tp, ("sinusoid",), "sinusoid")
-    traj = Sinusoid(
-        amplitude=vec3(tr, "amplitude", tp, (1.0, 1.0, 1.0)),
-        omega=vec3(tr, "omega", tp, (1.0, 1.0, 1.0), lo=0.0),
-        phase=vec3(tr, "phase", tp, (0.0, 0.0, 0.0)),
-        offset=vec3(tr, "offset", tp, (0.0, 0.0, 0.0)),
-    )
-    sp = f"{path}.disturbance_step"
-    st = section(d.get("disturbance_step"), sp, required=False)
-    check_keys(st, sp, {"time", "torque"})
-    quant = flag(d, "quantize", path, True)
-    use_lim = flag(d, "use_motor_torque_limits", path, False)
-    dt = number(d, "continuous_dt", path, 1e-4, lo=0.0, lo_open=True, hi=1e-4)
-    cp = f"{path}.clean_step"
-    cs = section(d.get("clean_step"), cp, required=False)
-    check_keys(cs, cp, {"time", "torque"})
-    return Scenario(
-        duration=number(d, "duration", path, 10.0, lo=0.5, hi=3600.0),
-        q0=vec3(d, "q0", path, (0.0, 0.0, 0.0)),
-        trajectory=traj,
-        step_time=number(st, "time", sp, 1.57, lo=0.0),
-        step_torque=vec3(st, "torque", sp, (0.0, 0.0, 0.0)),
-        plant_rate_hz=number(d, "plant_rate_hz", path, 10000.0, lo=1000.0),
-        continuous_dt=dt,
-        use_motor_torque_limits=use_lim,
-        clean_step_time=number(cs, "time", cp, 3.0, lo=1.0),
-        clean_step_torque=vec3(cs, "torque", cp, (0.0, 0.0, 0.0)),
-        hold_s=number(d, "hold_s", path, 3.0, lo=2.5, hi=60.0),
-        quantize=quant,
-        continuous_coarsen=_coarsen(d, path),
-    )
-
-
-def _coarsen(d: Any, path: str) -> int:
-    v = d.get("continuous_coarsen", 2)
-    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 8:
-        raise ConfigError(f"{path}.continuous_coarsen", f"expected a whole number 1..8, got {v!r}")
-    return v
+    return load(ScenarioConfig, d, path).scenario()
 
 
 def load_setup(name_or_path: str, mode: str = "sampled") -> SimSetup:
@@ -130,7 +178,8 @@ def load_setup(name_or_path: str, mode: str = "sampled") -> SimSetup:
     ctrl_d = d.get("controller")
     over = d.get("continuous_overrides")
     if over is not None:
-        section(over, "continuous_overrides")
+        if not isinstance(over, dict):
+            raise ConfigError("continuous_overrides", f"expected a mapping, got {over!r:.60}")
         if mode == "continuous":
             ctrl_d = deep_merge(ctrl_d or {}, over)
     path_name = "controller" if mode != "continuous" or over is None else "controller+continuous_overrides"

@@ -11,9 +11,9 @@ import json
 import socket
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
-from ndoarm.config import ConfigError, check_keys, number, section
+from ndoarm.config import FieldError, Key, load
 from ndoarm.telemetry.ring import COLUMNS, Ring
 
 LOOP_RATE_HZ = 1000.0
@@ -21,39 +21,55 @@ LOOP_RATE_HZ = 1000.0
 
 @dataclass(frozen=True, slots=True)
 class PlotJugglerConfig:
-    host: str = "127.0.0.1"
-    port: int = 9870  # PlotJuggler's UDP server default
-    rate_hz: float = 100.0  # rows sent per second (CHOSEN: smooth plots at ~60 kB/s)
-    allow_remote: bool = False
+    """``telemetry.live.plotjuggler``: where PlotJuggler's UDP server listens, and how often rows go."""
+
+    host: Annotated[
+        str,
+        Key("the receiver's IP address (not a name); loopback unless allow_remote", expect="an IP address"),
+    ] = "127.0.0.1"
+    port: Annotated[
+        int,
+        Key(
+            "the receiver's UDP port (9870: PlotJuggler's default)",
+            lo=1,
+            hi=65535,
+            expect="a UDP port 1..65535",
+        ),
+    ] = 9870
+    rate_hz: Annotated[
+        float,
+        Key(
+            "rows sent per second (CHOSEN: smooth plots at ~60 kB/s), decimated from the loop's",
+            "Hz",
+            1.0,
+            LOOP_RATE_HZ,
+            source="CHOSEN",
+        ),
+    ] = 100.0
+    allow_remote: Annotated[bool, Key("send telemetry off this host (a host that is not loopback)")] = False
+
+    def __post_init__(self) -> None:
+        try:
+            addr = ipaddress.ip_address(self.host)
+        except ValueError:
+            raise FieldError("host", f"expected an IP address (not a name), got {self.host!r}") from None
+        if not addr.is_loopback and not self.allow_remote:
+            raise FieldError(
+                "host", f"{self.host} is not loopback: set allow_remote: true to send telemetry off this host"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class LiveConfig:
+    """``telemetry.live``: the live streams, each off unless configured."""
+
+    plotjuggler: Annotated[
+        PlotJugglerConfig | None, Key("a PlotJuggler UDP JSON stream from ndod's service process; null: off")
+    ] = None
 
 
 def parse_live(d: Any, path: str = "telemetry.live") -> PlotJugglerConfig | None:
-    d = section(d, path, required=False)
-    check_keys(d, path, {"plotjuggler"})
-    pj = d.get("plotjuggler")
-    if pj is None:
-        return None
-    p = f"{path}.plotjuggler"
-    pj = section(pj, p)
-    check_keys(pj, p, {"host", "port", "rate_hz", "allow_remote"})
-    host = pj.get("host", "127.0.0.1")
-    port = pj.get("port", 9870)
-    allow = pj.get("allow_remote", False)
-    if not isinstance(host, str) or not host:
-        raise ConfigError(f"{p}.host", f"expected an IP address, got {host!r}")
-    try:
-        addr = ipaddress.ip_address(host)
-    except ValueError:
-        raise ConfigError(f"{p}.host", f"expected an IP address (not a name), got {host!r}") from None
-    if not isinstance(allow, bool):
-        raise ConfigError(f"{p}.allow_remote", f"expected true or false, got {allow!r}")
-    if not addr.is_loopback and not allow:
-        raise ConfigError(
-            f"{p}.host", f"{host} is not loopback: set allow_remote: true to send telemetry off this host"
-        )
-    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
-        raise ConfigError(f"{p}.port", f"expected a UDP port 1..65535, got {port!r}")
-    return PlotJugglerConfig(host, port, number(pj, "rate_hz", p, 100.0, lo=1.0, hi=LOOP_RATE_HZ), allow)
+    return load(LiveConfig, d, path).plotjuggler
 
 
 class PlotJugglerStream:
@@ -83,3 +99,6 @@ class PlotJugglerStream:
 
     def start(self, stop: threading.Event) -> None:
         threading.Thread(target=self.run, args=(stop,), name="ndod-plotjuggler", daemon=True).start()
+
+
+__all__ = ["LOOP_RATE_HZ", "LiveConfig", "PlotJugglerConfig", "PlotJugglerStream", "parse_live"]
