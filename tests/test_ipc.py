@@ -350,7 +350,10 @@ def test_unit_files_pass_systemd_analyze_verify(tmp_path):
         ("bus: {bitrate: 500000}", r"bus\.bitrate: 6 frames .* 500 kbit/s"),
         ("bus: {interface: 3}", r"bus\.interface: expected a python-can interface name, got 3"),
         ("timing: {pacing: soon}", r"timing\.pacing: expected one of clock, replies, got 'soon'"),
-        ("timing: {rt: {cpu_affinity: [-1]}}", r"timing\.rt\.cpu_affinity: expected a list of CPU numbers"),
+        (
+            "timing: {rt: {cpu_affinity: [-1]}}",
+            r"timing\.rt\.cpu_affinity\[0\]: expected an integer 0\.\.1023, got -1",
+        ),
         (
             "safety: {torque_limit: 99}",
             r"safety\.torque_limit\[0\]: 99 N m exceeds the motor's peak torque 18 N m",

@@ -8,12 +8,11 @@ any failed check -> FAULT (zero torque at once, then exit motor mode), latched u
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
-from typing import Any
+from typing import Annotated, Any
 
-from ndoarm.config import ConfigError, as_number, check_keys, number, section, vec3
-from ndoarm.control.model import Vec3
+from ndoarm.config import ConfigError, FieldError, Key, Pair, Vec3, load
 from ndoarm.motor.faults import fault_name
 
 
@@ -29,40 +28,144 @@ class State(IntEnum):
 
 ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING, State.HOMING, State.STREAMING)  # motors enabled
 TRACKING = (State.RUNNING, State.STOPPING, State.STREAMING)  # tracking_error_limit applies (else hold's)
+PEAK = "the motors' peak torque (motor/table.py) through the joint's gear ratio"
+TEMPS = "the motor table's (motor/table.py), inf where a motor has no sensor"
+Limits = Annotated[Pair, Key("a joint's [min, max]", "rad", expect="[min, max] (rad)")]
+V_MAX = 100.0  # rad/s: CHOSEN bound on every speed (FAST)
+FAST = f"bound CHOSEN: {V_MAX:g} rad/s, twice the widest speed an MIT reply carries (AK80-9: 50)"
+TURN = 2.0 * math.pi  # rad: CHOSEN bound on an error limit
+ONE_TURN = "bound CHOSEN: one turn, beyond which the check checks nothing"
+
+
+def _gt0(why: str, unit: str, hi: float | None = None, **kw: Any) -> Key:
+    return Key(why, unit, 0.0, hi, lo_open=True, **kw)
+
+
+def _temp(why: str) -> Key:
+    return Key(why + "; inf: no sensor", "degC", 0.0, inf=True, default_note=TEMPS)
 
 
 @dataclass(frozen=True, slots=True)
 class SafetyConfig:
-    torque_limit: Vec3  # N m per joint (default: the motors' peak torque)
-    position_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
-    velocity_limit: Vec3 = (10.0, 10.0, 10.0)  # rad/s, CHOSEN
-    acceleration_limit: Vec3 = (50.0, 50.0, 50.0)  # rad/s^2 (every reference: the governor), CHOSEN
-    jerk_limit: Vec3 = (5000.0, 5000.0, 5000.0)  # rad/s^3 (every reference: the governor), CHOSEN: the
-    # acceleration limit reached in 10 ms; above every shipped trajectory's jerk
-    limit_margin: float = 0.02  # rad: the governed range lies this far inside the position limits, room
-    # for the arm's tracking error behind a reference that brakes at the edge (CHOSEN: ~10x the tracking
-    # error of a stop at the acceleration limit on the platform)
-    approach_margin: float = 0.8  # rad: the approach move stays within the box of start and target plus
-    # this (CHOSEN: room for the run-up to a trajectory that starts moving, 0.75 rad for the paper's
-    # 1 rad/s at 1 rad/s^2; an approach to a sample at rest never leaves its box)
-    max_missed_replies: int = 3  # this many cycles in a row without a reply on any joint -> FAULT
-    max_reply_age_s: float = 0.1  # wall-clock bound in clock pacing (CHOSEN: ~2x the motor timeout)
-    tracking_error_limit: float = 0.3  # rad, while RUNNING / STOPPING (CHOSEN)
-    approach_speed: float = 0.5  # rad/s: peak speed of the approach move (CHOSEN)
-    stop_time_s: float = 0.5  # duration of the smooth stop (CHOSEN)
-    torque_margin: float = 0.8  # trajectory validation: the model torque must fit this share of the limit
-    # consistency of consecutive replies (docs/safety.md): |dqd| <= a*dt + tol_v,
-    # |dq| <= max|qd|*dt + a*dt^2/2 + tol_q
-    feedback_accel_limit: Vec3 = (5000.0, 5000.0, 5000.0)  # rad/s^2, CHOSEN: ~3x a torque-limited joint
-    feedback_velocity_tolerance: float = 0.5  # rad/s, CHOSEN: velocity noise of a real motor's reply
-    feedback_position_tolerance: float = 0.01  # rad, CHOSEN: >> one 16-bit position LSB through the gear
-    hold_error_limit: float = 0.2  # rad, |q - q_hold| while HOLDing (CHOSEN)
-    max_saturated_s: float = 0.25  # a joint may sit at its torque limit this long, then FAULT (CHOSEN)
-    # the motors' reported temperature: a warning, and a FAULT before the firmware trips (defaults: the
-    # motor table's; inf = no sensor)
-    temperature_warning_c: Vec3 = (math.inf, math.inf, math.inf)
-    temperature_fault_c: Vec3 = (math.inf, math.inf, math.inf)
-    fault_variants: tuple[str, str, str] = ("", "", "")  # each joint's reply variant (motor/faults.py)
+    torque_limit: Annotated[
+        Vec3, _gt0("the clamp on every torque sent; at most the motor's peak", "N m", default_note=PEAK)
+    ]
+    position_limits: Annotated[
+        tuple[Limits, Limits, Limits],
+        Key("outside -> FAULT (homed joints)", "rad", expect="3 [min, max] pairs (rad), one per joint"),
+    ] = ((-math.pi, math.pi),) * 3
+    velocity_limit: Annotated[
+        Vec3, _gt0(f"|qd| beyond this -> FAULT; the governor's (CHOSEN); {FAST}", "rad/s", V_MAX)
+    ] = (10.0, 10.0, 10.0)
+    acceleration_limit: Annotated[
+        Vec3,
+        _gt0(
+            "every reference's (the governor), CHOSEN; bound CHOSEN: 2x feedback_accel_limit", "rad/s^2", 1e4
+        ),
+    ] = (50.0, 50.0, 50.0)
+    jerk_limit: Annotated[
+        Vec3,
+        _gt0(
+            "every reference's (the governor), CHOSEN: the acceleration limit reached in 10 ms; above every"
+            " shipped trajectory's jerk",
+            "rad/s^3",
+            1e6,
+        ),
+    ] = (5000.0, 5000.0, 5000.0)
+    limit_margin: Annotated[
+        float,
+        Key(
+            "the governed range lies this far inside the position limits, room for the arm's tracking error"
+            " behind a reference that brakes at the edge (CHOSEN: ~10x the tracking error of a stop at the"
+            " acceleration limit on the platform)",
+            "rad",
+            0.0,
+            0.5,
+        ),
+    ] = 0.02
+    approach_margin: Annotated[
+        float,
+        Key(
+            "the approach move stays within the box of start and target plus this (CHOSEN: room for the"
+            " run-up to a trajectory that starts moving, 0.75 rad for the paper's 1 rad/s at 1 rad/s^2; an"
+            " approach to a sample at rest never leaves its box)",
+            "rad",
+            0.0,
+            3.0,
+        ),
+    ] = 0.8
+    max_missed_replies: Annotated[
+        int, Key("this many cycles in a row without a reply on any joint -> FAULT", "cycles", 1, 100)
+    ] = 3
+    max_reply_age_s: Annotated[
+        float,
+        _gt0("wall-clock bound in clock pacing (CHOSEN: ~2x the motor timeout; bound CHOSEN: 20x)", "s", 2.0),
+    ] = 0.1
+    tracking_error_limit: Annotated[
+        float,
+        _gt0(f"|q - q_ref| beyond this while RUNNING / STOPPING -> FAULT (CHOSEN); {ONE_TURN}", "rad", TURN),
+    ] = 0.3
+    approach_speed: Annotated[
+        float, _gt0(f"peak speed of the approach move (CHOSEN); {FAST}", "rad/s", V_MAX)
+    ] = 0.5
+    stop_time_s: Annotated[
+        float, Key("duration of the smooth stop (CHOSEN; bound CHOSEN: 10 s is no stop)", "s", 0.01, 10.0)
+    ] = 0.5
+    torque_margin: Annotated[
+        float, _gt0("trajectory validation: the model torque must fit this share of the limit", "", 1.0)
+    ] = 0.8
+    feedback_accel_limit: Annotated[
+        Vec3,
+        _gt0(
+            "a of the consistency of consecutive replies (docs/safety.md): |dqd| <= a dt + tol_v, |dq| <="
+            " max|qd| dt + a dt^2/2 + tol_q (CHOSEN: ~3x a torque-limited joint; bound CHOSEN: 20x that)",
+            "rad/s^2",
+            1e5,
+        ),
+    ] = (5000.0, 5000.0, 5000.0)
+    feedback_velocity_tolerance: Annotated[
+        float,
+        Key(
+            f"tol_v of that check (CHOSEN: a motor's velocity noise; bound CHOSEN: {V_MAX:g})",
+            "rad/s",
+            0,
+            V_MAX,
+        ),
+    ] = 0.5
+    feedback_position_tolerance: Annotated[
+        float,
+        Key(
+            "tol_q of that check (CHOSEN: >> a 16-bit position LSB via the gear; bound CHOSEN: 1 rad)",
+            "rad",
+            0,
+            1,
+        ),
+    ] = 0.01
+    hold_error_limit: Annotated[
+        float, _gt0(f"|q - q_hold| beyond this while HOLDing -> FAULT (CHOSEN); {ONE_TURN}", "rad", TURN)
+    ] = 0.2
+    max_saturated_s: Annotated[
+        float, _gt0("a joint at its torque limit this long -> FAULT (CHOSEN; bound CHOSEN: 60 s)", "s", 60.0)
+    ] = 0.25
+    temperature_warning_c: Annotated[
+        Vec3, _temp("the reported temperature warns at or above this (a warning, nothing stops)")
+    ] = (math.inf, math.inf, math.inf)
+    temperature_fault_c: Annotated[
+        Vec3, _temp("the reported temperature FAULTs at or above this, before the firmware trips")
+    ] = (math.inf, math.inf, math.inf)
+    # each joint's reply variant (motor/faults.py): from the joints' motors, not a key
+    fault_variants: tuple[str, str, str] = field(default=("", "", ""), metadata={"config": False})
+
+    def __post_init__(self) -> None:
+        for i, (lo, hi) in enumerate(self.position_limits):
+            if not lo < hi:
+                raise FieldError(f"position_limits[{i}]", f"expected min < max, got [{lo:g}, {hi:g}]")
+            if hi - lo <= 2 * self.limit_margin:
+                raise FieldError(
+                    f"position_limits[{i}]",
+                    f"[{lo:g}, {hi:g}] leaves no room inside limit_margin {self.limit_margin:g} rad at both"
+                    " ends",
+                )
 
 
 def parse_safety(
@@ -73,90 +176,20 @@ def parse_safety(
     default_temperatures: tuple[Vec3, Vec3] = ((math.inf,) * 3, (math.inf,) * 3),  # type: ignore[assignment]
     fault_variants: tuple[str, str, str] = ("", "", ""),
 ) -> SafetyConfig:
-    d = section(d, path, required=False)
-    check_keys(
-        d,
-        path,
-        {
-            "torque_limit",
-            "position_limits",
-            "velocity_limit",
-            "acceleration_limit",
-            "jerk_limit",
-            "limit_margin",
-            "approach_margin",
-            "max_missed_replies",
-            "max_reply_age_s",
-            "tracking_error_limit",
-            "approach_speed",
-            "stop_time_s",
-            "torque_margin",
-            "feedback_accel_limit",
-            "feedback_velocity_tolerance",
-            "feedback_position_tolerance",
-            "hold_error_limit",
-            "max_saturated_s",
-            "temperature_warning_c",
-            "temperature_fault_c",
-        },
-    )
-    tl = vec3(d, "torque_limit", path, default_torque, lo=0.0, lo_open=True)
-    for i, (t, dft) in enumerate(zip(tl, default_torque, strict=True)):
+    """The section against the schema, its defaults from the motors (peak torque, temperatures) and the
+    torque limit within the motors' peak; ConfigError naming the key otherwise."""
+    if isinstance(d, dict) or d is None:
+        d = dict(d or {})
+        d.setdefault("torque_limit", list(default_torque))
+        d.setdefault("temperature_warning_c", list(default_temperatures[0]))
+        d.setdefault("temperature_fault_c", list(default_temperatures[1]))
+    c = load(SafetyConfig, d, path)
+    for i, (t, dft) in enumerate(zip(c.torque_limit, default_torque, strict=True)):
         if t > dft:
             raise ConfigError(
                 f"{path}.torque_limit[{i}]", f"{t:g} N m exceeds the motor's peak torque {dft:g} N m"
             )
-    pl = d.get("position_limits", [[-math.pi, math.pi]] * 3)
-    if not isinstance(pl, list) or len(pl) != 3:
-        raise ConfigError(f"{path}.position_limits", f"expected 3 [min, max] pairs, got {pl!r:.60}")
-    lims = []
-    for i, pair in enumerate(pl):
-        p = f"{path}.position_limits[{i}]"
-        if not isinstance(pair, list | tuple) or len(pair) != 2:
-            raise ConfigError(p, f"expected [min, max], got {pair!r}")
-        lo, hi = as_number(pair[0], f"{p}[0]"), as_number(pair[1], f"{p}[1]")
-        if not lo < hi:
-            raise ConfigError(p, f"expected min < max, got [{lo:g}, {hi:g}]")
-        lims.append((lo, hi))
-    mm = d.get("max_missed_replies", 3)
-    if isinstance(mm, bool) or not isinstance(mm, int) or not 1 <= mm <= 100:
-        raise ConfigError(f"{path}.max_missed_replies", f"expected an integer 1..100, got {mm!r}")
-    margin = number(d, "limit_margin", path, 0.02, lo=0.0, hi=0.5)
-    for i, (lo, hi) in enumerate(lims):
-        if hi - lo <= 2 * margin:
-            raise ConfigError(
-                f"{path}.position_limits[{i}]",
-                f"[{lo:g}, {hi:g}] leaves no room inside limit_margin {margin:g} rad at both ends",
-            )
-    return SafetyConfig(
-        torque_limit=tl,
-        position_limits=(lims[0], lims[1], lims[2]),
-        velocity_limit=vec3(d, "velocity_limit", path, (10.0, 10.0, 10.0), lo=0.0, lo_open=True),
-        acceleration_limit=vec3(d, "acceleration_limit", path, (50.0, 50.0, 50.0), lo=0.0, lo_open=True),
-        jerk_limit=vec3(d, "jerk_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True, hi=1e6),
-        limit_margin=margin,
-        approach_margin=number(d, "approach_margin", path, 0.8, lo=0.0, hi=3.0),
-        max_missed_replies=mm,
-        max_reply_age_s=number(d, "max_reply_age_s", path, 0.1, lo=0.0, lo_open=True),
-        tracking_error_limit=number(d, "tracking_error_limit", path, 0.3, lo=0.0, lo_open=True),
-        approach_speed=number(d, "approach_speed", path, 0.5, lo=0.0, lo_open=True),
-        stop_time_s=number(d, "stop_time_s", path, 0.5, lo=0.01),
-        torque_margin=number(d, "torque_margin", path, 0.8, lo=0.0, lo_open=True, hi=1.0),
-        feedback_accel_limit=vec3(
-            d, "feedback_accel_limit", path, (5000.0, 5000.0, 5000.0), lo=0.0, lo_open=True
-        ),
-        feedback_velocity_tolerance=number(d, "feedback_velocity_tolerance", path, 0.5, lo=0.0),
-        feedback_position_tolerance=number(d, "feedback_position_tolerance", path, 0.01, lo=0.0),
-        hold_error_limit=number(d, "hold_error_limit", path, 0.2, lo=0.0, lo_open=True),
-        max_saturated_s=number(d, "max_saturated_s", path, 0.25, lo=0.0, lo_open=True),
-        temperature_warning_c=vec3(
-            d, "temperature_warning_c", path, default_temperatures[0], lo=0.0, allow_inf=True
-        ),
-        temperature_fault_c=vec3(
-            d, "temperature_fault_c", path, default_temperatures[1], lo=0.0, allow_inf=True
-        ),
-        fault_variants=fault_variants,
-    )
+    return replace(c, fault_variants=fault_variants)
 
 
 @dataclass(slots=True)

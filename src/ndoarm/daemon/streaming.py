@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
-from ndoarm.config import check_keys, number, section
+from ndoarm.config import Key, load
 from ndoarm.control.controllers import RefSample
 from ndoarm.control.model import Vec3
 
@@ -29,25 +29,49 @@ INTERVAL_WEIGHT = 0.2  # exponential smoothing of the setpoint interval (CHOSEN)
 
 @dataclass(frozen=True, slots=True)
 class StreamingConfig:
-    holdover_s: float = 0.1  # no setpoint this long -> smooth stop to rest (CHOSEN: 10 periods at 100 Hz)
-    max_step: float = 0.05  # rad between consecutive setpoints, per joint (CHOSEN: 5 rad/s at 100 Hz)
-    max_interval_s: float = 0.1  # a setpoint interval longer than this is taken as this (CHOSEN)
-    bandwidth: float = 60.0  # rad/s of the reference filter (CHOSEN: settles in ~0.1 s, well below the loop)
-    max_accel: float = 50.0  # rad/s^2 of the reference (CHOSEN: the trajectories' default limit)
-    stop_time_s: float = 0.2  # the stop to rest after a holdover or stream_end (CHOSEN: drift ~ qd * 0.1 s)
+    holdover_s: Annotated[
+        float,
+        Key("no setpoint this long -> smooth stop to rest (CHOSEN: 10 periods at 100 Hz)", "s", 0.002, 2.0),
+    ] = 0.1
+    max_step: Annotated[
+        float,
+        Key(
+            "the step between consecutive setpoints, per joint (CHOSEN: 5 rad/s at 100 Hz)",
+            "rad",
+            0.0,
+            0.5,
+            lo_open=True,
+        ),
+    ] = 0.05
+    max_interval_s: Annotated[
+        float, Key("a setpoint interval longer than this is taken as this (CHOSEN)", "s", 0.001, 1.0)
+    ] = 0.1
+    bandwidth: Annotated[
+        float,
+        Key(
+            "the reference filter's bandwidth (CHOSEN: settles in ~0.1 s, well below the loop)",
+            "rad/s",
+            1.0,
+            300.0,
+        ),
+    ] = 60.0
+    max_accel: Annotated[
+        float,
+        Key(
+            "the bound on the reference's acceleration (CHOSEN: the trajectories' default limit)",
+            "rad/s^2",
+            0.1,
+            1000.0,
+        ),
+    ] = 50.0
+    stop_time_s: Annotated[
+        float,
+        Key("the stop to rest after a holdover or stream_end (CHOSEN: drift ~ qd * 0.1 s)", "s", 0.01, 5.0),
+    ] = 0.2
 
 
 def parse_streaming(d: Any, path: str = "streaming") -> StreamingConfig:
-    d = section(d, path, required=False)
-    check_keys(d, path, {"holdover_s", "max_step", "max_interval_s", "bandwidth", "max_accel", "stop_time_s"})
-    return StreamingConfig(
-        holdover_s=number(d, "holdover_s", path, 0.1, lo=0.002, hi=2.0),
-        max_step=number(d, "max_step", path, 0.05, lo=0.0, lo_open=True, hi=0.5),
-        max_interval_s=number(d, "max_interval_s", path, 0.1, lo=0.001, hi=1.0),
-        bandwidth=number(d, "bandwidth", path, 60.0, lo=1.0, hi=300.0),
-        max_accel=number(d, "max_accel", path, 50.0, lo=0.1, hi=1000.0),
-        stop_time_s=number(d, "stop_time_s", path, 0.2, lo=0.01, hi=5.0),
-    )
+    return load(StreamingConfig, d, path)
 
 
 def check_setpoint(

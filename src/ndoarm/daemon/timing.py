@@ -10,11 +10,11 @@ import ctypes.util
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
-from ndoarm.config import ConfigError, check_keys, choice, flag, number, section
+from ndoarm.config import FieldError, Key, load
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -22,64 +22,62 @@ PR_SET_TIMERSLACK = 29
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
 PACINGS = ("clock", "replies")
+CPUS = 1024  # glibc's CPU_SETSIZE: the CPU numbers sched_setaffinity takes (FOUND)
 
 
 @dataclass(frozen=True, slots=True)
 class RtConfig:
-    sched_fifo_priority: int | None = None  # e.g. 50; None = leave the scheduler alone
-    mlockall: bool = False
-    cpu_affinity: tuple[int, ...] | None = None
-    gc_freeze: bool = True  # gc.collect(); gc.freeze(); gc.disable() once started
-    timer_slack_ns: int | None = 1
-    required: bool = False  # a grant missing after the setup is an error: no READY, exit 7
+    sched_fifo_priority: Annotated[
+        int | None,
+        Key(
+            "SCHED_FIFO priority, e.g. 50; null: leave the scheduler alone", "", 1, 99, expect="1..99 or null"
+        ),
+    ] = None
+    mlockall: Annotated[bool, Key("mlockall(MCL_CURRENT | MCL_FUTURE): no page faults in the loop")] = False
+    cpu_affinity: Annotated[
+        tuple[int, ...] | None,
+        Key(
+            "the CPUs ndod may run on (sched_setaffinity); null: any",
+            "",
+            0,
+            CPUS - 1,
+            expect="a list of CPU numbers or null",
+        ),
+    ] = None
+    gc_freeze: Annotated[bool, Key("gc.collect(); gc.freeze(); gc.disable() once started")] = True
+    timer_slack_ns: Annotated[
+        int | None,
+        Key(
+            "the timer slack (PR_SET_TIMERSLACK); null: the kernel's; bound CHOSEN: 1 ms, a period at 1 kHz",
+            "ns",
+            1,
+            1e6,
+        ),
+    ] = 1
+    required: Annotated[bool, Key("a grant missing after the setup is an error: no READY, exit 7")] = False
+
+    def __post_init__(self) -> None:
+        if self.cpu_affinity == ():
+            raise FieldError("cpu_affinity", "expected a list of CPU numbers or null, got []")
 
 
 @dataclass(frozen=True, slots=True)
 class TimingConfig:
-    pacing: str = "clock"
-    spin_s: float = 0.0  # busy-wait this long before each deadline (0 = timer only)
-    replies_timeout_s: float = 0.05  # replies pacing: wall-clock wait for a cycle's replies
-    throttle: bool = False  # replies pacing: never run ahead of the wall clock
+    pacing: Annotated[
+        str, Key("clock: absolute deadlines; replies: each cycle once every joint answered", choices=PACINGS)
+    ] = "clock"
+    spin_s: Annotated[
+        float, Key("busy-wait this long before each deadline (0 = timer only)", "s", 0.0, 0.001)
+    ] = 0.0
+    replies_timeout_s: Annotated[
+        float, Key("replies pacing: wall-clock wait for a cycle's replies", "s", 0.0, 60.0, lo_open=True)
+    ] = 0.05
+    throttle: Annotated[bool, Key("replies pacing: never run ahead of the wall clock")] = False
     rt: RtConfig = RtConfig()
 
 
 def parse_timing(d: Any, path: str = "timing") -> TimingConfig:
-    d = section(d, path, required=False)
-    check_keys(d, path, {"pacing", "spin_s", "replies_timeout_s", "throttle", "rt"})
-    rp = f"{path}.rt"
-    r = section(d.get("rt"), rp, required=False)
-    check_keys(
-        r, rp, {"sched_fifo_priority", "mlockall", "cpu_affinity", "gc_freeze", "timer_slack_ns", "required"}
-    )
-    prio = r.get("sched_fifo_priority")
-    if prio is not None and (isinstance(prio, bool) or not isinstance(prio, int) or not 1 <= prio <= 99):
-        raise ConfigError(f"{rp}.sched_fifo_priority", f"expected 1..99 or null, got {prio!r}")
-    aff = r.get("cpu_affinity")
-    if aff is not None and (
-        not isinstance(aff, list) or not all(isinstance(c, int) and c >= 0 for c in aff) or not aff
-    ):
-        raise ConfigError(f"{rp}.cpu_affinity", f"expected a list of CPU numbers or null, got {aff!r}")
-    slack = r.get("timer_slack_ns", 1)
-    if slack is not None and (isinstance(slack, bool) or not isinstance(slack, int) or slack < 1):
-        raise ConfigError(f"{rp}.timer_slack_ns", f"expected an integer >= 1 or null, got {slack!r}")
-    for key in ("mlockall", "gc_freeze", "required"):
-        if key in r and not isinstance(r[key], bool):
-            raise ConfigError(f"{rp}.{key}", f"expected true or false, got {r[key]!r}")
-    thr = flag(d, "throttle", path, False)
-    return TimingConfig(
-        pacing=choice(d, "pacing", path, PACINGS, "clock"),
-        spin_s=number(d, "spin_s", path, 0.0, lo=0.0, hi=0.001),
-        replies_timeout_s=number(d, "replies_timeout_s", path, 0.05, lo=0.0, lo_open=True, hi=60.0),
-        throttle=thr,
-        rt=RtConfig(
-            sched_fifo_priority=prio,
-            mlockall=bool(r.get("mlockall", False)),
-            cpu_affinity=tuple(aff) if aff else None,
-            gc_freeze=bool(r.get("gc_freeze", True)),
-            timer_slack_ns=slack,
-            required=bool(r.get("required", False)),
-        ),
-    )
+    return load(TimingConfig, d, path)
 
 
 # --- the absolute timer ------------------------------------------------------------------------------
