@@ -119,6 +119,7 @@ LAYERS = (  # docs/architecture.md, top to bottom: a module may import its own l
     ("ndoarm.sim",),
     ("ndoarm.offline",),
     ("ndoarm.daemon",),
+    ("ndoarm.schema",),  # the whole config file's schema: every section's owner above it
     ("ndoarm.cli", "ndoarm.demo"),
 )
 

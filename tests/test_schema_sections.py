@@ -156,7 +156,7 @@ STEP = {"kind": "step", "joint": 0, "torque": 1}
         ({"lockstep_idle_advance_s": 0}, "lockstep_idle_advance_s", "expected a number >= 0.01 <= 3600"),
         ({"seed": 1.5}, "seed", "expected an integer, got 1.5"),
         ({"inject_id": 0x7FF}, "inject_id", "expected an extended CAN id 0x800..0x1fffffff, got 2047"),
-        ({"power_up_turns": [0, 9, 0]}, "power_up_turns", f"{TURNS}, got [0, 9, 0]"),
+        ({"power_up_turns": [0, 9, 0]}, "power_up_turns[1]", "expected an integer -8..8, got 9"),
         ({"power_up_turns": "any"}, "power_up_turns", f"{TURNS}, got 'any'"),
         ({"hard_stops": [[0.5, -0.5], None, None]}, "hard_stops[0]", "expected min < max, got [0.5, -0.5]"),
         ({"hard_stops": [[0, 1], None]}, "hard_stops", "expected 3 [min, max] pairs (null for none)"),

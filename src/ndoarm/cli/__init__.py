@@ -22,7 +22,7 @@ import argparse
 import contextlib
 from collections.abc import Sequence
 
-from ndoarm.cli import config_verbs
+from ndoarm.cli.config_verbs import add_parser as add_config_parser
 from ndoarm.cli.daemon_verbs import _cmd_daemon
 from ndoarm.cli.local import _cmd_dbc, _cmd_plot, _cmd_simulate
 from ndoarm.cli.output import EXIT_OK
@@ -213,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("action", choices=["generate", "check"])
     d.add_argument("--dir", default="dbc", help="directory of the DBC files")
     d.set_defaults(func=_cmd_dbc)
-    config_verbs.add_parser(sub, common)
+    add_config_parser(sub, common)
     return p
 
 

@@ -19,8 +19,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import importlib
-import math
 import re
 import types
 import typing
@@ -30,285 +28,27 @@ from typing import Annotated, Any, Literal, Union
 import msgspec
 
 from ndoarm.config.files import ConfigError
+from ndoarm.config.nodes import (  # noqa: F401 (the schema's names, one import)
+    INF_WORDS,
+    JOINTS,
+    Either,
+    FieldError,
+    Fixed,
+    Free,
+    Joints,
+    Key,
+    Lit,
+    Many,
+    Node,
+    Num,
+    Opt,
+    Table,
+    Word,
+    plain,
+)
 
 Vec3 = tuple[float, float, float]
 Pair = tuple[float, float]
-JOINTS = 3  # the joints of a per-joint triple (Vec3)
-INF_WORDS = ("inf", ".inf", "infinity")
-
-
-@dataclass(frozen=True, slots=True)
-class Key:
-    """The schema of one config key, beside its type and default."""
-
-    why: str  # the description: what the key does (the JSON Schema's and the reference's)
-    unit: str = ""  # "rad", "N m", "1/s", "" for a plain number or a word
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False  # lo itself is outside
-    inf: bool = False  # the number may be inf (YAML .inf, or the word inf)
-    choices: tuple[str, ...] | str | None = None  # the allowed words, or "module:NAME" of a registry
-    source: str = ""  # CHOSEN, FOUND or derived: where the bound comes from
-    default_note: str = ""  # where the default comes from when it is not a constant
-    expect: str = ""  # how an error names what was expected, where the generated words fall short
-
-
-class FieldError(ValueError):
-    """A check across keys in a section's ``__post_init__`` failed; ``key`` is the key to blame."""
-
-    def __init__(self, key: str, message: str) -> None:
-        super().__init__(message)
-        self.key = key
-
-
-# --- the schema tree ------------------------------------------------------------------------------------
-
-
-class Node:
-    key: Key | None = None
-
-    def spec(self) -> Any:  # the msgspec type
-        raise NotImplementedError
-
-    def prepare(self, v: Any) -> Any:
-        """The data as msgspec is to check it (a single number broadcast, the word inf a float)."""
-        return v
-
-    def build(self, v: Any, path: str) -> Any:
-        return v
-
-    def expect(self) -> str:
-        raise NotImplementedError
-
-    def child(self, token: str | int) -> Node | None:
-        return None
-
-
-def _g(x: float) -> str:
-    return f"{x:g}"
-
-
-@dataclass(eq=False)
-class Num(Node):
-    kind: type  # float or int
-    key: Key | None = None
-
-    def _meta(self) -> msgspec.Meta:
-        k = self.key or Key("")
-        kw: dict[str, Any] = {}
-        if k.lo is not None:
-            kw["gt" if k.lo_open else "ge"] = self.kind(k.lo) if self.kind is int else k.lo
-        if k.hi is not None:
-            kw["le"] = self.kind(k.hi) if self.kind is int else k.hi
-        return msgspec.Meta(**kw)
-
-    def spec(self) -> Any:
-        t = Annotated[self.kind, self._meta()]
-        if self.key is not None and self.key.inf:  # the JSON Schema also takes the words (config/document.py)
-            t = Annotated[t, msgspec.Meta(extra_json_schema={"x-inf": True})]
-        return t
-
-    def prepare(self, v: Any) -> Any:
-        if self.key and self.key.inf and isinstance(v, str):
-            w = v.strip().lower()
-            if w.lstrip("-") in INF_WORDS:
-                return -math.inf if w.startswith("-") else math.inf
-        return v
-
-    def build(self, v: Any, path: str) -> Any:
-        if self.kind is float:
-            v = float(v)
-            if math.isnan(v) or (math.isinf(v) and not (self.key and self.key.inf)):
-                raise ConfigError(path, f"expected {self.expect()}, got {v!r}")
-            if math.isinf(v) and self.key and self.key.lo is not None and v < 0:
-                raise ConfigError(path, f"expected {self.expect()}, got {v!r}")
-        return v
-
-    def bounds(self) -> str:
-        k = self.key or Key("")
-        s = ""
-        if k.lo is not None:
-            s += f" {'>' if k.lo_open else '>='} {_g(k.lo)}"
-        if k.hi is not None:
-            s += f" <= {_g(k.hi)}"
-        return s
-
-    def expect(self) -> str:
-        if self.key and self.key.expect:
-            return self.key.expect
-        if self.kind is int:
-            k = self.key or Key("")
-            if k.lo is not None and k.hi is not None and not k.lo_open:
-                return f"an integer {int(k.lo)}..{int(k.hi)}"
-            return "an integer" + self.bounds()
-        return "a number" + self.bounds() + (" or inf" if self.key and self.key.inf else "")
-
-
-@dataclass(eq=False)
-class Word(Node):
-    kind: type  # bool or str
-    key: Key | None = None
-
-    def choices(self) -> tuple[str, ...] | None:
-        c = self.key.choices if self.key else None
-        if isinstance(c, str):  # a registry elsewhere: its keys (read when first needed, no import edge)
-            mod, name = c.split(":")
-            c = tuple(getattr(importlib.import_module(mod), name))
-        return c
-
-    def spec(self) -> Any:
-        c = self.choices()
-        if c:
-            return Literal[c]
-        if self.kind is bool:
-            return bool
-        shortest = int(self.key.lo) if self.key and self.key.lo else None  # a string's lo: its least length
-        return Annotated[str, msgspec.Meta(min_length=shortest, max_length=4096)]
-
-    def build(self, v: Any, path: str) -> Any:
-        if self.kind is str and "\0" in v:
-            raise ConfigError(path, "expected a string without NUL")
-        return v
-
-    def expect(self) -> str:
-        if self.key and self.key.expect:
-            return self.key.expect
-        if self.kind is bool:
-            return "true or false"
-        c = self.choices()
-        return f"one of {', '.join(c)}" if c else "a string"
-
-
-@dataclass(eq=False)
-class Lit(Node):
-    values: tuple[Any, ...]
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        return Literal[self.values]
-
-    def expect(self) -> str:
-        return (self.key and self.key.expect) or f"one of {', '.join(map(str, self.values))}"
-
-
-@dataclass(eq=False)
-class Joints(Node):
-    """A per-joint triple: three numbers, or one for all three."""
-
-    item: Num
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        # not a union with the single number (msgspec 0.19-0.23 crash at exit on a union of a constrained
-        # float and a tuple of them): ``prepare`` broadcasts it first; the JSON Schema says both
-        e = self.item.spec()
-        return Annotated[tuple[e, e, e], msgspec.Meta(extra_json_schema={"x-joints": True})]
-
-    def prepare(self, v: Any) -> Any:
-        v = self.item.prepare(v)
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            return [v] * JOINTS
-        return [self.item.prepare(x) for x in v] if isinstance(v, list | tuple) else v
-
-    def build(self, v: Any, path: str) -> Any:
-        return tuple(self.item.build(x, f"{path}[{i}]") for i, x in enumerate(v))
-
-    def expect(self) -> str:
-        return (self.key and self.key.expect) or (
-            f"3 numbers{self.item.bounds()} (one per joint) or one number"
-        )
-
-    def child(self, token: str | int) -> Node | None:
-        return self.item if isinstance(token, int) else None
-
-
-@dataclass(eq=False)
-class Fixed(Node):
-    items: tuple[Node, ...]
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        return tuple[tuple(i.spec() for i in self.items)]  # type: ignore[misc]
-
-    def prepare(self, v: Any) -> Any:
-        if isinstance(v, list | tuple) and len(v) == len(self.items):
-            return [n.prepare(x) for n, x in zip(self.items, v, strict=True)]
-        return v
-
-    def build(self, v: Any, path: str) -> Any:
-        return tuple(n.build(x, f"{path}[{i}]") for i, (n, x) in enumerate(zip(self.items, v, strict=True)))
-
-    def expect(self) -> str:
-        return (self.key and self.key.expect) or f"a list of {len(self.items)}"
-
-    def child(self, token: str | int) -> Node | None:
-        return self.items[token] if isinstance(token, int) and token < len(self.items) else None
-
-
-@dataclass(eq=False)
-class Many(Node):
-    item: Node
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        return tuple[self.item.spec(), ...]  # type: ignore[misc]
-
-    def prepare(self, v: Any) -> Any:
-        return [self.item.prepare(x) for x in v] if isinstance(v, list | tuple) else v
-
-    def build(self, v: Any, path: str) -> Any:
-        return tuple(self.item.build(x, f"{path}[{i}]") for i, x in enumerate(v))
-
-    def expect(self) -> str:
-        return (self.key and self.key.expect) or "a list"
-
-    def child(self, token: str | int) -> Node | None:
-        return self.item if isinstance(token, int) else None
-
-
-@dataclass(eq=False)
-class Opt(Node):
-    inner: Node
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        return Union[self.inner.spec(), None]  # noqa: UP007
-
-    def prepare(self, v: Any) -> Any:
-        return None if v is None else self.inner.prepare(v)
-
-    def build(self, v: Any, path: str) -> Any:
-        return None if v is None else self.inner.build(v, path)
-
-    def expect(self) -> str:
-        return (self.key and self.key.expect) or f"{self.inner.expect()}, or null"
-
-    def child(self, token: str | int) -> Node | None:
-        return self.inner.child(token)
-
-
-@dataclass(eq=False)
-class Table(Node):
-    """A mapping of names to anything (its own code checks the values: ``gains set``)."""
-
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        return dict[str, Any]
-
-    def expect(self) -> str:
-        return (self.key and self.key.expect) or "a mapping"
-
-
-@dataclass(eq=False)
-class Free(Node):
-    key: Key | None = None
-
-    def spec(self) -> Any:
-        return Any
-
-    def expect(self) -> str:
-        return "anything"
 
 
 @dataclass(eq=False)
@@ -403,9 +143,10 @@ def _node(tp: Any, key: Key | None) -> Node:
         return Lit(typing.get_args(tp), key)
     if origin in (Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if len(args) == 1 and len(typing.get_args(tp)) == 2:
-            return Opt(_node(args[0], key), key)
-        raise TypeError(f"unsupported union {tp}")
+        inner = (
+            _node(args[0], key) if len(args) == 1 else Either(tuple(_node(a, _leaf(key)) for a in args), key)
+        )
+        return Opt(inner, key) if len(args) < len(typing.get_args(tp)) else inner
     if origin is tuple:
         args = typing.get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
@@ -440,17 +181,6 @@ def section_of(cls: type) -> Section:
         if f.default is not dataclasses.MISSING and not dataclasses.is_dataclass(f.default):
             sec.defaults[f.name] = f.default
     return sec
-
-
-def plain(v: Any) -> Any:
-    """A default as JSON and YAML write it: lists for tuples, the word inf for infinity."""
-    if isinstance(v, tuple | list):
-        return [plain(x) for x in v]
-    if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return {k: plain(getattr(v, k)) for k in section_of(type(v)).fields}
-    if isinstance(v, float) and math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    return v
 
 
 # --- loading and explaining ------------------------------------------------------------------------------

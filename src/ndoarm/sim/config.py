@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from ndoarm.config import FieldError, Key, Pair, load
 from ndoarm.control.model import Vec3
@@ -22,10 +22,10 @@ _TIME = Key(f"simulated time of the event (bound {MAX_TIME_S:g} s: CHOSEN)", "s"
 
 @dataclass(frozen=True, slots=True)
 class BusConfig:
-    interface: Annotated[str, Key("the python-can interface", expect="a python-can interface name")] = (
+    interface: Annotated[str, Key("the python-can interface", lo=1, expect="a python-can interface name")] = (
         "virtual"
     )
-    channel: Annotated[str, Key("the python-can channel", expect="a channel name")] = "ndoarm"
+    channel: Annotated[str, Key("the python-can channel", lo=1, expect="a channel name")] = "ndoarm"
     bitrate: Annotated[float, Key("the CAN bit rate", "bit/s", 10_000.0, 1_000_000.0)] = 1_000_000.0
     fast_path: Annotated[bool, Key("socketcan: the loop's frames straight on the socket (bus_fast.py)")] = (
         True
@@ -177,15 +177,17 @@ class SimConfig:
         ),
     ] = 1.0
     power_up_turns: Annotated[
-        Any,
+        tuple[int, int, int] | Literal["random"] | None,
         Key(
             "each motor's single-turn encoder after power-up: its reply is the true angle minus"
             " k * 2 pi / GR; null = k = 0 (the true angle), random = k drawn from the seed in -3..3 (again"
             " after a power cut)",
             "turns",
+            -8,
+            8,
             expect="3 integers -8..8 (turns of the rotor encoder) or random",
         ),
-    ] = None  # tuple[int, int, int] | "random" | None (the schema takes no union of a tuple and a word yet)
+    ] = None
     hard_stops: Annotated[
         tuple[Pair | None, Pair | None, Pair | None] | None,
         Key(
@@ -208,23 +210,12 @@ class SimConfig:
     embedded: Annotated[bool, Key("read by ndod: run the simulated arm inside the daemon's process")] = False
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "power_up_turns", _turns(self.power_up_turns))
         if self.hard_stops is not None:
             stops = tuple((-math.inf, math.inf) if s is None else s for s in self.hard_stops)
             for i, (lo, hi) in enumerate(stops):
                 if not lo < hi:
                     raise FieldError(f"hard_stops[{i}]", f"expected min < max, got [{lo:g}, {hi:g}]")
             object.__setattr__(self, "hard_stops", stops)
-
-
-def _turns(v: Any) -> tuple[int, int, int] | str | None:
-    if v is None or v == "random":
-        return v
-    ok = isinstance(v, list | tuple) and len(v) == 3
-    if not ok or not all(isinstance(k, int) and not isinstance(k, bool) and -8 <= k <= 8 for k in v):
-        want = "3 integers -8..8 (turns of the rotor encoder) or random"
-        raise FieldError("power_up_turns", f"expected {want}, got {v!r:.60}")
-    return (v[0], v[1], v[2])
 
 
 def parse_bus(d: Any, path: str = "bus") -> BusConfig:
