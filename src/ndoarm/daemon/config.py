@@ -15,8 +15,8 @@ from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
 from ndoarm.control.params import parse_arm, parse_hbar
-from ndoarm.daemon.homing_config import HomingConfig, parse_homing
-from ndoarm.daemon.safety import SafetyConfig, parse_safety
+from ndoarm.daemon.homing_config import HomingConfig, parse_homing, with_torque_defaults
+from ndoarm.daemon.safety import SafetyConfig, parse_safety, with_motor_defaults
 from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
@@ -43,7 +43,6 @@ class DaemonConfig:
 
 
 END_POLICIES = ("stop", "refuse")
-HOMING_TORQUE = 2.0  # N m: a homing joint's default seek torque, capped at its torque limit (CHOSEN)
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,27 +79,20 @@ def motor_limits(joints: tuple[JointMap, ...]) -> tuple[list[float], list[float]
 
 
 def with_defaults(raw: dict[str, Any], joints: tuple[JointMap, ...] | None) -> dict[str, Any]:
-    """``raw`` with the defaults that come from other sections filled in where they are not given."""
+    """``raw`` with the defaults that come from other sections filled in where they are not given, by
+    the sections' owners: the safety's from the joints' motors, a homing joint's torque from the
+    safety's torque limit (as ``load_config`` reads them)."""
     d = copy.deepcopy(raw)
     if joints is None:
         return d
     peak, warn, fault = motor_limits(joints)
-    safety = d.get("safety")
-    if safety is None:
-        safety = d["safety"] = {}
-    if isinstance(safety, dict):
-        safety.setdefault("torque_limit", peak)
-        safety.setdefault("temperature_warning_c", warn)
-        safety.setdefault("temperature_fault_c", fault)
-        limit = safety["torque_limit"]
-    else:
-        limit = peak
-    homing = d.get("homing")
-    if isinstance(homing, dict) and isinstance(homing.get("joints"), list):
-        lims = limit if isinstance(limit, list) and len(limit) == len(joints) else [limit] * len(joints)
-        for e, lim in zip(homing["joints"], lims, strict=False):
-            if isinstance(e, dict) and isinstance(lim, int | float) and not isinstance(lim, bool):
-                e.setdefault("torque", min(HOMING_TORQUE, lim))
+    t = (warn[0], warn[1], warn[2]), (fault[0], fault[1], fault[2])
+    d["safety"] = with_motor_defaults(d.get("safety"), (peak[0], peak[1], peak[2]), t)
+    limit = d["safety"].get("torque_limit", peak) if isinstance(d["safety"], dict) else peak
+    if isinstance(limit, int | float) and not isinstance(limit, bool):
+        limit = [limit] * len(joints)
+    if d.get("homing") is not None:
+        d["homing"] = with_torque_defaults(d["homing"], tuple(limit) if isinstance(limit, list) else ())
     return d
 
 

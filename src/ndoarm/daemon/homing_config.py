@@ -188,6 +188,22 @@ def ambiguity_period(j: JointMap) -> float:
     return 2.0 * math.pi / (j.motor.gear_ratio * j.gear_ratio)
 
 
+def with_torque_defaults(d: Any, torque_limit: tuple[float, ...]) -> Any:
+    """The section with each joint's seek torque defaulting to min(2 N m, its torque limit) (the
+    schema's default capped), every joint's entry there (three at rest when none is given)."""
+    if not (isinstance(d, dict) or d is None):
+        return d  # the schema refuses it, naming the section
+    d = dict(d or {})
+    if d.get("joints") in (None, []):
+        d["joints"] = [{}, {}, {}]
+    if isinstance(d["joints"], list):
+        d["joints"] = [dict(e) if isinstance(e, dict) else e for e in d["joints"]]
+        for e, lim in zip(d["joints"], torque_limit, strict=False):
+            if isinstance(e, dict) and isinstance(lim, int | float) and not isinstance(lim, bool):
+                e.setdefault("torque", min(_E.torque, lim))
+    return d
+
+
 def parse_homing(
     d: Any,
     joints: tuple[JointMap, JointMap, JointMap],
@@ -197,16 +213,7 @@ def parse_homing(
     """The section against the schema, each joint's torque defaulting to min(2, its torque limit) and
     within it, and each band narrower than the joint's encoder period; ConfigError naming the key
     otherwise."""
-    if isinstance(d, dict) or d is None:
-        d = dict(d or {})
-        if d.get("joints") in (None, []):
-            d["joints"] = [{}, {}, {}]
-        if isinstance(d["joints"], list):
-            d["joints"] = [dict(e) if isinstance(e, dict) else e for e in d["joints"]]
-            for e, lim in zip(d["joints"], torque_limit, strict=False):
-                if isinstance(e, dict):
-                    e.setdefault("torque", min(_E.torque, lim))
-    h = load(HomingSection, d, path).config()
+    h = load(HomingSection, with_torque_defaults(d, torque_limit), path).config()
     for i, (jh, j, lim) in enumerate(zip(h.joints, joints, torque_limit, strict=True)):
         p = f"{path}.joints[{i}]"
         period = ambiguity_period(j)

@@ -168,6 +168,18 @@ class SafetyConfig:
                 )
 
 
+def with_motor_defaults(d: Any, torque: Vec3, temperatures: tuple[Vec3, Vec3]) -> Any:
+    """The section with the defaults its motors give: the torque limit (their peak through the gear),
+    the warning and fault temperatures (the motor table's)."""
+    if not (isinstance(d, dict) or d is None):
+        return d  # the schema refuses it, naming the section
+    d = dict(d or {})
+    d.setdefault("torque_limit", list(torque))
+    d.setdefault("temperature_warning_c", list(temperatures[0]))
+    d.setdefault("temperature_fault_c", list(temperatures[1]))
+    return d
+
+
 def parse_safety(
     d: Any,
     default_torque: Vec3,
@@ -178,12 +190,7 @@ def parse_safety(
 ) -> SafetyConfig:
     """The section against the schema, its defaults from the motors (peak torque, temperatures) and the
     torque limit within the motors' peak; ConfigError naming the key otherwise."""
-    if isinstance(d, dict) or d is None:
-        d = dict(d or {})
-        d.setdefault("torque_limit", list(default_torque))
-        d.setdefault("temperature_warning_c", list(default_temperatures[0]))
-        d.setdefault("temperature_fault_c", list(default_temperatures[1]))
-    c = load(SafetyConfig, d, path)
+    c = load(SafetyConfig, with_motor_defaults(d, default_torque, default_temperatures), path)
     for i, (t, dft) in enumerate(zip(c.torque_limit, default_torque, strict=True)):
         if t > dft:
             raise ConfigError(
