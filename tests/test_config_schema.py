@@ -186,3 +186,32 @@ def test_config_show_is_the_effective_config_and_reads_back_the_same(tmp_path):
         [*NDOCTL, "config", "show", str(tmp_path / "nope.yaml")], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "cannot read config file" in bad.stderr
+
+
+def _numbers(node, path, key=None):
+    """(path, the number's node, the Key that describes it) for every number in the schema."""
+    from ndoarm.config.nodes import Either, Fixed, Joints, Many, Num, Opt
+    from ndoarm.config.schema import Section
+
+    if isinstance(node, Section):
+        for name, (child, _) in node.fields.items():
+            yield from _numbers(child, f"{path}.{name}" if path else name)
+    elif isinstance(node, Opt | Joints | Many):  # an item's own Key has bounds, its container's the words
+        yield from _numbers(
+            getattr(node, "inner", None) or node.item, path, key if key and key.why else node.key
+        )
+    elif isinstance(node, Fixed | Either):
+        for i, child in enumerate(getattr(node, "items", ()) or node.options):
+            yield from _numbers(child, f"{path}[{i}]", key if key and key.why else node.key)
+    elif isinstance(node, Num):
+        yield path, node, key or node.key
+
+
+def test_every_number_in_the_schema_has_a_description_and_a_bound():
+    nums = list(_numbers(section_of(schema.ConfigFile), ""))
+    assert len(nums) > 150
+    undescribed = [p for p, _, k in nums if k is None or not k.why]
+    unbounded = [
+        p for p, n, _ in nums if n.key is None or (n.key.lo is None and n.key.hi is None and not n.key.inf)
+    ]
+    assert undescribed == [] and unbounded == []

@@ -30,9 +30,10 @@ ACTIVE = (State.HOLD, State.RUNNING, State.STOPPING, State.HOMING, State.STREAMI
 TRACKING = (State.RUNNING, State.STOPPING, State.STREAMING)  # tracking_error_limit applies (else hold's)
 PEAK = "the motors' peak torque (motor/table.py) through the joint's gear ratio"
 TEMPS = "the motor table's (motor/table.py), inf where a motor has no sensor"
-Limits = Annotated[Pair, Key("a joint's [min, max]", "rad", expect="[min, max] (rad)")]
+Limits = Annotated[Pair, Key("a joint's [min, max]", "rad", -12.5, 12.5, expect="[min, max] (rad)")]
 V_MAX = 100.0  # rad/s: CHOSEN bound on every speed (FAST)
 FAST = f"bound CHOSEN: {V_MAX:g} rad/s, twice the widest speed an MIT reply carries (AK80-9: 50)"
+MIT_LIMITS = "outside -> FAULT (homed joints); bound: the widest angle of an MIT-mode reply, 12.5 rad"
 TURN = 2.0 * math.pi  # rad: CHOSEN bound on an error limit
 ONE_TURN = "bound CHOSEN: one turn, beyond which the check checks nothing"
 
@@ -52,7 +53,7 @@ class SafetyConfig:
     ]
     position_limits: Annotated[
         tuple[Limits, Limits, Limits],
-        Key("outside -> FAULT (homed joints)", "rad", expect="3 [min, max] pairs (rad), one per joint"),
+        Key(MIT_LIMITS, "rad", -12.5, 12.5, expect="3 [min, max] pairs (rad), one per joint"),
     ] = ((-math.pi, math.pi),) * 3
     velocity_limit: Annotated[
         Vec3, _gt0(f"|qd| beyond this -> FAULT; the governor's (CHOSEN); {FAST}", "rad/s", V_MAX)

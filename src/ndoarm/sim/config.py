@@ -164,7 +164,9 @@ class SimConfig:
     temperature: Annotated[float, Key("the motors' reported temperature", "degC", -40.0, 200.0)] = 30.0
     disturbances: Annotated[tuple[Disturbance, ...], Key("external joint torques")] = ()
     faults: FaultConfig = field(default_factory=FaultConfig)
-    seed: Annotated[int, Key("the random generator's seed (drops, random power-up turns)")] = 0
+    seed: Annotated[
+        int, Key("the random generator's seed (drops, random power-up turns)", "", 0, 2**32 - 1)
+    ] = 0
     lockstep_idle_advance_s: Annotated[
         float | None,
         Key(
