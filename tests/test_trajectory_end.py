@@ -53,12 +53,12 @@ def test_a_file_ending_at_rest_is_left_alone_and_one_ending_moving_is_stopped_or
 
 
 def test_trajectories_end_is_configurable():
-    from ndoarm.config import ConfigError
-    from ndoarm.daemon.config import parse_trajectories
+    from ndoarm.config import ConfigError, load
+    from ndoarm.daemon.config import TrajectoriesConfig
 
-    assert parse_trajectories({"end": "refuse"}).end == "refuse"
+    assert load(TrajectoriesConfig, {"end": "refuse"}, "trajectories").end == "refuse"
     with pytest.raises(ConfigError, match=r"trajectories\.end: expected one of stop, refuse"):
-        parse_trajectories({"end": "halt"})
+        load(TrajectoriesConfig, {"end": "halt"}, "trajectories")
 
 
 def test_no_torque_jump_at_the_end_of_the_paper_trajectory():

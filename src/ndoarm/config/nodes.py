@@ -78,10 +78,12 @@ class Num(Node):
     def _meta(self) -> msgspec.Meta:
         k = self.key or Key("")
         kw: dict[str, Any] = {}
+        # as the field's own kind: Meta(ge=0) == Meta(ge=0.0), and typing caches Annotated[...] by
+        # equality, so a mixed one would make the JSON Schema depend on which was built first
         if k.lo is not None:
-            kw["gt" if k.lo_open else "ge"] = self.kind(k.lo) if self.kind is int else k.lo
+            kw["gt" if k.lo_open else "ge"] = self.kind(k.lo)
         if k.hi is not None:
-            kw["le"] = self.kind(k.hi) if self.kind is int else k.hi
+            kw["le"] = self.kind(k.hi)
         return msgspec.Meta(**kw)
 
     def spec(self) -> Any:
