@@ -154,7 +154,7 @@ STEP = {"kind": "step", "joint": 0, "torque": 1}
         ({"temperature": 300}, "temperature", "expected a number >= -40 <= 200, got 300"),
         ({"q0": [0, 10, 0]}, "q0[1]", f"{ONE_TURN}, got 10"),
         ({"lockstep_idle_advance_s": 0}, "lockstep_idle_advance_s", "expected a number >= 0.01 <= 3600"),
-        ({"seed": 1.5}, "seed", "expected an integer, got 1.5"),
+        ({"seed": 1.5}, "seed", "expected an integer 0..4294967295, got 1.5"),
         ({"inject_id": 0x7FF}, "inject_id", "expected an extended CAN id 0x800..0x1fffffff, got 2047"),
         ({"power_up_turns": [0, 9, 0]}, "power_up_turns[1]", "expected an integer -8..8, got 9"),
         ({"power_up_turns": "any"}, "power_up_turns", f"{TURNS}, got 'any'"),
