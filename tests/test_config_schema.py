@@ -19,7 +19,8 @@ from ndoarm import schema
 from ndoarm.config import SECTIONS, ConfigError, load_yaml, parse_yaml
 from ndoarm.config.schema import section_of
 from ndoarm.daemon.config import load_config
-from ndoarm.ipc import IpcError, validate
+from ndoarm.ipc import IpcError
+from ndoarm.ipc.requests import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "configs").glob("*.yaml"))

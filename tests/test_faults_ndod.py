@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from ndoarm.ipc import MAX_CLIENTS, SCHEMA, Client, IpcError, check_dir
+from ndoarm.ipc import MAX_CLIENTS, Client, IpcError, check_dir
+from ndoarm.ipc.requests import SCHEMA
 
 from .support import BIN, Ndod, _config, _raw, run
 

@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 
 from ndoarm.config import ConfigError
 from ndoarm.daemon import load_config
-from ndoarm.ipc import MAX_LINE, Client, IpcError, validate
+from ndoarm.ipc import MAX_LINE, Client, IpcError
+from ndoarm.ipc.requests import validate
 
 from .conftest import CONFIGS, ROOT
 from .support import BIN, Ndod, _config, _raw, run
@@ -377,7 +378,7 @@ def test_config_errors_name_the_key_path_value_and_expectation(tmp_path, yaml_te
 
 
 def test_ipc_config_errors(tmp_path):
-    from ndoarm.ipc import ipc_settings
+    from ndoarm.ipc.settings import ipc_settings
 
     p = tmp_path / "c.yaml"
     p.write_text("ipc: {socket: 5}\n")

@@ -21,7 +21,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from ndoarm.ipc import MAX_DURATION_S, MAX_WAYPOINTS, Client, IpcError, config_socket
+from ndoarm.ipc import MAX_DURATION_S, MAX_WAYPOINTS, Client, IpcError
 
 ArmError = IpcError
 
@@ -79,7 +79,12 @@ class Arm:
         bus: str | None = None,
         timeout: float = 10.0,
     ) -> None:
-        self.path = Path(socket) if socket else config_socket(config, bus)
+        if socket:
+            self.path = Path(socket)
+        else:
+            from ndoarm.ipc.settings import config_socket  # the config's YAML: only when asked
+
+            self.path = config_socket(config, bus)
         self.timeout = timeout
         self._c: Client | None = None
 

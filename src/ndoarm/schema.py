@@ -23,7 +23,7 @@ from ndoarm.daemon.homing_config import HomingSection
 from ndoarm.daemon.safety import SafetyConfig
 from ndoarm.daemon.streaming import StreamingConfig
 from ndoarm.daemon.timing import TimingConfig
-from ndoarm.ipc import IpcConfig
+from ndoarm.ipc.settings import IpcConfig
 from ndoarm.motor.joints import JointEntry, JointMap, joints_of
 from ndoarm.offline.scenario import ScenarioConfig, load_setup
 from ndoarm.sim.config import BusConfig, SimConfig

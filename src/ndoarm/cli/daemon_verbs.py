@@ -17,7 +17,7 @@ def _socket_path(args: argparse.Namespace) -> Path:
         return Path(args.socket)
     if os.environ.get("NDOD_SOCKET"):
         return Path(os.environ["NDOD_SOCKET"])
-    from ndoarm.ipc import config_socket
+    from ndoarm.ipc.settings import config_socket
 
     return config_socket(args.config, args.bus)
 

@@ -15,6 +15,8 @@ from typing import Any
 
 import yaml
 
+from ndoarm.config.error import ConfigError
+
 Vec3 = tuple[float, float, float]
 
 
@@ -22,8 +24,9 @@ class DuplicateKey(yaml.YAMLError):
     """A mapping gives one key twice: YAML would keep the last without a word."""
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    pass
+class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """The safe loader (libyaml's parser where PyYAML has it: ~10x faster than the Python one), with a
+    key given twice refused and YAML 1.2's floats."""
 
 
 def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
@@ -52,14 +55,6 @@ _UniqueKeyLoader.add_implicit_resolver(
 def parse_yaml(text: str) -> Any:
     """yaml.safe_load that refuses a key given twice in one mapping (DuplicateKey, a yaml.YAMLError)."""
     return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader: no arbitrary objects
-
-
-class ConfigError(ValueError):
-    """A configuration value is missing or wrong. The message starts with the key path."""
-
-    def __init__(self, path: str, message: str) -> None:
-        super().__init__(f"{path}: {message}")
-        self.path = path
 
 
 # --- generic helpers ------------------------------------------------------------------------------

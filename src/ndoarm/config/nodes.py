@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal, Union
 
 import msgspec
 
-from ndoarm.config.files import ConfigError
+from ndoarm.config.error import ConfigError
 
 JOINTS = 3  # the joints of a per-joint triple (Vec3)
 INF_WORDS = ("inf", ".inf", "infinity")

@@ -27,7 +27,7 @@ from typing import Annotated, Any, Literal, Union
 
 import msgspec
 
-from ndoarm.config.files import ConfigError
+from ndoarm.config.error import ConfigError
 from ndoarm.config.nodes import (  # noqa: F401 (the schema's names, one import)
     INF_WORDS,
     JOINTS,

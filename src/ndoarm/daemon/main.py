@@ -41,7 +41,8 @@ from ndoarm.daemon.safety import State
 from ndoarm.daemon.sdnotify import Notifier
 from ndoarm.daemon.server import Server
 from ndoarm.daemon.service import Handler, serve
-from ndoarm.ipc import IpcError, ipc_settings
+from ndoarm.ipc import IpcError
+from ndoarm.ipc.settings import ipc_settings
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.telemetry import Ring

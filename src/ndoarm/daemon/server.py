@@ -36,8 +36,8 @@ from ndoarm.ipc import (
     _peer_groups,
     make_dir,
     peer_credentials,
-    validate,
 )
+from ndoarm.ipc.requests import validate
 
 RATE_PER_S = 200.0  # requests per second per connection, sustained (CHOSEN)
 RATE_BURST = 50.0  # and in a burst (CHOSEN)

@@ -26,18 +26,14 @@ import os
 import socket
 import struct
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
-from ndoarm.config.schema import Key, load
 from ndoarm.ipc.schema import (  # noqa: F401 (the protocol's names, one import for both ends)
     BODY_COLUMNS,
     MAX_DURATION_S,
     MAX_WAYPOINTS,
-    SCHEMA,
     IpcError,
-    validate,
 )
 
 MAX_LINE = 16 * 1024 * 1024  # bytes per request line (CHOSEN; waypoints at the bound come as a binary body)
@@ -90,45 +86,6 @@ def socket_path_for(channel: str, client: bool = False) -> Path:
         return system
     xdg = os.environ.get("XDG_RUNTIME_DIR")
     return (Path(xdg) / "ndod" if xdg else Path(f"/tmp/ndod-{os.getuid()}")) / f"{channel}.sock"
-
-
-@dataclass(frozen=True, slots=True)
-class IpcConfig:
-    """The ``ipc:`` section."""
-
-    socket: Annotated[
-        str | None,
-        Key(
-            "the control socket's path (default: CHANNEL.sock in /run/ndod or $XDG_RUNTIME_DIR/ndod)",
-            expect="a path",
-        ),
-    ] = None
-    group: Annotated[
-        str | None, Key("the group whose members may use the socket (mode 0660)", expect="a group name")
-    ] = None
-
-
-def ipc_settings(config_path: Path, channel: str, client: bool = False) -> tuple[Path, str | None]:
-    """(socket path, group) from the config's ``ipc:`` section, else ``socket_path_for``."""
-    from ndoarm.config import load_yaml  # yaml: only when asked
-
-    ipc = load(IpcConfig, load_yaml(config_path).get("ipc"), "ipc")
-    return (Path(ipc.socket) if ipc.socket else socket_path_for(channel, client)), ipc.group
-
-
-def config_socket(name_or_path: str, channel: str | None = None) -> Path:
-    """The socket a client finds from the daemon's config (its ``bus.channel``, or the one given):
-    the YAML alone is read (ndoctl's start-up stays light)."""
-    from ndoarm.config import ConfigError, load_yaml, resolve_config
-
-    path = resolve_config(name_or_path)
-    if channel is None:
-        bus = load_yaml(path).get("bus") or {}
-        chan = bus.get("channel", "ndoarm") if isinstance(bus, dict) else None
-        if not isinstance(chan, str | int) or chan == "":
-            raise ConfigError("bus.channel", f"expected a channel name, got {chan!r}")
-        channel = str(chan)
-    return ipc_settings(path, channel, client=True)[0]
 
 
 def check_dir(path: Path, owners: set[int]) -> None:

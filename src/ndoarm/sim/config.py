@@ -8,6 +8,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Annotated, Any, Literal
 
+from ndoarm.bus_config import BusConfig
 from ndoarm.config import FieldError, Key, Pair, load
 from ndoarm.control.model import Vec3
 
@@ -18,25 +19,6 @@ MAX_TORQUE = 1000.0  # N m, CHOSEN: far above any joint motor's peak torque
 
 _JOINT = Key("the joint: 0 (yaw), 1 (shoulder) or 2 (elbow)", lo=0, hi=2, expect="a joint index 0, 1 or 2")
 _TIME = Key(f"simulated time of the event (bound {MAX_TIME_S:g} s: CHOSEN)", "s", 0.0, MAX_TIME_S)
-
-
-@dataclass(frozen=True, slots=True)
-class BusConfig:
-    interface: Annotated[str, Key("the python-can interface", lo=1, expect="a python-can interface name")] = (
-        "virtual"
-    )
-    channel: Annotated[str, Key("the python-can channel", lo=1, expect="a channel name")] = "ndoarm"
-    bitrate: Annotated[float, Key("the CAN bit rate", "bit/s", 10_000.0, 1_000_000.0)] = 1_000_000.0
-    fast_path: Annotated[bool, Key("socketcan: the loop's frames straight on the socket (bus_fast.py)")] = (
-        True
-    )
-    dbc: Annotated[
-        str | None,
-        Key(
-            "the DBC file, relative to the config file (motor/dbcgen.py codec_for_config)",
-            default_note="dbc/<config name>.dbc if shipped, else generated from the motor table",
-        ),
-    ] = None
 
 
 @dataclass(frozen=True, slots=True)
