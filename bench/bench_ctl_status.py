@@ -74,7 +74,12 @@ def _startup(tree: Path) -> float:
         return time.perf_counter() - t0
     finally:
         d.terminate()
-        d.wait(10)
+        try:
+            d.wait(30)
+        except subprocess.TimeoutExpired:  # not this bench's question; say so and go on
+            print(f"note: ndod of {tree} did not exit within 30 s of SIGTERM (killed)")
+            d.kill()
+            d.wait()
 
 
 def _show(name: str, xs: list[float]) -> float:

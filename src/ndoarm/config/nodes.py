@@ -47,7 +47,15 @@ class FieldError(ValueError):
 
 
 class Node:
-    key: Key | None = None
+    """A plain class, not a dataclass: the schema is built at every start-up of ndoctl and ndod, and a
+    dataclass costs a millisecond to define."""
+
+    _order: tuple[str, ...] = ()  # the constructor's arguments, in order; a missing one (key) is None
+    key: Key | None
+
+    def __init__(self, *args: Any) -> None:
+        for i, name in enumerate(self._order):
+            setattr(self, name, args[i] if i < len(args) else None)
 
     def spec(self) -> Any:  # the msgspec type
         raise NotImplementedError
@@ -70,10 +78,10 @@ def _g(x: float) -> str:
     return f"{x:g}"
 
 
-@dataclass(eq=False)
 class Num(Node):
+    _order = ("kind", "key")
     kind: type  # float or int
-    key: Key | None = None
+    key: Key | None
 
     def _meta(self) -> msgspec.Meta:
         k = self.key or Key("")
@@ -128,10 +136,10 @@ class Num(Node):
         return "a number" + self.bounds() + (" or inf" if self.key and self.key.inf else "")
 
 
-@dataclass(eq=False)
 class Word(Node):
+    _order = ("kind", "key")
     kind: type  # bool or str
-    key: Key | None = None
+    key: Key | None
 
     def choices(self) -> tuple[str, ...] | None:
         c = self.key.choices if self.key else None
@@ -163,10 +171,10 @@ class Word(Node):
         return f"one of {', '.join(c)}" if c else "a string"
 
 
-@dataclass(eq=False)
 class Lit(Node):
+    _order = ("values", "key")
     values: tuple[Any, ...]
-    key: Key | None = None
+    key: Key | None
 
     def spec(self) -> Any:
         return Literal[self.values]
@@ -175,12 +183,12 @@ class Lit(Node):
         return (self.key and self.key.expect) or f"one of {', '.join(map(str, self.values))}"
 
 
-@dataclass(eq=False)
 class Joints(Node):
     """A per-joint triple: three numbers, or one for all three."""
 
+    _order = ("item", "key")
     item: Num
-    key: Key | None = None
+    key: Key | None
 
     def spec(self) -> Any:
         # not a union with the single number (msgspec 0.19-0.23 crash at exit on a union of a constrained
@@ -206,10 +214,10 @@ class Joints(Node):
         return self.item if isinstance(token, int) else None
 
 
-@dataclass(eq=False)
 class Fixed(Node):
+    _order = ("items", "key")
     items: tuple[Node, ...]
-    key: Key | None = None
+    key: Key | None
 
     def spec(self) -> Any:
         return tuple[tuple(i.spec() for i in self.items)]  # type: ignore[misc]
@@ -229,10 +237,10 @@ class Fixed(Node):
         return self.items[token] if isinstance(token, int) and token < len(self.items) else None
 
 
-@dataclass(eq=False)
 class Many(Node):
+    _order = ("item", "key")
     item: Node
-    key: Key | None = None
+    key: Key | None
 
     def spec(self) -> Any:
         return tuple[self.item.spec(), ...]  # type: ignore[misc]
@@ -250,10 +258,10 @@ class Many(Node):
         return self.item if isinstance(token, int) else None
 
 
-@dataclass(eq=False)
 class Opt(Node):
+    _order = ("inner", "key")
     inner: Node
-    key: Key | None = None
+    key: Key | None
 
     def spec(self) -> Any:
         return Union[self.inner.spec(), None]  # noqa: UP007
@@ -271,13 +279,13 @@ class Opt(Node):
         return self.inner.child(token)
 
 
-@dataclass(eq=False)
 class Either(Node):
     """One of several kinds (``tuple[int, int, int] | Literal["random"]``): msgspec tells them apart by
     the data's kind (a list, a word, a number), so at most one of each."""
 
+    _order = ("options", "key")
     options: tuple[Node, ...]
-    key: Key | None = None
+    key: Key | None
 
     def spec(self) -> Any:
         return Union[tuple(o.spec() for o in self.options)]  # noqa: UP007
@@ -304,11 +312,11 @@ class Either(Node):
         return next((c for o in self.options if (c := o.child(token)) is not None), None)
 
 
-@dataclass(eq=False)
 class Table(Node):
     """A mapping of names to anything (its own code checks the values: ``gains set``)."""
 
-    key: Key | None = None
+    _order = ("key",)
+    key: Key | None
 
     def spec(self) -> Any:
         return dict[str, Any]
@@ -317,9 +325,9 @@ class Table(Node):
         return (self.key and self.key.expect) or "a mapping"
 
 
-@dataclass(eq=False)
 class Free(Node):
-    key: Key | None = None
+    _order = ("key",)
+    key: Key | None
 
     def spec(self) -> Any:
         return Any

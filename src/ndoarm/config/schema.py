@@ -22,7 +22,6 @@ import functools
 import re
 import types
 import typing
-from dataclasses import dataclass
 from typing import Annotated, Any, Literal, Union
 
 import msgspec
@@ -51,15 +50,24 @@ Vec3 = tuple[float, float, float]
 Pair = tuple[float, float]
 
 
-@dataclass(eq=False)
 class Section(Node):
-    """A dataclass: its fields by name, each (node, required)."""
+    """A dataclass: its fields by name, each (node, required); its defaults (for the docs)."""
 
+    _order = (
+        "cls",
+        "fields",
+        "key",
+        "defaults",
+        "_struct",
+    )
     cls: type
     fields: dict[str, tuple[Node, bool]]
-    key: Key | None = None
-    defaults: dict[str, Any] = dataclasses.field(default_factory=dict)  # the dataclass's, for the docs
-    _struct: Any = None
+    defaults: dict[str, Any]
+    _struct: Any
+
+    def __init__(self, cls: type, fields: dict[str, tuple[Node, bool]]) -> None:
+        super().__init__(cls, fields)
+        self.defaults = {}
 
     def spec(self) -> Any:
         if self._struct is None:
