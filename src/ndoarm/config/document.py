@@ -70,7 +70,7 @@ def _lenient(node: Any) -> Any:
 
 
 def json_schema(cls: type, title: str) -> dict[str, Any]:
-    out = _lenient(_joints(msgspec.json.schema(section_of(cls).spec())))
+    out = _lenient(_joints(msgspec.json.schema(section_of(cls).spec(doc=True))))
     root = out["$defs"][out["$ref"].rsplit("/", 1)[1]]
     root["properties"]["extends"] = {
         "type": "string",

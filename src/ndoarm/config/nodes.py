@@ -57,7 +57,7 @@ class Node:
         for i, name in enumerate(self._order):
             setattr(self, name, args[i] if i < len(args) else None)
 
-    def spec(self) -> Any:  # the msgspec type
+    def spec(self, doc: bool = False) -> Any:  # the msgspec type; doc: with the JSON Schema's words
         raise NotImplementedError
 
     def prepare(self, v: Any) -> Any:
@@ -94,9 +94,9 @@ class Num(Node):
             kw["le"] = self.kind(k.hi)
         return msgspec.Meta(**kw)
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
         t = Annotated[self.kind, self._meta()]
-        if self.key is not None and self.key.inf:  # the JSON Schema also takes the words (config/document.py)
+        if doc and self.key is not None and self.key.inf:  # the JSON Schema takes the words too (document.py)
             t = Annotated[t, msgspec.Meta(extra_json_schema={"x-inf": True})]
         return t
 
@@ -148,7 +148,7 @@ class Word(Node):
             c = tuple(getattr(importlib.import_module(mod), name))
         return c
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
         c = self.choices()
         if c:
             return Literal[c]
@@ -176,7 +176,7 @@ class Lit(Node):
     values: tuple[Any, ...]
     key: Key | None
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
         return Literal[self.values]
 
     def expect(self) -> str:
@@ -190,11 +190,12 @@ class Joints(Node):
     item: Num
     key: Key | None
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
         # not a union with the single number (msgspec 0.19-0.23 crash at exit on a union of a constrained
         # float and a tuple of them): ``prepare`` broadcasts it first; the JSON Schema says both
-        e = self.item.spec()
-        return Annotated[tuple[e, e, e], msgspec.Meta(extra_json_schema={"x-joints": True})]
+        e = self.item.spec(doc)
+        t = tuple[e, e, e]
+        return Annotated[t, msgspec.Meta(extra_json_schema={"x-joints": True})] if doc else t
 
     def prepare(self, v: Any) -> Any:
         v = self.item.prepare(v)
@@ -219,8 +220,8 @@ class Fixed(Node):
     items: tuple[Node, ...]
     key: Key | None
 
-    def spec(self) -> Any:
-        return tuple[tuple(i.spec() for i in self.items)]  # type: ignore[misc]
+    def spec(self, doc: bool = False) -> Any:
+        return tuple[tuple(i.spec(doc) for i in self.items)]  # type: ignore[misc]
 
     def prepare(self, v: Any) -> Any:
         if isinstance(v, list | tuple) and len(v) == len(self.items):
@@ -242,8 +243,8 @@ class Many(Node):
     item: Node
     key: Key | None
 
-    def spec(self) -> Any:
-        return tuple[self.item.spec(), ...]  # type: ignore[misc]
+    def spec(self, doc: bool = False) -> Any:
+        return tuple[self.item.spec(doc), ...]  # type: ignore[misc]
 
     def prepare(self, v: Any) -> Any:
         return [self.item.prepare(x) for x in v] if isinstance(v, list | tuple) else v
@@ -263,8 +264,8 @@ class Opt(Node):
     inner: Node
     key: Key | None
 
-    def spec(self) -> Any:
-        return Union[self.inner.spec(), None]  # noqa: UP007
+    def spec(self, doc: bool = False) -> Any:
+        return Union[self.inner.spec(doc), None]  # noqa: UP007
 
     def prepare(self, v: Any) -> Any:
         return None if v is None else self.inner.prepare(v)
@@ -287,8 +288,8 @@ class Either(Node):
     options: tuple[Node, ...]
     key: Key | None
 
-    def spec(self) -> Any:
-        return Union[tuple(o.spec() for o in self.options)]  # noqa: UP007
+    def spec(self, doc: bool = False) -> Any:
+        return Union[tuple(o.spec(doc) for o in self.options)]  # noqa: UP007
 
     def _for(self, v: Any) -> Node:
         listy = isinstance(v, list | tuple)
@@ -318,7 +319,7 @@ class Table(Node):
     _order = ("key",)
     key: Key | None
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
         return dict[str, Any]
 
     def expect(self) -> str:
@@ -329,7 +330,7 @@ class Free(Node):
     _order = ("key",)
     key: Key | None
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
         return Any
 
     def expect(self) -> str:

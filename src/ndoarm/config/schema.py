@@ -69,13 +69,17 @@ class Section(Node):
         super().__init__(cls, fields)
         self.defaults = {}
 
-    def spec(self) -> Any:
+    def spec(self, doc: bool = False) -> Any:
+        """The Struct msgspec checks the data with (doc: the one with each key's words and default, for
+        the JSON Schema: building those Annotated types costs the loader's start-up, so it is apart)."""
         if self._struct is None:
+            self._struct = {}
+        if doc not in self._struct:
             specs = []
             for name, (node, required) in self.fields.items():
-                t = node.spec()
-                extra = {} if name not in self.defaults else {"default": plain(self.defaults[name])}
-                if node.key is not None and (node.key.why or node.key.unit):
+                t = node.spec(doc)
+                extra = {"default": plain(self.defaults[name])} if doc and name in self.defaults else {}
+                if doc and node.key is not None and (node.key.why or node.key.unit):
                     t = Annotated[t, msgspec.Meta(description=describe(node), extra_json_schema=extra)]
                 elif extra:
                     t = Annotated[t, msgspec.Meta(extra_json_schema=extra)]
@@ -83,10 +87,10 @@ class Section(Node):
                     specs.append((name, t))
                 else:  # a default of the dataclass's, or one the loader fills in from another section
                     specs.append((name, Union[t, msgspec.UnsetType], msgspec.UNSET))  # noqa: UP007
-            self._struct = msgspec.defstruct(
+            self._struct[doc] = msgspec.defstruct(
                 self.cls.__name__, specs, kw_only=True, forbid_unknown_fields=True, module=self.cls.__module__
             )
-        return self._struct
+        return self._struct[doc]
 
     def prepare(self, v: Any) -> Any:
         if not isinstance(v, dict):
