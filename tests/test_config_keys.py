@@ -44,6 +44,6 @@ def test_a_trajectory_point_with_a_key_given_twice_is_refused(tmp_path):
     p = tmp_path / "twice.yaml"
     p.write_text("points:\n  - {t: 0, q: [0, 0, 0]}\n  - {t: 1, q: [0.2, 0, 0], q: [2.0, 0, 0]}\n")
     with pytest.raises(
-        TrajectoryError, match=r"twice\.yaml: not valid YAML: q: given twice \(lines 3 and 3\)"
+        TrajectoryError, match=r"twice\.yaml: not valid YAML: q: given twice \(line 3, columns 12 and 28\)"
     ):
         load_waypoints(p)

@@ -9,3 +9,5 @@ class ConfigError(ValueError):
     def __init__(self, path: str, message: str) -> None:
         super().__init__(f"{path}: {message}")
         self.path = path
+        self.line: int | None = None  # where the YAML parser found it, when it did
+        self.column: int | None = None

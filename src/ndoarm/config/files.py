@@ -25,43 +25,89 @@ class DuplicateKey(yaml.YAMLError):
 
 
 class _UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
-    """The safe loader (libyaml's parser where PyYAML has it: ~10x faster than the Python one), with a
-    key given twice refused and YAML 1.2's floats."""
+    """The safe loader (libyaml's parser where PyYAML has it: ~10x faster than the Python one) reading
+    YAML 1.2's core schema, as the editors' YAML language server does: true / false only (``yes``,
+    ``on`` are words), decimal integers (``010`` is ten; ``0o17``, ``0x1f``), floats with or without a
+    dot (``1e9``), no sexagesimal ``1:30``; and a key given twice, or a key that is not a scalar, refused."""
+
+
+_BOOL, _INT, _FLOAT = "tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float"
+_MERGE = "tag:yaml.org,2002:merge"
+_UniqueKeyLoader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in rules if tag not in (_BOOL, _INT, _FLOAT)]
+    for first, rules in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+for _tag, _rx, _first in (
+    (_BOOL, r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
+    (_INT, r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$", "-+0123456789"),
+    (
+        _FLOAT,
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$",
+        "-+0123456789.",
+    ),
+):
+    _UniqueKeyLoader.add_implicit_resolver(_tag, re.compile(_rx), list(_first))
+
+
+def _int12(loader: _UniqueKeyLoader, node: yaml.ScalarNode) -> int:
+    v = str(loader.construct_scalar(node))
+    if v.startswith(("0o", "0x")):
+        return int(v[2:], 8 if v[1] == "o" else 16)
+    return int(v, 10)  # YAML 1.2: 010 is ten, not eight
 
 
 def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
-    seen: dict[Any, int] = {}
+    seen: dict[Any, tuple[int, int]] = {}
     for key_node, _ in node.value:
+        if key_node.tag == _MERGE:  # ``<<: *base``: the constructor merges it
+            continue
+        if not isinstance(key_node, yaml.ScalarNode):
+            m = key_node.start_mark
+            raise DuplicateKey(
+                f"line {m.line + 1} column {m.column + 1}: a key must be a name, not a list or mapping"
+            )
         key = loader.construct_object(key_node, deep=True)
-        line = key_node.start_mark.line + 1
-        if key != "<<" and key in seen:
-            raise DuplicateKey(f"{key}: given twice (lines {seen[key]} and {line})")
-        seen[key] = line
+        at = (key_node.start_mark.line + 1, key_node.start_mark.column + 1)
+        if key in seen:
+            where = (
+                f"lines {seen[key][0]} and {at[0]}"
+                if seen[key][0] != at[0]
+                else f"line {at[0]}, columns {seen[key][1]} and {at[1]}"
+            )
+            raise DuplicateKey(f"{key}: given twice ({where})")
+        seen[key] = at
     return loader.construct_mapping(node, deep=deep)
 
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
-# YAML 1.2's floats too: PyYAML (YAML 1.1) reads 1e9 and 1.0e9 as strings, which would be refused as
-# "not a number"; a dot or an exponent with its sign was never needed to mean a number
-_UniqueKeyLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"^[-+]?(?:[0-9]+[eE][-+]?[0-9]+|[0-9]*\.[0-9]+(?:[eE][-+]?[0-9]+)?|[0-9]+\.(?:[eE][-+]?[0-9]+)?)$"
-    ),
-    list("-+0123456789."),
-)
+_UniqueKeyLoader.add_constructor(_INT, _int12)
+
+
+class _Dumper(yaml.SafeDumper):
+    """Writes what ``parse_yaml`` reads back the same (a string that looks like a YAML 1.2 number quoted)."""
+
+
+_Dumper.yaml_implicit_resolvers = _UniqueKeyLoader.yaml_implicit_resolvers
 
 
 def parse_yaml(text: str) -> Any:
-    """yaml.safe_load that refuses a key given twice in one mapping (DuplicateKey, a yaml.YAMLError)."""
+    """yaml.safe_load, YAML 1.2's core schema, refusing a key given twice in one mapping (DuplicateKey, a
+    yaml.YAMLError)."""
     return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader: no arbitrary objects
+
+
+def dump_yaml(data: Any) -> str:
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=None, width=100)
 
 
 # --- generic helpers ------------------------------------------------------------------------------
 
 
 def deep_merge(base: Any, over: Any) -> Any:
-    """``over`` on top of ``base``: mappings merge key by key, anything else replaces."""
+    """``over`` on top of ``base``: mappings merge key by key, anything else replaces; an empty key
+    (null, e.g. a section whose keys are all commented out) over a mapping keeps the mapping."""
+    if over is None and isinstance(base, dict):
+        return base
     if not isinstance(base, dict) or not isinstance(over, dict):
         return over
     out = dict(base)
@@ -108,17 +154,22 @@ Where = dict[tuple[str | int, ...], tuple[str, int, int]]  # a key's path -> (fi
 
 def positions(text: str, name: str) -> Where:
     """Where each key and item of a YAML text is (1-based line and column): a key's own position, an
-    item's start. Empty when the text is not YAML (the loader says why)."""
+    item's start; a node reached again through an alias is not walked again (its anchor's position
+    stands). Empty when the text is not YAML or nests too deep (the loader says why)."""
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError:
         return {}
     out: Where = {}
+    seen: set[int] = set()
 
     def walk(node: yaml.Node, path: tuple[str | int, ...]) -> None:
+        if id(node) in seen:  # an alias: a billion laughs must not be walked a billion times
+            return
+        seen.add(id(node))
         if isinstance(node, yaml.MappingNode):
             for k, v in node.value:
-                sub = (*path, k.value)
+                sub = (*path, k.value if isinstance(k, yaml.ScalarNode) else "?")
                 out[sub] = (name, k.start_mark.line + 1, k.start_mark.column + 1)
                 walk(v, sub)
         elif isinstance(node, yaml.SequenceNode):
@@ -127,46 +178,79 @@ def positions(text: str, name: str) -> Where:
                 out[sub] = (name, v.start_mark.line + 1, v.start_mark.column + 1)
                 walk(v, sub)
 
-    if root is not None:
-        walk(root, ())
+    try:
+        if root is not None:
+            walk(root, ())
+    except RecursionError:
+        return {}
     return out
 
 
+def _extended(including: Path, base: str) -> Path:
+    """The file ``extends: base`` names: a path (FILE.yaml, or with a directory) relative to the file
+    that says it, else a shipped config's name; never the working directory's."""
+    if Path(base).suffix in (".yaml", ".yml") or "/" in base:
+        return including.parent / base
+    try:
+        return resolve_config(base)
+    except ConfigError:
+        raise ConfigError(
+            f"{including}: extends", f"{base!r}: neither a file beside it nor a shipped config"
+        ) from None
+
+
 def located(path: str | Path, _depth: int = 0) -> Where:
-    """``positions`` of a config file and the files it extends, the file's own winning (as its keys do)."""
+    """``positions`` of a config file and the files it extends, the file's own winning (as its keys do):
+    where it sets a key, nothing under that key comes from the file it extends."""
     p = Path(path)
     try:
+        if p.stat().st_size > MAX_CONFIG_BYTES:
+            return {}
         text = p.read_text()
-    except OSError:
+    except (OSError, UnicodeDecodeError):
         return {}
     own = positions(text, str(p))
     try:
         base = (parse_yaml(text) or {}).get("extends")
-    except (yaml.YAMLError, AttributeError):
-        base = None
-    if not isinstance(base, str) or _depth > 4:
+        if not isinstance(base, str) or _depth > 4:
+            return own
+        under = located(_extended(p, base), _depth + 1)
+    except (yaml.YAMLError, AttributeError, ConfigError, RecursionError, ValueError, TypeError):
         return own
-    rel = p.parent / base
-    try:
-        target = rel if rel.suffix in (".yaml", ".yml") and rel.exists() else resolve_config(base)
-    except ConfigError:
-        return own
-    return {**located(target, _depth + 1), **own}
+    parents = {k[:-1] for k in own}
+    lists = {k[:-1] for k in own if isinstance(k[-1], int)}
+    replaced = {k for k in own if k not in parents or k in lists}  # a scalar or a list: not merged
+    kept = {k: v for k, v in under.items() if not any(k[:i] in replaced for i in range(1, len(k)))}
+    return {**kept, **own}
+
+
+MAX_CONFIG_BYTES = 1 << 20  # CHOSEN: the shipped configs are 1-5 KiB; a larger file is not a config
 
 
 def read_yaml(path: Path) -> Any:
-    """One YAML file as it is (no ``extends``); ConfigError naming the file when it cannot be read, is not
-    YAML or gives a key twice."""
+    """One YAML file as it is (no ``extends``); ConfigError naming the file (and the line and column the
+    parser gives) when it cannot be read, is too large, is not YAML or gives a key twice."""
     try:
+        if path.stat().st_size > MAX_CONFIG_BYTES:
+            raise ConfigError(str(path), f"larger than {MAX_CONFIG_BYTES} bytes: not a config file")
         text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(str(path), f"cannot read config file ({exc.strerror})") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) else f"not UTF-8 text (byte {exc.start})"
+        raise ConfigError(str(path), f"cannot read config file ({why})") from None
     try:
         return parse_yaml(text)
     except DuplicateKey as exc:
         raise ConfigError(str(path), str(exc)) from None
     except yaml.YAMLError as exc:
-        raise ConfigError(str(path), f"not valid YAML: {exc}") from exc
+        mark = getattr(exc, "problem_mark", None)
+        err = ConfigError(str(path), f"not valid YAML: {exc}")
+        if mark is not None:
+            err.line, err.column = mark.line + 1, mark.column + 1
+        raise err from None
+    except RecursionError:
+        raise ConfigError(str(path), "nested too deep to be a config") from None
+    except (ValueError, TypeError) as exc:  # a tag's constructor: !!int 1.5
+        raise ConfigError(str(path), f"not valid YAML: {exc}") from None
 
 
 def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
@@ -188,9 +272,7 @@ def load_yaml(path: str | Path, _depth: int = 0) -> dict[str, Any]:
             raise ConfigError(f"{p}: extends", f"expected a config name or path, got {base!r}")
         if _depth > 4:
             raise ConfigError(f"{p}: extends", "more than 5 levels of extends (a cycle?)")
-        rel = p.parent / base
-        target = rel if rel.suffix in (".yaml", ".yml") and rel.exists() else resolve_config(base)
-        data = deep_merge(load_yaml(target, _depth + 1), data)
+        data = deep_merge(load_yaml(_extended(p, base), _depth + 1), data)
     return data
 
 
@@ -201,11 +283,13 @@ def builtin_config_path(name: str) -> Path:
 
 
 def resolve_config(name_or_path: str) -> Path:
-    """A path to an existing YAML file, or the name of a shipped config (paper-sim, platform)."""
+    """A config file's path (a name ending .yaml / .yml, or with a directory in it), or a shipped
+    config's name (sim, vcan, can0, platform, paper-sim): a bare name is never looked up in the working
+    directory (a file called ``platform`` there must not stand in for the shipped parameter set)."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if p.suffix in (".yaml", ".yml") or "/" in name_or_path:
         return p
     b = builtin_config_path(name_or_path)
-    if not b.exists():
-        raise ConfigError(name_or_path, "neither a config file nor a shipped config name")
+    if not name_or_path or not b.exists():
+        raise ConfigError(name_or_path or "''", "neither a config file (FILE.yaml) nor a shipped config name")
     return b

@@ -7,7 +7,7 @@ msgspec does the checking (types, bounds, unknown keys at every depth): a Struct
 dataclass (once, cached), the data converted to it, then the dataclass built from it: a single number
 given for a per-joint triple broadcast to the three joints, a non-finite number refused unless the key
 takes ``inf``, and each dataclass's ``__post_init__`` run for the checks across keys (``FieldError``
-names the key). Every failure is a ConfigError naming the path, the value and the bound (``explain``).
+names the key). Every failure is a ConfigError naming the path, the value and the bound (config/check.py).
 
 Why msgspec and not pydantic: measured here (docs/results/2026-12-21-config-schema.md), importing and
 building pydantic's validators costs ndoctl's start-up ~180 ms against msgspec's ~30 ms, and the issue's
@@ -16,16 +16,15 @@ bound is 50 ms; msgspec validates into the stdlib dataclasses themselves and exp
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
-import re
 import types
 import typing
 from typing import Annotated, Any, Literal, Union
 
 import msgspec
 
+from ndoarm.config.check import collect, show  # noqa: F401 (show: the value as an error prints it)
 from ndoarm.config.error import ConfigError
 from ndoarm.config.nodes import (  # noqa: F401 (the schema's names, one import)
     INF_WORDS,
@@ -195,136 +194,39 @@ def section_of(cls: type) -> Section:
     return sec
 
 
-# --- loading and explaining ------------------------------------------------------------------------------
-
-_TOKEN = re.compile(r"\.([^.\[\]]+)|\[(\d+)\]")
-
-
-def _tokens(where: str) -> list[str | int]:
-    return [int(i) if i else k for k, i in _TOKEN.findall(where.removeprefix("$"))]
-
-
-def _join(path: str, tokens: list[str | int]) -> str:
-    out = path
-    for t in tokens:
-        out = f"{out}[{t}]" if isinstance(t, int) else (f"{out}.{t}" if out else t)
-    return out
-
-
-_MISSING = object()
-
-
-def _at(data: Any, tokens: list[str | int]) -> Any:
-    for t in tokens:
-        try:
-            data = data[t]
-        except (KeyError, IndexError, TypeError):
-            return _MISSING
-    return data
-
-
-def show(v: Any) -> str:
-    s = repr(v)
-    return s if len(s) <= 60 else s[:57] + "..."
-
-
-def explain(
-    root: Node, data: Any, exc: msgspec.ValidationError, path: str, raw: Any = _MISSING
-) -> tuple[ConfigError, list[str | int]]:
-    """The ConfigError of a msgspec error (path, what was expected, what was given), and the tokens of
-    the key to drop before looking for the next error. ``raw``: the data as given (a number broadcast to
-    three joints is named without an index)."""
-    text = str(exc)
-    msg, _, where = text.rpartition(" - at `")
-    if not _:
-        msg, where = text, "$"
-    tokens = _tokens(where.rstrip("`"))
-    if tokens and isinstance(tokens[-1], int) and raw is not _MISSING:
-        given = _at(raw, tokens[:-1])
-        if isinstance(given, int | float | str) and not isinstance(given, bool):
-            tokens = tokens[:-1]
-            at: Node | None = root
-            for t in tokens:
-                at = at.child(t) if at is not None else None
-            leaf = at.item if isinstance(at, Joints) else (at or root)
-            return ConfigError(_join(path, tokens), f"expected {leaf.expect()}, got {show(given)}"), tokens
-    node: Node | None = root
-    for t in tokens:
-        node = node.child(t) if node is not None else None
-    m = re.match(r"Object (contains unknown|missing required) field `(.*)`$", msg)
-    if isinstance(node, Opt) and m:
-        node = node.inner
-    if m and isinstance(node, Section):
-        name = m.group(2)
-        if m.group(1) == "contains unknown":
-            allowed = ", ".join(sorted(node.fields))
-            return ConfigError(_join(path, [*tokens, name]), f"unknown key (allowed: {allowed})"), [
-                *tokens,
-                name,
-            ]
-        sub = node.fields[name][0]
-        return ConfigError(_join(path, [*tokens, name]), f"missing (expected {sub.expect()})"), tokens
-    given = _at(data, tokens)
-    if node is None:
-        return ConfigError(_join(path, tokens), msg), tokens
-    got = "nothing" if given is _MISSING else show(given)
-    if isinstance(given, str) and isinstance(node, Num | Joints):
-        try:
-            float(given)
-            got += " (a string: write the number without quotes)"
-        except ValueError:
-            pass
-    return ConfigError(_join(path, tokens), f"expected {node.expect()}, got {got}"), tokens
+# --- loading -------------------------------------------------------------------------------------------
 
 
 def load(cls: type, data: Any, path: str = "") -> Any:
-    """``data`` (a mapping; None for an absent section) as the dataclass ``cls``; ConfigError naming the
-    path otherwise."""
+    """``data`` (a mapping; None for an absent section) as the dataclass ``cls``: msgspec checks it in
+    one pass; when it refuses, config/check.py walks the data to name the first error (its path, the
+    value, what was expected), and each dataclass's own checks run as it is built. ConfigError."""
     sec = section_of(cls)
     if data is None:
         data = {}
-    ready = sec.prepare(data)
     try:
-        s = msgspec.convert(ready, sec.spec())
+        s = msgspec.convert(sec.prepare(data), sec.spec())
     except msgspec.ValidationError as exc:
-        raise explain(sec, ready, exc, path, data)[0] from None
+        found: list[ConfigError] = []
+        collect(sec, data, path, found)
+        raise (found[0] if found else ConfigError(path or cls.__name__, str(exc))) from None
     return sec.build(s, path)
 
 
-def errors(cls: type, data: Any, path: str = "", limit: int = 200) -> tuple[list[ConfigError], Any]:
-    """Every error of ``data`` against ``cls`` (msgspec stops at the first: each is recorded, its key
-    dropped, and the data checked again), and the dataclass when there were none."""
+def errors(cls: type, data: Any, path: str = "") -> tuple[list[ConfigError], Any]:
+    """Every error of ``data`` against ``cls`` (the schema's; then, when there are none, the first of the
+    dataclasses' own checks as they are built), and the dataclass when there were none."""
     sec = section_of(cls)
-    data = copy.deepcopy({} if data is None else data)
     out: list[ConfigError] = []
-    dropped: set[str] = set()  # a key dropped after its error: its "missing" is no second error
-    for _ in range(limit):
-        ready = sec.prepare(data)
-        try:
-            s = msgspec.convert(ready, sec.spec())
-            return out, (sec.build(s, path) if not out else None)
-        except msgspec.ValidationError as exc:
-            err, tokens = explain(sec, ready, exc, path, data)
-        except ConfigError as exc:
-            err, tokens = exc, _tokens("." + exc.path[len(path) :].lstrip("."))
-        if err.path not in dropped:
-            out.append(err)
-        gone = _drop(data, tokens)
-        if gone is None:
-            break
-        dropped.add(_join(path, gone))
-    return out, None
-
-
-def _drop(data: Any, tokens: list[str | int]) -> list[str | int] | None:
-    """Remove the innermost mapping key on ``tokens`` (its default then applies): its tokens, or None."""
-    for i in range(len(tokens) - 1, -1, -1):
-        if isinstance(tokens[i], str):
-            parent = _at(data, tokens[:i])
-            if isinstance(parent, dict) and tokens[i] in parent:
-                del parent[tokens[i]]
-                return tokens[: i + 1]
-    return None
+    collect(sec, {} if data is None else data, path, out)
+    if out:
+        return out, None
+    try:
+        return [], sec.build(msgspec.convert(sec.prepare(data or {}), sec.spec()), path)
+    except ConfigError as exc:
+        return [exc], None
+    except msgspec.ValidationError as exc:  # the walk and msgspec disagree: say what msgspec said
+        return [ConfigError(path or cls.__name__, str(exc))], None
 
 
 def default_of(cls: type, name: str) -> Any:
