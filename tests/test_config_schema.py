@@ -112,7 +112,7 @@ def test_a_check_across_sections_is_reported_after_the_schema_passes(tmp_path):
     [  # one absurd value per bound family: its path and its bound
         ("arm: {link_masses: [0.2, 1.0e9, 0.1]}", "arm.link_masses[1]: expected a number >= 0 <= "),
         ("arm: {gravity: 98.1}", "arm.gravity: expected a number >= 0 <= "),
-        ("controller: {reaching: {k2: 1.0e300}}", "controller.reaching.k2[0]: k2 (mu1 + mu2 S_MAX^z)"),
+        ("controller: {reaching: {k2: 1.0e300}}", "controller.reaching.k2: k2 (mu1 + mu2 S_MAX^z)"),
         ("controller: {gftsm: {alpha: 1.0e6}}", "controller.gftsm.alpha: expected a number > 0 <= 500, got"),
         ("controller: {rate_hz: 1.0e6}", "controller.rate_hz: expected a number >= 1 <= 20000, got"),
         ("safety: {velocity_limit: 1.0e9}", "safety.velocity_limit: expected a number > 0 <= "),
@@ -156,11 +156,11 @@ def test_a_nested_typo_is_an_error_naming_the_key(tmp_path, fragment, named):
 
 
 def test_request_arguments_are_checked_by_the_same_schema():
-    with pytest.raises(IpcError, match=r"load: unknown argument 'binary.colums' \(allowed"):
+    with pytest.raises(IpcError, match=r"load: binary.colums: unknown key \(allowed: columns, rows\)"):
         validate({"cmd": "load", "args": {"name": "x", "binary": {"rows": 3, "colums": 4}}})
     with pytest.raises(IpcError, match=r"load: binary.columns: expected 4, 7 or 10, got 5"):
         validate({"cmd": "load", "args": {"name": "x", "binary": {"rows": 3, "columns": 5}}})
-    with pytest.raises(IpcError, match=r"zero: pose: expected a number, got nan"):
+    with pytest.raises(IpcError, match=r"zero: pose: expected a number >= -12.5 <= 12.5, or null, got nan"):
         validate({"cmd": "zero", "args": {"joint": 1, "pose": float("nan")}})
     assert validate({"cmd": "zero", "args": {"joint": 1, "pose": 0.5}})[1] == {"joint": 1, "pose": 0.5}
 

@@ -16,6 +16,7 @@ from ndoarm.daemon import RequestError, load_config
 from ndoarm.daemon.gains import as_section, change
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.tuning import GAINS_RAMP_S, ramp_in
+from ndoarm.schema import DAEMON_SECTIONS
 from ndoarm.sim.config import Disturbance, SimConfig
 
 from .conftest import CONFIGS, ROOT
@@ -31,7 +32,7 @@ ABSURD = [
         1e12,
         r"controller\.observer\.bandwidth: expected a number > 0 <= 500, got 1000000000000",
     ),
-    ("friction_ff.coulomb", 1e6, r"controller\.friction_ff\.coulomb\[0\]: .*exceeds the torque limit 18 N m"),
+    ("friction_ff.coulomb", 1e6, r"controller\.friction_ff\.coulomb: .*exceeds the torque limit 18 N m"),
 ]
 
 
@@ -82,8 +83,17 @@ def test_every_key_of_the_section_has_a_bound_and_the_shipped_configs_are_inside
                 from ndoarm.config import deep_merge
 
                 parse_controller(deep_merge(d["controller"], over))
-        if "joints" in d or "extends" in d:
+        if DAEMON_SECTIONS & set(d):  # a daemon's config (sim, vcan, can0); not a bare parameter set
             load_config(p)
+
+
+def test_a_parameter_set_with_gains_beyond_its_motors_is_no_daemon_config():
+    """paper-sim has no actuator limit (as the paper); its joints' motors give ndod one, which its gains
+    exceed: ndod refuses it, naming the gain, the torque it commands and the motors' limit."""
+    with pytest.raises(
+        ConfigError, match=r"controller\.reaching\.k1(\[0\])?: .* exceeds the torque limit 18 N m"
+    ):
+        load_config("paper-sim")
 
 
 def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):  # noqa: F811

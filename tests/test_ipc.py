@@ -367,7 +367,7 @@ def test_unit_files_pass_systemd_analyze_verify(tmp_path):
         ("sim: {embedded: true, pace: warp}", r"sim\.pace: expected one of realtime, lockstep"),
         ("telemetry: {ring_size: 5}", r"telemetry\.ring_size: expected an integer 1000..4194304, got 5"),
         ("trajectories: {paper_duration_s: 0}", r"trajectories\.paper_duration_s: expected a number >= 0.1"),
-        ("model_error: {hbar: 0}", r"model_error\.hbar: expected a number > 0"),
+        ("model_error: {hbar: 0}", r"model_error\.hbar: expected a number >= 0.1 <= 2, got 0"),
     ],
 )
 def test_config_errors_name_the_key_path_value_and_expectation(tmp_path, yaml_text, message):

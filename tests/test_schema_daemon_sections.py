@@ -45,7 +45,9 @@ def test_safety_bounds_and_typos_name_the_path_and_the_bound():
         _safety, {"max_reply_age_s": 60}, r"^safety\.max_reply_age_s: expected a number > 0 <= 2, got 60"
     )
     _refused(
-        _safety, {"tracking_error_limit": 100}, r"^safety\.tracking_error_limit: expected .* <= 6\.28319"
+        _safety,
+        {"tracking_error_limit": 100},
+        r"^safety\.tracking_error_limit: expected .* <= 6\.28318530718",
     )
     _refused(
         _safety, {"stop_time_s": 3600}, r"^safety\.stop_time_s: expected a number >= 0\.01 <= 10, got 3600"

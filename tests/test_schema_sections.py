@@ -65,8 +65,8 @@ def test_arm_typos_are_refused_at_every_depth() -> None:
         parse_arm, {**ARM, "mass": 1}, "arm.mass", "unknown key (allowed: friction, gravity, link_lengths"
     )
     _refused(parse_arm, {"link_masses": 1}, "arm.link_lengths", "missing (expected 3 numbers >= 0 <= 10")
-    _refused(parse_hbar, {"hbar": 0}, "model_error.hbar", "expected a number > 0 <= 2, got 0")
-    _refused(parse_hbar, {"hbar": 2.5}, "model_error.hbar", "expected a number > 0 <= 2, got 2.5")
+    _refused(parse_hbar, {"hbar": 0}, "model_error.hbar", "expected a number >= 0.1 <= 2, got 0")
+    _refused(parse_hbar, {"hbar": 2.5}, "model_error.hbar", "expected a number >= 0.1 <= 2, got 2.5")
     _refused(parse_hbar, {"hbr": 1}, "model_error.hbr", "unknown key (allowed: hbar, note)")
 
 
@@ -92,7 +92,12 @@ def test_arm_section_builds_the_arm_params() -> None:
         (2, {"reply_id": 0x800}, "reply_id", "expected an integer 0..2047 (0x0..0x7ff), got 2048"),
         (0, {"gear_ratio": 0}, "gear_ratio", "expected a number > 0 <= 1000, got 0"),
         (0, {"gear_ratio": 1e4}, "gear_ratio", "expected a number > 0 <= 1000, got 10000.0"),
-        (1, {"zero_offset": 90}, "zero_offset", "expected a number >= -6.28319 <= 6.28319, got 90"),
+        (
+            1,
+            {"zero_offset": 90},
+            "zero_offset",
+            "expected a number >= -6.28318530718 <= 6.28318530718, got 90",
+        ),
         (1, {"direction": True}, "direction", "expected 1 or -1, got True"),
         (2, {"name": "the elbow"}, "name", "expected an identifier (letters, digits, _), got 'the elbow'"),
         (2, {"motor": "AK80-9"}, "motor", "expected one of ak80-9, "),
@@ -128,11 +133,11 @@ def test_joint_entries_build_the_joint_maps_with_the_motor_defaults() -> None:
 @pytest.mark.parametrize(
     ("d", "where", "words"),
     [
-        ({"bitrate": 5e7}, "bitrate", "expected a number >= 10000 <= 1e+06, got 50000000.0"),
-        ({"bitrate": 5000}, "bitrate", "expected a number >= 10000 <= 1e+06, got 5000"),
+        ({"bitrate": 5e7}, "bitrate", "expected a number >= 10000 <= 1000000, got 50000000.0"),
+        ({"bitrate": 5000}, "bitrate", "expected a number >= 10000 <= 1000000, got 5000"),
         ({"fast_path": "yes"}, "fast_path", "expected true or false, got 'yes'"),
         ({"interface": ""}, "interface", "expected a python-can interface name, got ''"),
-        ({"dbc": 3}, "dbc", "expected a string, or null, got 3"),
+        ({"dbc": 3}, "dbc", "expected a string of at most 4096 characters, or null, got 3"),
         ({"chanel": "x"}, "chanel", "unknown key (allowed: bitrate, channel, dbc, fast_path, interface)"),
     ],
 )
@@ -140,7 +145,7 @@ def test_bus_bounds(d: dict, where: str, words: str) -> None:
     _refused(parse_bus, d, f"bus.{where}", words)
 
 
-ONE_TURN = "expected a number >= -6.28319 <= 6.28319"
+ONE_TURN = "expected a number >= -6.28318530718 <= 6.28318530718"
 TURNS = "expected 3 integers -8..8 (turns of the rotor encoder) or random"
 STEP = {"kind": "step", "joint": 0, "torque": 1}
 
@@ -149,7 +154,7 @@ STEP = {"kind": "step", "joint": 0, "torque": 1}
     ("d", "where", "words"),
     [
         ({"period_s": 1.0}, "period_s", "expected a number >= 1e-05 <= 0.1, got 1.0"),
-        ({"plant_rate_hz": 1e7}, "plant_rate_hz", "expected a number >= 10000 <= 1e+06, got 10000000.0"),
+        ({"plant_rate_hz": 1e7}, "plant_rate_hz", "expected a number >= 10000 <= 1000000, got 10000000.0"),
         ({"command_timeout_s": 60}, "command_timeout_s", "expected a number >= 0 <= 10, got 60"),
         ({"temperature": 300}, "temperature", "expected a number >= -40 <= 200, got 300"),
         ({"q0": [0, 10, 0]}, "q0[1]", f"{ONE_TURN}, got 10"),
@@ -182,7 +187,7 @@ STEP = {"kind": "step", "joint": 0, "torque": 1}
         (
             {"faults": {"malformed": [{"joint": 0, "time": -1}]}},
             "faults.malformed[0].time",
-            "expected a number >= 0 <= 1e+06, got -1",
+            "expected a number >= 0 <= 1000000, got -1",
         ),
         (
             {"faults": {"errors": [{"joint": 0, "code": 0}]}},
@@ -304,7 +309,7 @@ def test_live_section_builds_the_stream_config() -> None:
         ({"hold_s": 100}, "hold_s", "expected a number >= 2.5 <= 60, got 100"),
         ({"continuous_dt": 0}, "continuous_dt", "expected a number > 0 <= 0.0001, got 0"),
         ({"continuous_coarsen": 9}, "continuous_coarsen", "expected a whole number 1..8, got 9"),
-        ({"plant_rate_hz": 500}, "plant_rate_hz", "expected a number >= 1000 <= 1e+06, got 500"),
+        ({"plant_rate_hz": 500}, "plant_rate_hz", "expected a number >= 1000 <= 1000000, got 500"),
         ({"q0": [0, 0, -7]}, "q0[2]", f"{ONE_TURN}, got -7"),
         ({"clean_step": {"time": 0.5}}, "clean_step.time", "expected a number >= 1 <= 3600, got 0.5"),
         (

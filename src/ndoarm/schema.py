@@ -62,14 +62,19 @@ class ConfigFile:
 
 
 def _joints(raw: dict[str, Any]) -> tuple[JointMap, ...] | None:
+    return _joints_or_error(raw)[0]
+
+
+def _joints_or_error(raw: dict[str, Any]) -> tuple[tuple[JointMap, ...] | None, ConfigError | None]:
+    """The joints (the other sections' defaults come from their motors), or why there are none."""
     j = raw.get("joints")
     if not isinstance(j, list) or len(j) != 3:
-        return None
+        return None, None  # the schema says what is wrong with the list
     try:
         entries = tuple(load(JointEntry, e, f"joints[{i}]") for i, e in enumerate(j))
-        return joints_of(entries)  # type: ignore[arg-type]
-    except ConfigError:
-        return None
+        return joints_of(entries), None  # type: ignore[arg-type]
+    except ConfigError as exc:
+        return None, exc
 
 
 def check_file(name_or_path: str | Path) -> list[dict[str, Any]]:
@@ -81,21 +86,31 @@ def check_file(name_or_path: str | Path) -> list[dict[str, Any]]:
         path = resolve_config(str(name_or_path))
         raw = load_yaml(path)
     except ConfigError as exc:
-        return [
-            {"file": str(name_or_path), "line": None, "column": None, "path": exc.path, "message": str(exc)}
-        ]
+        file = exc.path.split(": ")[0] if exc.line is not None else str(name_or_path)
+        return [{"file": file, "line": exc.line, "column": exc.column, "path": exc.path, "message": str(exc)}]
     where = located(path)
-    found, cfg = errors(ConfigFile, with_defaults(raw, _joints(raw)))
+    joints, bad = _joints_or_error(raw)
+    found, cfg = errors(ConfigFile, with_defaults(raw, joints))
+    if bad is not None:  # a check across joints (ids): the defaults from their motors wait for it
+        found = [e for e in found if "could not be worked out" not in str(e)]
+        if not any(e.path.startswith("joints") for e in found):
+            found.append(bad)
     if not found and cfg is not None:
-        found = _semantic(path, cfg)
+        found = _semantic(path, raw, cfg)
     out = [_problem(e, where, path) for e in found]
     return sorted(out, key=lambda p: (p["file"] != str(path), p["file"], p["line"] or 0, p["column"] or 0))
 
 
-def _semantic(path: Path, cfg: ConfigFile) -> list[ConfigError]:
-    """The first error of the checks across sections: ndod's loader's, then the offline simulator's."""
+# a file with one of these (after extends) configures a daemon; without, it is a parameter set (platform,
+# paper-sim) that the offline simulator runs and a daemon's config extends
+DAEMON_SECTIONS = frozenset(("bus", "sim", "timing", "safety", "ipc", "homing", "streaming", "telemetry"))
+
+
+def _semantic(path: Path, raw: dict[str, Any], cfg: ConfigFile) -> list[ConfigError]:
+    """The first error of the checks across sections: ndod's loader's (a daemon's config), then the
+    offline simulator's (a file with a scenario)."""
     try:
-        if cfg.arm is not None and cfg.joints is not None:
+        if cfg.arm is not None and cfg.joints is not None and DAEMON_SECTIONS & set(raw):
             load_config(path)
         if cfg.scenario is not None:
             for mode in ("sampled", "continuous"):
@@ -143,8 +158,9 @@ def effective(name_or_path: str | Path) -> dict[str, Any]:
     raw = load_yaml(resolve_config(str(name_or_path)))
     joints = _joints(raw)
     for name in (*DEFAULTED, "homing", "streaming") if joints is not None else ():
-        raw.setdefault(name, {})
-    if joints is not None and raw["homing"].get("joints") is None:
+        if raw.get(name) is None:
+            raw[name] = {}
+    if joints is not None and isinstance(raw["homing"], dict) and raw["homing"].get("joints") is None:
         raw["homing"] = {**raw["homing"], "joints": [{}, {}, {}]}
     cfg = load(ConfigFile, with_defaults(raw, joints))
     data = as_data(section_of(ConfigFile), cfg)
@@ -178,6 +194,11 @@ def generated(schema_dir: Path, docs: Path) -> dict[Path, str]:
         "number for all three. Check a file with `ndoctl config check FILE`; see the effective config\n"
         f"with `ndoctl config show`. Editors check a config against `configs/{SCHEMA_FILE}` as it is\n"
         f"typed (the shipped configs' first line: `{EDITOR_LINE}`).\n\n"
+        "`extends: NAME_OR_PATH` loads that config first and merges this file over it, key by key: a path\n"
+        "(`FILE.yaml`, or with a directory) is relative to the file that says it, a bare name is a shipped\n"
+        "config (never a file in the working directory). An empty section (`controller:` with every key\n"
+        "commented out) keeps the extended file's. YAML is read as YAML 1.2's core schema: `yes` and `on`\n"
+        "are words, `010` is ten, `1e9` a number.\n\n"
     )
     out = {schema_dir / SCHEMA_FILE: text, docs: head + reference(ConfigFile, SECTION_TEXT)}
     data = Path(__file__).parent / "data" / SCHEMA_FILE

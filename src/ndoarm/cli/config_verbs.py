@@ -40,9 +40,9 @@ def _cmd_config(args: argparse.Namespace) -> int:
         if args.json:
             _out(json.dumps({"ok": True, "result": eff}))
         else:
-            import yaml
+            from ndoarm.config import dump_yaml
 
-            _out(yaml.safe_dump(eff, sort_keys=False, default_flow_style=None, width=100).rstrip())
+            _out(dump_yaml(eff).rstrip())
         return EXIT_OK
     # schema: write or check the generated files
     wrote, stale = [], []

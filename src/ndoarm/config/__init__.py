@@ -8,7 +8,7 @@ from ndoarm.config.error import ConfigError
 
 # the rest is imported when first used (PEP 562): ``except ConfigError`` costs no YAML and no msgspec
 _FILES = ("SECTIONS", "DuplicateKey", "builtin_config_path", "deep_merge", "flatten", "load_yaml")
-_FILES += ("parse_yaml", "read_yaml", "resolve_config")
+_FILES += ("parse_yaml", "read_yaml", "resolve_config", "dump_yaml")
 _SCHEMA = ("JOINTS", "FieldError", "Key", "Pair", "Vec3", "errors", "load")
 _LAZY = {**dict.fromkeys(_FILES, "ndoarm.config.files"), **dict.fromkeys(_SCHEMA, "ndoarm.config.schema")}
 
@@ -34,6 +34,7 @@ __all__ = [
     "Vec3",
     "builtin_config_path",
     "deep_merge",
+    "dump_yaml",
     "errors",
     "flatten",
     "load",

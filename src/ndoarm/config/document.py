@@ -11,6 +11,7 @@ import msgspec
 
 from ndoarm.config.schema import (
     INF_WORDS,
+    Either,
     Fixed,
     Free,
     Joints,
@@ -35,7 +36,10 @@ def _joints(node: Any) -> Any:
     if isinstance(node, dict):
         if node.pop("x-inf", False):
             number = {k: node.pop(k) for k in ("type", "minimum", "exclusiveMinimum", "maximum") if k in node}
-            node["anyOf"] = [number, {"enum": [*INF_WORDS, "-inf"]}]
+            words = [*INF_WORDS, *(f"+{w}" for w in INF_WORDS)]
+            if "minimum" not in number and "exclusiveMinimum" not in number:
+                words += [f"-{w}" for w in INF_WORDS]
+            node["anyOf"] = [number, {"enum": words}]
         if node.pop("x-joints", False):
             item = dict(node["prefixItems"][0])
             array = {
@@ -112,6 +116,8 @@ def _type(node: Node) -> str:
         return "mapping"
     if isinstance(node, Free):
         return "any"
+    if isinstance(node, Either):
+        return " or ".join(_type(o) for o in node.options)
     return "?"
 
 
@@ -122,6 +128,10 @@ def _bound(node: Node) -> str:
         node = node.item
     if isinstance(node, Fixed) and node.items and isinstance(node.items[0], Num | Fixed):
         return _bound(node.items[0])
+    if isinstance(node, Many):
+        return _bound(node.item)
+    if isinstance(node, Either):
+        return next((b for o in node.options if (b := _bound(o))), "")
     if isinstance(node, Num):
         b = node.bounds().strip()
         if node.key and node.key.inf:

@@ -75,7 +75,7 @@ class Node:
 
 
 def _g(x: float) -> str:
-    return f"{x:g}"
+    return f"{x:.12g}"  # the bound enforced, not a rounding of it
 
 
 class Num(Node):
@@ -103,7 +103,7 @@ class Num(Node):
     def prepare(self, v: Any) -> Any:
         if self.key and self.key.inf and isinstance(v, str):
             w = v.strip().lower()
-            if w.lstrip("-") in INF_WORDS:
+            if w.lstrip("-+") in INF_WORDS:
                 return -math.inf if w.startswith("-") else math.inf
         return v
 
@@ -168,7 +168,7 @@ class Word(Node):
         if self.kind is bool:
             return "true or false"
         c = self.choices()
-        return f"one of {', '.join(c)}" if c else "a string"
+        return f"one of {', '.join(c)}" if c else "a string of at most 4096 characters"
 
 
 class Lit(Node):
@@ -208,7 +208,8 @@ class Joints(Node):
 
     def expect(self) -> str:
         return (self.key and self.key.expect) or (
-            f"3 numbers{self.item.bounds()} (one per joint) or one number"
+            f"3 numbers{self.item.bounds()}{' or inf' if self.item.key and self.item.key.inf else ''}"
+            " (one per joint) or one number"
         )
 
     def child(self, token: str | int) -> Node | None:

@@ -184,12 +184,15 @@ def check_torque(c: Any, torque_limit: tuple[float, float, float], path: str = "
     """ConfigError naming the key and joint whose torque at the largest plausible error exceeds the
     torque limit (``UNLIMITED_TORQUE`` where the limit is inf)."""
     for b in TORQUE_BOUNDS:
-        for i in range(3):
-            lim = torque_scale(torque_limit[i])
-            tau = b.torque(c, i)
-            if not tau <= lim:
-                which = "the torque limit" if math.isfinite(torque_limit[i]) else "UNLIMITED_TORQUE (CHOSEN)"
-                raise ConfigError(
-                    f"{path}.{b.key}[{i}]",
-                    f"{b.what} = {tau:.4g} N m exceeds {which} {lim:g} N m",
-                )
+        over = [i for i in range(3) if not b.torque(c, i) <= torque_scale(torque_limit[i])]
+        if over:
+            i = over[0]
+            lim, tau = torque_scale(torque_limit[i]), b.torque(c, i)
+            which = "the torque limit" if math.isfinite(torque_limit[i]) else "UNLIMITED_TORQUE (CHOSEN)"
+            sub, leaf = b.key.split(".")
+            v = getattr(getattr(c, sub), leaf)
+            one = len(over) == 3 and isinstance(v, tuple) and len(set(v)) == 1  # the key itself, all joints
+            raise ConfigError(
+                f"{path}.{b.key}" + ("" if one else f"[{i}]"),
+                f"{b.what} = {tau:.4g} N m exceeds {which} {lim:g} N m",
+            )

@@ -125,7 +125,13 @@ class ModelErrorSection:
     """The ``model_error`` section: the controller's model is hbar times the true plant (eq. 2)."""
 
     hbar: Annotated[
-        float, Key("M0 = hbar M, C0 = hbar C, G0 = hbar G (eq. 2); FOUND: 0.98", "", 0.0, 2.0, lo_open=True)
+        float,
+        Key(
+            "M0 = hbar M, C0 = hbar C, G0 = hbar G (eq. 2); FOUND: 0.98; bound CHOSEN: a model within 10x",
+            "",
+            0.1,
+            2.0,
+        ),
     ] = 0.98
     note: Annotated[str, Key("free text")] = ""
 

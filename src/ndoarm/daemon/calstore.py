@@ -36,10 +36,22 @@ def calibration_path(d: Path, channel: str) -> Path:
     return d / f"calibration-{channel}.json"
 
 
+def _unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object whose key is given twice is refused (as the YAML loader refuses it)."""
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise ValueError(f"{k}: given twice")
+        out[k] = v
+    return out
+
+
 @dataclass(frozen=True, slots=True)
 class CalJoint:
     name: Annotated[str, Key("the joint's name in the config")]
-    offset: Annotated[float, Key("the joint angle at the motor's zero that homing found", "rad")]
+    offset: Annotated[
+        float, Key("the joint angle at the motor's zero that homing found", "rad", -12.5, 12.5)
+    ]  # bound: the widest angle an MIT-mode reply carries
     method: Annotated[str | None, Key("the joint's homing method when it was written")] = None
     by: Annotated[str | None, Key("how it was homed (band, stop, manual, absolute)")] = None
     at: Annotated[str | None, Key("when (UTC, ISO 8601)")] = None
@@ -59,7 +71,7 @@ def load(path: Path, joint_names: list[str], log: Any) -> list[dict[str, Any]] |
         text = read_state_file(path, path.parent)
         if text is None:
             return None
-        cal = load_section(CalibrationFile, json.loads(text), path.name)
+        cal = load_section(CalibrationFile, json.loads(text, object_pairs_hook=_unique), path.name)
         names = [j.name for j in cal.joints]
         if names != joint_names:
             raise ValueError(f"its joints {names} are not this config's {joint_names}")

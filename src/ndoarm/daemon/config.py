@@ -10,7 +10,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any
 
-from ndoarm.config import Key, load, load_yaml, resolve_config
+from ndoarm.config import ConfigError, Key, load, load_yaml, resolve_config
+from ndoarm.control.bounds import check_torque
 from ndoarm.control.gains import ControllerConfig, parse_controller
 from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
@@ -97,9 +98,10 @@ def with_defaults(raw: dict[str, Any], joints: tuple[JointMap, ...] | None) -> d
 
 
 def load_config(name_or_path: str | Path) -> DaemonConfig:
-    """ndod's config: each section against the schema (ndoarm/schema.py is the whole file's), the
-    defaults that come from other sections filled in (``with_defaults``), then the checks across
-    sections (the bus load, the torque bounds against the safety's limit, homing)."""
+    """ndod's config: each section it reads against the schema (ndoarm/schema.py is the whole file's:
+    ``ndoctl config check`` checks scenario and continuous_overrides too), the defaults that come from
+    other sections filled in (``with_defaults``), then the checks across sections (the bus load, the
+    torque bounds against the limit that acts, the safety's and the controller's, homing)."""
     path = resolve_config(str(name_or_path))
     raw = load_yaml(path)
     hbar = parse_hbar(raw.get("model_error"))
@@ -116,13 +118,17 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         default_temperatures=((warn[0], warn[1], warn[2]), (fault[0], fault[1], fault[2])),
         fault_variants=(joints[0].motor.reply, joints[1].motor.reply, joints[2].motor.reply),
     )
-    ctrl = replace(
-        ctrl,
-        torque_limit=tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True)),
-    )
+    lim = tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True))
+    ctrl = replace(ctrl, torque_limit=lim)
+    check_torque(ctrl, (lim[0], lim[1], lim[2]))  # the gains against the limit that will act (bounds.py)
     tel = load(TelemetryConfig, d.get("telemetry"), "telemetry")
     sim = parse_sim(d.get("sim")) if d.get("sim") is not None else None
-    ev = eigenvalue_range(arm.scaled(hbar), ctrl.observer.gain, ctrl.observer.structure, n=100)
+    try:
+        ev = eigenvalue_range(arm.scaled(hbar), ctrl.observer.gain, ctrl.observer.structure, n=100)
+    except (ValueError, ArithmeticError) as exc:  # numpy's LinAlgError is a ValueError
+        raise ConfigError(
+            "arm", f"the model's mass matrix cannot be inverted with hbar {hbar:g} ({exc})"
+        ) from None
     return DaemonConfig(
         path=path,
         arm=arm,

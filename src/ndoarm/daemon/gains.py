@@ -121,9 +121,11 @@ def load_saved(path: Path, base: ControllerConfig, log: Any) -> ControllerConfig
             return None
         saved = load(GainsFile, parse_yaml(text) or {}, path.name)
         over = {k: v for k, v in saved.controller.items() if k not in NOT_RUNTIME}
-        return parse_controller(
-            deep_merge(as_section(base), over), f"{path.name}: controller", hbar=base.hbar
-        )
+        where = f"{path.name}: controller"
+        new = parse_controller(deep_merge(as_section(base), over), where, hbar=base.hbar)
+        lim = tuple(min(a, b) for a, b in zip(new.torque_limit, base.torque_limit, strict=True))
+        check_torque(new, (lim[0], lim[1], lim[2]), where)  # against the limit that will act
+        return new
     except (ValueError, yaml.YAMLError, RecursionError) as exc:  # ConfigError, StateFileError: ValueErrors
         set_aside(path, log, "gains_set_aside", f"{type(exc).__name__}: {exc}")
         return None

@@ -22,7 +22,7 @@ class NoArgs:
 
 @dataclass(frozen=True, slots=True)
 class StartArgs:
-    trajectory: Annotated[str | None, Key("the loaded trajectory to run (default: the last loaded)")] = None
+    trajectory: Annotated[str | None, Key("the loaded trajectory to run (default: paper)")] = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,8 +58,10 @@ class HomeArgs:
 
 @dataclass(frozen=True, slots=True)
 class ZeroArgs:
-    joint: Annotated[int, Key("the joint held at its pose", expect="an integer (a joint index)")]
-    pose: Annotated[float | None, Key("its angle there (default: the configured pose)", "rad")] = None
+    joint: Annotated[int, Key("the joint held at its pose", "", 0, 2, expect="a joint index 0, 1 or 2")]
+    pose: Annotated[
+        float | None, Key("its angle there (default: the configured pose)", "rad", -12.5, 12.5)
+    ] = None
     frame: Annotated[bool, Key("zero the arm's frame rather than one joint")] = False
 
 
@@ -127,13 +129,15 @@ def validate(req: Any) -> tuple[str, dict[str, Any], Any]:
     except ConfigError as exc:
         what = exc.path.removeprefix(cmd).lstrip(".")
         msg = str(exc).removeprefix(f"{exc.path}: ")
-        if msg.startswith("unknown key"):
+        if msg.startswith("unknown key") and what in args:  # an argument, not a key inside one
             allowed = ", ".join(SCHEMA[cmd]) or "none"
             raise IpcError(
                 "bad_argument", f"{cmd}: unknown argument {what[:40]!r} (allowed: {allowed})"
             ) from None
         if msg.startswith("missing"):
             raise IpcError("bad_argument", f"{cmd}: missing argument {what!r}") from None
+        if msg.startswith("unknown key"):
+            raise IpcError("bad_argument", f"{cmd}: {what[:60]}: {msg}") from None
         raise IpcError("bad_argument", f"{cmd}: {what or 'args'}: {msg}") from None
     if cmd == "load":
         _check_load(args)
