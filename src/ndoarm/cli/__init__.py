@@ -149,8 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_daemon)
     s = sub.add_parser(
         "record",
-        help="record telemetry to a CSV file (written by ndoctl: start in the background, stop, or run"
-        " in the foreground until Ctrl-C / --duration)",
+        help="record telemetry to FILE.csv, or FILE.mcap for Foxglove and PlotJuggler (written by ndoctl:"
+        " start in the background, stop, or run in the foreground until Ctrl-C / --duration)",
         parents=[common, daemon],
     )
     s.add_argument("action", choices=["start", "stop", "run"])
@@ -189,7 +189,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--controller", default="all", help="all, paper, or a comma list (ndo-bgftsmc,bgftsmc,...)"
     )
-    s.add_argument("--mode", default="sampled", choices=["continuous", "sampled", "both"])
+    s.add_argument(
+        "--mode",
+        default="sampled",
+        choices=["continuous", "sampled", "both"],
+        help="sampled: the 1 kHz loop on quantized, one-period-old replies (the daemon's); continuous: the"
+        " paper's setting, the controller in the plant's RK4 (default: sampled)",
+    )
     s.add_argument("--out", default="out/simulate", help="output directory")
     s.add_argument("--disturbance-step", action="store_true", help="add the scenario's external torque step")
     s.add_argument("--jobs", type=int, default=None, help="parallel processes (default: one per core)")
