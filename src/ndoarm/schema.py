@@ -1,5 +1,5 @@
 """The whole config file's schema: one field per top-level section, each section's dataclass from the
-module that owns it (the two ndod alone reads, ``telemetry`` and ``trajectories``, are here). From it:
+module that owns it (the two ndod alone reads, ``telemetry`` and ``trajectories``: daemon/config.py). From it:
 ``check_file`` (every error of a file, with its line and column), ``effective`` (the config after
 ``extends:`` and the defaults), and the generated files (configs/schema.json, docs/config.md).
 

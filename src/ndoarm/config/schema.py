@@ -24,7 +24,7 @@ from typing import Annotated, Any, Literal, Union
 
 import msgspec
 
-from ndoarm.config.check import collect, show  # noqa: F401 (show: the value as an error prints it)
+from ndoarm.config.check import collect
 from ndoarm.config.error import ConfigError
 from ndoarm.config.nodes import (  # noqa: F401 (the schema's names, one import)
     INF_WORDS,
@@ -227,12 +227,3 @@ def errors(cls: type, data: Any, path: str = "") -> tuple[list[ConfigError], Any
         return [exc], None
     except msgspec.ValidationError as exc:  # the walk and msgspec disagree: say what msgspec said
         return [ConfigError(path or cls.__name__, str(exc))], None
-
-
-def default_of(cls: type, name: str) -> Any:
-    f = next(f for f in dataclasses.fields(cls) if f.name == name)
-    if f.default is not dataclasses.MISSING:
-        return f.default
-    if f.default_factory is not dataclasses.MISSING:
-        return f.default_factory()
-    return dataclasses.MISSING

@@ -100,20 +100,20 @@ def with_defaults(raw: dict[str, Any], joints: tuple[JointMap, ...] | None) -> d
 def load_config(name_or_path: str | Path) -> DaemonConfig:
     """ndod's config: each section it reads against the schema (ndoarm/schema.py is the whole file's:
     ``ndoctl config check`` checks scenario and continuous_overrides too), the defaults that come from
-    other sections filled in (``with_defaults``), then the checks across sections (the bus load, the
-    torque bounds against the limit that acts, the safety's and the controller's, homing)."""
+    other sections filled in by their owners (parse_safety: the motors'; parse_homing: the torque
+    limit; ``with_defaults`` does the same for check and show), then the checks across sections (the
+    bus load, the torque bounds against the limit that acts, the safety's and the controller's)."""
     path = resolve_config(str(name_or_path))
     raw = load_yaml(path)
     hbar = parse_hbar(raw.get("model_error"))
     ctrl = parse_controller(raw.get("controller"), hbar=hbar)
     arm = parse_arm(raw.get("arm"))
     joints = parse_joints(raw.get("joints"))
-    d = with_defaults(raw, joints)
-    bus = parse_bus(d.get("bus"))
+    bus = parse_bus(raw.get("bus"))
     check_bus_load(joints, ctrl.rate_hz, bus.bitrate)
     peak, warn, fault = motor_limits(joints)
     safety = parse_safety(
-        d.get("safety"),
+        raw.get("safety"),
         (peak[0], peak[1], peak[2]),
         default_temperatures=((warn[0], warn[1], warn[2]), (fault[0], fault[1], fault[2])),
         fault_variants=(joints[0].motor.reply, joints[1].motor.reply, joints[2].motor.reply),
@@ -121,8 +121,8 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
     lim = tuple(min(a, b) for a, b in zip(ctrl.torque_limit, safety.torque_limit, strict=True))
     ctrl = replace(ctrl, torque_limit=lim)
     check_torque(ctrl, (lim[0], lim[1], lim[2]))  # the gains against the limit that will act (bounds.py)
-    tel = load(TelemetryConfig, d.get("telemetry"), "telemetry")
-    sim = parse_sim(d.get("sim")) if d.get("sim") is not None else None
+    tel = load(TelemetryConfig, raw.get("telemetry"), "telemetry")
+    sim = parse_sim(raw.get("sim")) if raw.get("sim") is not None else None
     try:
         ev = eigenvalue_range(arm.scaled(hbar), ctrl.observer.gain, ctrl.observer.structure, n=100)
     except (ValueError, ArithmeticError) as exc:  # numpy's LinAlgError is a ValueError
@@ -135,13 +135,13 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         controller=ctrl,
         joints=joints,
         bus=bus,
-        timing=parse_timing(d.get("timing")),
+        timing=parse_timing(raw.get("timing")),
         safety=safety,
         ring_size=tel.ring_size,
-        trajectories=load(TrajectoriesConfig, d.get("trajectories"), "trajectories"),
+        trajectories=load(TrajectoriesConfig, raw.get("trajectories"), "trajectories"),
         sim=sim if sim is not None and sim.embedded else None,
         observer_eigenvalues=ev,
-        homing=parse_homing(d.get("homing"), joints, safety.torque_limit),
+        homing=parse_homing(raw.get("homing"), joints, safety.torque_limit),
         live=tel.live.plotjuggler,
-        streaming=parse_streaming(d.get("streaming")),
+        streaming=parse_streaming(raw.get("streaming")),
     )
