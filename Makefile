@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test unit hil lint format bench bench-hil clean install
+.PHONY: demo test unit hil hil-full lint format bench bench-hil clean install
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,8 +25,8 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests bench
 	$(BIN)/ruff check --fix src tests bench
 
-# the whole suite: lint, unit + integration tests, then the HIL suite on a real SocketCAN bus
-# (native vcan0, else inside a qemu guest: tools/hil.sh)
+# the whole suite: lint, unit + integration tests, then the HIL gate on a real SocketCAN bus (native
+# vcan0, else inside a qemu guest: tools/hil.sh): each behaviour over the bus once
 test: lint
 	$(BIN)/python -m pytest --ignore=tests/hil
 	bash tools/hil.sh
@@ -36,6 +36,12 @@ unit: lint
 
 hil: $(STAMP)
 	bash tools/hil.sh
+
+# the HIL experiments (the laws compared over the bus on the whole paper trajectory): not in `make test`;
+# run them whenever the controller, the plant, the codec or the loop changes, and keep
+# out/hil-full/results.md in docs/results/
+hil-full: $(STAMP)
+	bash tools/hil.sh --full
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_controller.py

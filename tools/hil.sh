@@ -3,15 +3,25 @@
 # `sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0`); otherwise
 # inside a throw-away qemu guest with Debian's stock kernel (tools/vcan-guest.sh installs qemu and the
 # kernel package from Debian's archive as needed, idempotently).
+#
+#   tools/hil.sh          the gate (`make hil`, part of `make test`): each behaviour over the bus once
+#   tools/hil.sh --full   the experiments (`make hil-full`): tests marked `full`, e.g. the laws compared on
+#                         the whole paper trajectory; the table lands in out/hil-full/results.md
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
-ARGS=(-m pytest tests/hil -v -s -p no:cacheprovider -rs --basetemp=out/hil)  # process logs stay in out/hil
+SUITE=gate
+MARK="not full"
+BOUND=3000  # s: the gate took 17-20 min under TCG here; CI machines have run 1.5x slower; CI allows 90 min
+if [ "${1:-}" = "--full" ]; then SUITE=full; MARK="full"; BOUND=4400; fi
+NDOARM_COMMIT=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+export NDOARM_COMMIT
+ARGS=(-m pytest tests/hil -v -s -p no:cacheprovider -rs --durations=0 --basetemp=out/hil-$SUITE)
 t0=$(date +%s)
-rm -rf out/hil && mkdir -p out  # pytest's --basetemp: the process logs of the last run stay there
+rm -rf "out/hil-$SUITE" && mkdir -p out  # pytest's --basetemp: the last run's process logs stay there
 if [ -e /sys/class/net/vcan0 ]; then
-  echo "HIL: native vcan0 on $(uname -r)"
-  "$PY" "${ARGS[@]}"
+  echo "HIL ($SUITE): native vcan0 on $(uname -r)"
+  "$PY" "${ARGS[@]}" -m "$MARK"
   rc=$?
 else
   echo "HIL: no vcan0 on this kernel; running tests/hil inside a qemu guest (tools/vcan-guest.sh)"
@@ -19,10 +29,10 @@ else
   # the guest sees this tree read-only: without byte code cached here every process it starts compiles the
   # package again (seconds each under TCG; PYTHONDONTWRITEBYTECODE may have kept the unit run from caching)
   "$PY" -m compileall -q src || exit 2
-  # the whole run's bound: the suite took 29-34 min under TCG here, the last CI run 1.5x that; CI allows 90 min
-  VM_TIMEOUT=${VM_TIMEOUT:-4400} bash tools/vcan-guest.sh -- sh -c \
-    "echo \"HIL guest: accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL; exec $PY ${ARGS[*]}"
+  VM_TIMEOUT=${VM_TIMEOUT:-$BOUND} bash tools/vcan-guest.sh -- sh -c \
+    "echo \"HIL guest ($SUITE): accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL NDOARM_COMMIT=$NDOARM_COMMIT; exec $PY ${ARGS[*]} -m '$MARK'"
   rc=$?
 fi
-echo "HIL: exit $rc after $(( $(date +%s) - t0 )) s"
+echo "HIL ($SUITE): exit $rc after $(( $(date +%s) - t0 )) s"
+[ "$SUITE" = gate ] && bash tools/hil-full-due.sh
 exit $rc

@@ -1,7 +1,7 @@
 """HIL: ndod, ndo-simarm and ndoctl as separate processes on vcan0 (python-can socketcan interface,
 kernel CAN_RAW sockets and filters). Deterministic: ndod in `replies` pacing, ndo-simarm in `lockstep`,
-so a slow emulated guest changes how long a test takes, not what it measures. The paper trajectory run
-whole, with the arm's ground truth and a second daemon refused, is in test_hil_platform.py."""
+so a slow emulated guest changes how long a test takes, not what it measures. A trajectory run to HOLD on
+the platform arm, its ground truth, a contact and a second daemon refused are in test_hil_platform.py."""
 
 from __future__ import annotations
 
