@@ -1,5 +1,5 @@
-"""Errors every layer may raise and the CLI catches, in a module that imports nothing heavy (ndoctl's
-start-up time: docs/architecture.md)."""
+"""Errors every layer may raise and the CLI catches, in a module that imports nothing heavy
+(docs/architecture.md, "ndoctl's start-up: what a verb imports")."""
 
 from __future__ import annotations
 
