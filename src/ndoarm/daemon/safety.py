@@ -271,7 +271,7 @@ class Safety:
         return None
 
     def check_command(self, q: Vec3, ref_q: Vec3, tau: Vec3, tracking: bool) -> str | None:
-        """``tracking``: RUNNING / STOPPING (tracking_error_limit); else HOLD (hold_error_limit)."""
+        """``tracking``: a state of TRACKING (tracking_error_limit); else HOLD, HOMING (hold_error_limit)."""
         if not _finite3(tau):
             return f"nonfinite_torque: {tau}"
         if not _finite3(ref_q):
