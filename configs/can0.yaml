@@ -7,7 +7,7 @@ bus:
   interface: socketcan
   channel: can0
   bitrate: 1000000
-  dbc: ../dbc/platform.dbc   # relative to this file; use an absolute path once installed
+  dbc: ../dbc/platform.dbc   # relative to this file; installed (no ../dbc there): the package's copy
 
 timing:
   pacing: clock
