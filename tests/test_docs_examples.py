@@ -1,14 +1,16 @@
 """Every code block of README.md and docs/client.md is run here, or named with the reason it cannot be.
 
 Python blocks run as scripts against one ndod on the embedded simulated arm, started as the README
-starts it (``.venv/bin/ndod --config sim &``) with ``RUNTIME_DIRECTORY`` set, so that the blocks find
-its socket from the config exactly as written (``Arm(config="sim")``, ``ndoctl`` without --socket).
-Shell blocks run one command a line, ``.venv/bin/`` being this interpreter's bin: a line of ndoctl
-verbs in the foreground runs as is (a ``-> STATE`` in its comment is waited for), unless the tables
-below say otherwise (not runnable here, checked by ndoctl's parser only, or amended) and why. YAML
-blocks are config fragments: ``ndoctl config check``. A block in any other language, a shell line in
-no table that is not such an ndoctl line, or a table entry no doc has any more fails the test.
-Before each block the daemon is brought back to IDLE, the state the docs' sessions start from.
+starts it (``.venv/bin/ndod --config sim &``, ``.venv/bin/`` being this interpreter's bin) with
+``RUNTIME_DIRECTORY`` set, so that the blocks find its socket from the config exactly as written
+(``Arm(config="sim")``, ``ndoctl`` without --socket). Shell blocks run one command a line: a line of
+ndoctl verbs in the foreground (``a && b`` too) runs as is, ndoctl in this process (its start-up, paid
+~20 times, would be most of the run time; the entry point is the same ``ndoarm.cli.main``), in the
+same environment and working directory, and a ``-> STATE`` in its comment is waited for; unless the
+tables below say otherwise (not runnable here, checked by ndoctl's parser only, or amended) and why.
+YAML blocks are config fragments: ``ndoctl config check``. A block in any other language, a shell
+line in no table that is not such an ndoctl line, or a table entry no doc has any more fails the
+test. Before each block the daemon is brought back to IDLE, the state the docs' sessions start from.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from pathlib import Path
 import pytest
 
 from ndoarm.cli import build_parser
+from ndoarm.cli import main as ndoctl
 from ndoarm.ipc import Client, IpcError
 
 from .conftest import ROOT
@@ -205,17 +208,19 @@ class Session:
         rt = tmp / "run"
         rt.mkdir(mode=0o700)
         env = {k: v for k, v in os.environ.items() if k not in ("NDOD_SOCKET", "STATE_DIRECTORY")}
-        env.update(RUNTIME_DIRECTORY=str(rt), PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}")
+        (tmp / "xdg").mkdir(mode=0o700)  # ndoctl record's state file goes there, not to /tmp
+        env.update(RUNTIME_DIRECTORY=str(rt), XDG_RUNTIME_DIR=str(tmp / "xdg"))
+        env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), *filter(None, [env.get("PYTHONPATH")])])
         self.env = env
         self.log = (tmp / "ndod.log").open("w")
-        argv = shlex.split(self.local(DAEMON[1]).removesuffix("&"))
+        argv = shlex.split(DAEMON[1].removesuffix("&").replace(".venv/bin/", f"{BIN}/"))
         self.proc = subprocess.Popen(argv, cwd=self.work, env=env, stdout=self.log, stderr=subprocess.STDOUT)
         self.sock = self._socket()
         self._wait_ready()
 
     def local(self, cmd: str) -> str:
-        return cmd.replace(".venv/bin/", f"{BIN}/").replace("/tmp/", f"{self.tmp}/")
+        return cmd.replace("/tmp/", f"{self.tmp}/")
 
     def _socket(self) -> Path:
         """Where ndoctl looks from `--config sim` in this environment (ndoctl's own answer)."""
@@ -274,21 +279,32 @@ def session(tmp_path_factory):
     s.stop()
 
 
-def _run(s: Session, argv: list[str] | str, what: str, timeout: float = 120) -> str:
-    p = subprocess.run(
-        argv,
-        cwd=s.work,
-        env=s.env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        shell=isinstance(argv, str),
-    )
+def _run(s: Session, argv: list[str], what: str, timeout: float = 120) -> str:
+    p = subprocess.run(argv, cwd=s.work, env=s.env, capture_output=True, text=True, timeout=timeout)
     assert p.returncode == 0, f"{what}: exit {p.returncode}\n{p.stdout[-3000:]}\n{p.stderr[-3000:]}"
     return p.stdout
 
 
-def _sh(s: Session, b: Block) -> None:
+def _ndoctl(s: Session, line: str, what: str, mp: pytest.MonkeyPatch, capsys) -> None:
+    """A line of ndoctl verbs (``a && b``), in this process, as the shell would run it in s.env."""
+    with mp.context() as m:
+        m.chdir(s.work)
+        for k in set(os.environ) - set(s.env):
+            m.delenv(k)
+        for k, v in s.env.items():
+            m.setenv(k, v)
+        for part in line.split("&&"):
+            argv = shlex.split(part)
+            assert argv[0] == ".venv/bin/ndoctl", what
+            try:
+                rc = ndoctl(argv[1:])
+            except SystemExit as e:  # argparse: a verb or an option the parser does not know
+                rc = e.code
+            out = capsys.readouterr()
+            assert rc == 0, f"{what}: `{part.strip()}` exit {rc}\n{out.out[-3000:]}\n{out.err[-3000:]}"
+
+
+def _sh(s: Session, b: Block, mp: pytest.MonkeyPatch, capsys) -> None:
     for cmd, comment in commands(b):
         kind = classify(b, cmd)
         assert kind is not None, f"{b.id}: {cmd!r} is in no table"  # test_every_block_... says which
@@ -303,20 +319,20 @@ def _sh(s: Session, b: Block) -> None:
                 pytest.fail(f"{b.id}: ndoctl refuses {cmd!r} (exit {e.code})")
             continue
         amended = f"{cmd} {AMENDED[(b.section, cmd)][0]}" if (b.section, cmd) in AMENDED else cmd
-        _run(s, f"set -e; {s.local(amended)}", f"{b.id}: {cmd}")
+        _ndoctl(s, s.local(amended), f"{b.id}: {cmd}", mp, capsys)
         then = [x for x in re.findall(r"-> ([A-Z]+)", comment) if x in STATES]
         if then:
             s.wait_state(then[-1])
 
 
-def _python(s: Session, b: Block) -> None:
+def _python(s: Session, b: Block, mp: pytest.MonkeyPatch, capsys) -> None:
     _run(s, [sys.executable, "-c", b.text], f"{b.id} (python)")
 
 
-def _yaml(s: Session, b: Block) -> None:
+def _yaml(s: Session, b: Block, mp: pytest.MonkeyPatch, capsys) -> None:
     f = s.work / f"block-{Path(b.doc).stem}-{b.line}.yaml"
     f.write_text(b.text)
-    _run(s, [str(BIN / "ndoctl"), "config", "check", str(f)], f"{b.id}: ndoctl config check")
+    _ndoctl(s, f".venv/bin/ndoctl config check {f}", f"{b.id}: ndoctl config check", mp, capsys)
 
 
 RUN = {"sh": _sh, "python": _python, "yaml": _yaml}
@@ -330,8 +346,8 @@ def _param(b: Block):
 
 
 @pytest.mark.parametrize("b", [_param(b) for b in blocks()])
-def test_the_block_runs(session, b):
+def test_the_block_runs(session, b, monkeypatch, capsys):
     if b.lang not in RUN:
         pytest.fail(f"{b.id}: a {b.lang or 'plain'} block")
     session.to_idle()
-    RUN[b.lang](session, b)
+    RUN[b.lang](session, b, monkeypatch, capsys)
