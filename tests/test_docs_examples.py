@@ -60,7 +60,8 @@ NOT_RUNNABLE: dict[tuple[str, str], str] = {
             "journalctl -u ndod@can0 -f",
         )
     },
-    ("Hardware in the loop", "make hil"): "vcan0, or root for the qemu guest: the HIL suite itself",
+    ("Hardware in the loop", "make hil"): "vcan0, or root for the qemu guest: the HIL gate itself",
+    ("Hardware in the loop", "make hil-full"): "vcan0, or root for the qemu guest: the HIL experiments",
     **{
         ("Hardware in the loop", c): "vcan0 (ndo-simarm and ndod on a SocketCAN bus): tests/hil does this"
         for c in (
@@ -338,14 +339,15 @@ def _yaml(s: Session, b: Block, mp: pytest.MonkeyPatch, capsys) -> None:
 RUN = {"sh": _sh, "python": _python, "yaml": _yaml}
 
 
-def _param(b: Block):
+def _runnable(b: Block) -> bool:
+    """A block with a line to run here. The others (every line NOT_RUNNABLE or the daemon's own) are not
+    made tests at all, so none shows as a skip: test_every_block_is_run_or_has_a_reason keeps them in
+    the reviewed table."""
     kinds = {classify(b, c) for c, _ in commands(b)} if b.lang == "sh" else {"run"}
-    if kinds <= {"skip", "daemon"}:
-        return pytest.param(b, id=b.id, marks=pytest.mark.skip(reason="every line of it: NOT_RUNNABLE"))
-    return pytest.param(b, id=b.id)
+    return not kinds <= {"skip", "daemon"}
 
 
-@pytest.mark.parametrize("b", [_param(b) for b in blocks()])
+@pytest.mark.parametrize("b", [pytest.param(b, id=b.id) for b in blocks() if _runnable(b)])
 def test_the_block_runs(session, b, monkeypatch, capsys):
     if b.lang not in RUN:
         pytest.fail(f"{b.id}: a {b.lang or 'plain'} block")
