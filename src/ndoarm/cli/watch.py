@@ -1,7 +1,8 @@
 """ndoctl watch: a live terminal view of the daemon (rich's Live display: works in any terminal, over
-SSH too), refreshed at 10 Hz by default: state, per joint q, q_ref, e, tau, D-hat, reply age, fault and
-temperature; loop lateness and compute p99, overruns, the bus. Ctrl-C (or --duration) ends it cleanly.
-It only reads status and stats, the snapshots the daemon keeps anyway: watching costs the loop nothing."""
+SSH too), refreshed at 10 Hz by default: state, per joint q, q_ref, e (q against the reference of the
+instant q measured, q_ref_meas), tau, D-hat, reply age, fault and temperature; loop lateness and compute
+p99, overruns, the bus. Ctrl-C (or --duration) ends it cleanly. It only reads status and stats, the
+snapshots the daemon keeps anyway: watching costs the loop nothing."""
 
 from __future__ import annotations
 
@@ -43,7 +44,8 @@ def render(st: dict[str, Any], stats: dict[str, Any] | None) -> Any:
         tab.add_column(col, justify="left" if col in ("joint", "fault", "homed") else "right")
     for j in st["joints"]:
         q, qr = j.get("q"), j.get("q_ref")
-        e = (q - qr) * 1e3 if isinstance(q, float) and isinstance(qr, float) else None
+        qm = j.get("q_ref_meas", qr)  # the reference at q's instant (an older ndod: this cycle's)
+        e = (q - qm) * 1e3 if isinstance(q, float) and isinstance(qm, float) else None
         tab.add_row(
             j["name"],
             _num(q, "+.4f"),

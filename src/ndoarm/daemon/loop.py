@@ -97,8 +97,7 @@ class Daemon(RequestApi, Pacing):
             cfg.safety, cfg.arm.scaled(cfg.controller.hbar), self.T, end=cfg.trajectories.end
         )
         self.machine = Machine(log)  # the state, changed only through its table (daemon/machine.py)
-        self.fault_reason = ""
-        self.fault_k = -1  # the cycle of the last FAULT
+        self.fault_reason, self.fault_k = "", -1  # the last FAULT's reason and cycle
         self.k = 0
         self.t = 0.0
         self.tau: Vec3 = ZERO3
@@ -169,6 +168,7 @@ class Daemon(RequestApi, Pacing):
                 on_reply(r, stamp, wall)
 
     def _end_read(self, truncated: bool) -> None:
+        self.motion.ref_meas = self.motion.ref  # the replies just read measured the last cycle's instant
         self.feedback.end_read(self.k, truncated)
         self.homing.power_fault = self.homing.check_power_cycles()
         temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
@@ -273,8 +273,7 @@ class Daemon(RequestApi, Pacing):
         self.homing.seek = self.streams.stream = None
 
     def fault(self, reason: str) -> list[tuple[int, bytes]]:
-        self.fault_reason = reason
-        self.fault_k = self.k
+        self.fault_reason, self.fault_k = reason, self.k
         self.safety.counters.faults += 1
         self.end_sources()
         self.go(Event.FAULT, reason)
@@ -300,8 +299,8 @@ class Daemon(RequestApi, Pacing):
             send(arb, data)
 
     def _row(self) -> tuple[float, ...]:
-        """This cycle's telemetry row (telemetry.COLUMNS)."""
-        fb, c, ref = self.feedback, self.controller, self.motion.ref
+        """This cycle's telemetry row (telemetry.COLUMNS; q_ref_meas: the reference at q's instant)."""
+        fb, c, m = self.feedback, self.controller, self.motion
         return (
             self.k,
             self.t,
@@ -310,11 +309,12 @@ class Daemon(RequestApi, Pacing):
             self.compute * 1e6,
             *fb.q,
             *fb.qd,
-            *ref.q,
-            *ref.qd,
+            *m.ref.q,
+            *m.ref.qd,
             *self.tau,
             *c.last_dhat,
             *c.last_s,
+            *m.ref_meas.q,
         )
 
     # ------------------------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ class Motion:
         self.stop_k0 = 0
         self.stop_n = 0
         self.ref: RefSample = RefSample(NAN3, ZERO3, ZERO3)
+        self.ref_meas: RefSample = self.ref  # the previous cycle's: the instant this cycle's replies measured
 
     def hold(self, q: Vec3) -> None:
         self.hold_q = q

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ndoarm.telemetry.ring import COLUMNS, NCOL
+from ndoarm.telemetry.ring import COLUMNS, LEGACY_COLUMNS, NCOL, with_ref_meas
 
 
 class CsvWriter:
@@ -32,7 +32,7 @@ class CsvWriter:
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:
     """A recording's columns (CSV, or MCAP by its suffix); ValueError naming the file when it is empty or
-    not a recording."""
+    not a recording. A recording made before ``q_ref_meas`` existed gets it derived (``with_ref_meas``)."""
     p = Path(path)
     if p.suffix == ".mcap":
         from ndoarm.telemetry.mcapfile import load_mcap
@@ -42,11 +42,12 @@ def load_recording(path: str | Path) -> dict[str, np.ndarray]:
         head = f.read(4096)
     if not head.strip():
         raise ValueError(f"{p}: empty file (no header, no rows): not an ndod telemetry recording")
-    if head.split(b"\n", 1)[0].decode("utf-8", "replace").strip().split(",") != list(COLUMNS):
+    header = tuple(head.split(b"\n", 1)[0].decode("utf-8", "replace").strip().split(","))
+    if header not in (COLUMNS, LEGACY_COLUMNS):
         raise ValueError(f"{p}: not an ndod telemetry recording (its header is not ndod's columns)")
     data = np.genfromtxt(p, delimiter=",", names=True)
     if data.size == 0:
         raise ValueError(f"{p}: a header and no rows: nothing to plot")
-    if data.dtype.names is None or tuple(data.dtype.names) != COLUMNS:
+    if data.dtype.names is None or tuple(data.dtype.names) != header:
         raise ValueError(f"{path}: not an ndod telemetry recording (columns differ)")
-    return {name: np.atleast_1d(data[name]) for name in COLUMNS}
+    return with_ref_meas({name: np.atleast_1d(data[name]) for name in header})

@@ -12,13 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from ndoarm.telemetry.ring import COLUMNS, NCOL
+from ndoarm.telemetry.ring import COLUMNS, LEGACY_COLUMNS, MEANING, NCOL, with_ref_meas
 
 TOPIC = "/ndod/telemetry"
 SCHEMA = {
     "title": "ndod telemetry row",
     "type": "object",
-    "properties": {c: {"type": "number"} for c in COLUMNS},
+    "properties": {
+        c: {"type": "number", **({"description": MEANING[c]} if c in MEANING else {})} for c in COLUMNS
+    },
 }
 
 
@@ -53,13 +55,16 @@ def load_mcap(path: str | Path) -> dict[str, np.ndarray]:
     from mcap.reader import make_reader
 
     rows = []
+    cols = COLUMNS
     with Path(path).open("rb") as f:
         for _, channel, message in make_reader(f).iter_messages(topics=[TOPIC]):
             if channel.message_encoding != "json":
                 raise ValueError(f"{path}: {TOPIC} is not JSON-encoded")
             d = json.loads(message.data)
-            rows.append([d[c] for c in COLUMNS])
+            if not rows and "q_ref_meas1" not in d:
+                cols = LEGACY_COLUMNS  # recorded before q_ref_meas: derived below
+            rows.append([d[c] for c in cols])
     if not rows:
         raise ValueError(f"{path}: no {TOPIC} messages: not an ndod telemetry recording")
     a = np.array(rows, dtype=float)
-    return {c: a[:, i] for i, c in enumerate(COLUMNS)}
+    return with_ref_meas({c: a[:, i] for i, c in enumerate(cols)})

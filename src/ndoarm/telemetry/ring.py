@@ -7,6 +7,10 @@ import mmap
 
 import numpy as np
 
+# One row per cycle k (docs/client.md "Telemetry columns"). q, qd are the replies read in cycle k: they
+# answer cycle k-1's command, the arm at t_{k-1}. q_ref, qd_ref are cycle k's reference (at t_k, the one
+# its torque tracks); q_ref_meas is cycle k-1's, the reference of the instant q measured: the tracking
+# error is q - q_ref_meas (q - q_ref is dominated by T qd_ref). Appended last: older indices stay.
 COLUMNS = (
     "k",
     "t",
@@ -20,8 +24,34 @@ COLUMNS = (
     *(f"tau{i}" for i in (1, 2, 3)),
     *(f"dhat{i}" for i in (1, 2, 3)),
     *(f"s{i}" for i in (1, 2, 3)),
+    *(f"q_ref_meas{i}" for i in (1, 2, 3)),
 )
+LEGACY_COLUMNS = COLUMNS[:-3]  # recordings made before q_ref_meas (issue 25): read with it derived
+MEANING = {  # the columns whose instant matters (the MCAP schema carries these as descriptions)
+    **{
+        f"q{i}": "rad, the reply read this cycle: the joint angle at t - T (the previous command)"
+        for i in (1, 2, 3)
+    },
+    **{f"q_ref{i}": "rad, this cycle's reference (at t), the one its torque tracks" for i in (1, 2, 3)},
+    **{
+        f"q_ref_meas{i}": "rad, the previous cycle's reference (at t - T, the instant q measured): the"
+        " tracking error is q - q_ref_meas"
+        for i in (1, 2, 3)
+    },
+}
 NCOL = len(COLUMNS)
+
+
+def with_ref_meas(d: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The columns in COLUMNS' order; ``q_ref_meas`` of a recording without it is what the loop writes
+    there, the previous cycle's ``q_ref``: the previous row's where it is cycle k-1, else NaN."""
+    if "q_ref_meas1" not in d:
+        k = d["k"]
+        follows = np.concatenate([[False], np.diff(k) == 1])
+        for j in (1, 2, 3):
+            prev = np.concatenate([[np.nan], d[f"q_ref{j}"][:-1]])
+            d[f"q_ref_meas{j}"] = np.where(follows, prev, np.nan)
+    return {c: d[c] for c in COLUMNS}
 
 
 class Ring:

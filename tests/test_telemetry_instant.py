@@ -1,0 +1,152 @@
+"""Each telemetry row pairs its replies with the reference of the instant they measured (issue 25, 1).
+
+The reply read in cycle k answers cycle k-1's command: it is the arm's angle at t_{k-1}. A row's
+``q - q_ref`` (this cycle's reference) is then dominated by T qd_ref; ``q - q_ref_meas`` (the reference
+of cycle k-1) is the tracking error. Checked two ways against the embedded simulated arm, whose ground
+truth is known: the column equals the previous row's reference, and the reply equals the arm's true
+angle at t_{k-1} to within the reply's rounding (and not at t_k). Deterministic: replies pacing, the
+arm in lockstep, one thread, no wall clock."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ndoarm.daemon import Daemon, load_config
+from ndoarm.daemon.requests import Request
+from ndoarm.daemon.safety import State
+from ndoarm.logs import setup as setup_logs
+from ndoarm.motor.dbcgen import codec_for_config
+from ndoarm.motor.joints import reply_lsb
+from ndoarm.sim.embedded import EmbeddedBus
+from ndoarm.sim.server import TRUTH_COLUMNS, SimArm
+from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
+from ndoarm.trajectory import Sinusoid, sample_sinusoid
+
+from .conftest import CONFIGS
+
+LOG = setup_logs("warning", json=True)
+_chan = itertools.count()
+# the platform motors' replies: 16 bits over +-12.5 rad, gear ratio 1 (configs/platform.yaml)
+LSB = 25.0 / 65535
+FLOOR = LSB / math.sqrt(12)  # the rms of a uniform rounding error of one LSB
+
+Q = [COLUMNS.index(f"q{j}") for j in (1, 2, 3)]
+QREF = [COLUMNS.index(f"q_ref{j}") for j in (1, 2, 3)]
+QMEAS = [COLUMNS.index(f"q_ref_meas{j}") for j in (1, 2, 3)]
+K, TT, STATE = COLUMNS.index("k"), COLUMNS.index("t"), COLUMNS.index("state")
+
+
+@pytest.fixture(scope="module")
+def run():
+    """The embedded arm (configs/sim.yaml, unthrottled) through 3 s of the paper trajectory: the rows
+    and the arm's ground truth."""
+    cfg = load_config(CONFIGS / "sim.yaml")
+    cfg = replace(
+        cfg,
+        timing=replace(cfg.timing, throttle=False),
+        bus=replace(cfg.bus, channel=f"tel-instant-{next(_chan)}"),
+    )
+    codec = codec_for_config(cfg.path, cfg.joints)
+    bus = EmbeddedBus(cfg.bus.channel, lambda b: SimArm(cfg.arm, cfg.joints, codec, cfg.sim, b))
+    d = Daemon(cfg, bus, codec, LOG)
+    d.add_trajectory(sample_sinusoid("paper3", Sinusoid(), 3.0, d.T))
+    seen = {"started": False, "ran": False}
+
+    def script(d: Daemon) -> None:  # the requests, from the loop's own thread at chosen cycles
+        if d.k == 20:
+            d.requests.put(Request("enable", {}))
+        elif d.state == State.HOLD and not seen["started"]:
+            seen["started"] = True
+            q0 = d.motion.hold_q
+            plan, n = d.store.plan("paper3", q0)
+            d.requests.put(Request("start", {"plan": plan, "approach_n": n, "name": "paper3", "from_q": q0}))
+        elif d.state == State.RUNNING:
+            seen["ran"] = True
+        elif seen["ran"] and d.state == State.HOLD:
+            d.request_shutdown("test done")
+
+    d.on_cycle = script
+    try:
+        d.run(max_cycles=20_000)
+    finally:
+        bus.shutdown()
+    assert seen["ran"] and d.state != State.FAULT, d.fault_reason
+    rows, _, lost = d.ring.read(0)
+    assert lost == 0
+    truth = np.array(bus.arm.truth)
+    return rows, truth, d.T, reply_lsb(cfg.joints)[0]
+
+
+def test_the_measured_instant_reference_is_the_previous_rows_reference(run):
+    rows, *_ = run
+    assert np.all(np.diff(rows[:, K]) == 1)
+    assert np.isnan(rows[0, QMEAS]).all()  # no reference before the first cycle
+    assert np.array_equal(rows[1:][:, QMEAS], rows[:-1][:, QREF], equal_nan=True)
+
+
+def test_replies_are_the_true_angle_one_period_earlier(run):
+    rows, truth, T, lsb = run
+    assert lsb == pytest.approx((LSB, LSB, LSB))
+    running = rows[:, STATE] == int(State.RUNNING)
+    n = np.rint(rows[running, TT] / T).astype(int)  # the row's cycle
+    tn = np.rint(truth[:, 0] / T).astype(int)  # the arm's period index (lockstep: one per cycle)
+    assert np.all(np.diff(tn) == 1)
+    q_true = truth[:, [TRUTH_COLUMNS.index(f"q{j}") for j in (1, 2, 3)]]
+    q = rows[running][:, Q]
+    at_meas = q_true[n - 1 - tn[0]]  # the arm at t_{k-1}, the instant of q_ref_meas
+    at_row = q_true[n - tn[0]]  # the arm at t_k, the instant of q_ref
+    print("max |reply - q_true(t_k-1)| (rad)", np.abs(q - at_meas).max(axis=0), "LSB", LSB)
+    assert np.abs(q - at_meas).max() <= 0.5 * LSB * (1 + 1e-6)  # rounding only
+    assert np.abs(q - at_row).max() > 2 * LSB  # the other instant is told apart (T max|qd| ~ 3 LSB)
+
+
+def test_the_measured_instant_error_is_the_rounding_floor(run):
+    rows, truth, T, _ = run
+    running = rows[:, STATE] == int(State.RUNNING)
+    t = rows[:, TT]
+    steady = running & (t >= t[running][0] + 1.0)  # the approach, then the trajectory's first second
+    e_meas = (rows[:, Q] - rows[:, QMEAS])[steady]
+    e_row = (rows[:, Q] - rows[:, QREF])[steady]
+    tn0 = round(truth[0, 0] / T)
+    q_true = truth[np.rint(t[steady] / T).astype(int) - tn0][:, 1:4]  # the arm at t_k
+    e_true = q_true - rows[steady][:, QREF]
+    rms = {k: np.sqrt(np.mean(e**2, axis=0)) for k, e in (("meas", e_meas), ("row", e_row), ("true", e_true))}
+    print("rms after 1 s (rad):", rms, "floor LSB/sqrt(12)", FLOOR)
+    assert np.all(rms["meas"] <= 2 * FLOOR)
+    assert np.all(rms["row"] > 3 * rms["meas"])  # the one-period lag the old figure showed
+    assert np.all(rms["true"] < rms["meas"])  # the replies' rounding on top of the true error
+
+
+def test_a_recording_without_the_column_reads_with_the_previous_rows_reference(tmp_path):
+    legacy = [c for c in COLUMNS if not c.startswith("q_ref_meas")]
+    rows = np.zeros((5, len(legacy)))
+    rows[:, 0] = [0, 1, 2, 4, 5]  # cycle 3 lost
+    rows[:, legacy.index("q_ref1")] = [0.1, 0.2, 0.3, 0.5, 0.6]
+    p = tmp_path / "old.csv"
+    np.savetxt(p, rows, delimiter=",", header=",".join(legacy), comments="", fmt="%.9g")
+    d = load_recording(p)
+    assert tuple(d) == COLUMNS
+    np.testing.assert_array_equal(d["q_ref_meas1"], [np.nan, 0.1, 0.2, np.nan, 0.5])
+    w = CsvWriter(tmp_path / "new.csv")  # a recording of today's columns reads back as written
+    w.write(np.arange(2 * len(COLUMNS), dtype=float).reshape(2, -1))
+    w.close()
+    i = COLUMNS.index("q_ref_meas3")
+    np.testing.assert_array_equal(load_recording(w.path)["q_ref_meas3"], [i, len(COLUMNS) + i])
+
+
+def test_watch_shows_the_error_against_the_reference_of_the_replys_instant():
+    from rich.console import Console
+
+    from ndoarm.cli.watch import render
+
+    joint = {"name": "yaw", "q": 1.0, "q_ref": 1.002, "q_ref_meas": 1.001, "homing_homed": True, "fault": 0}
+    st = {"state": "RUNNING", "fault": "", "t": 1.0, "pacing": "replies", "controller": "c", "trajectory": ""}
+    console = Console(width=120, record=True)
+    console.print(render({**st, "joints": [joint]}, None))
+    row = next(line for line in console.export_text().splitlines() if line.startswith("yaw"))
+    assert "-1.00" in row and "-2.00" not in row  # e (mrad) = q - q_ref_meas
