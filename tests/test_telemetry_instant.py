@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from ndoarm.motor.joints import reply_lsb
 from ndoarm.sim.embedded import EmbeddedBus
 from ndoarm.sim.server import TRUTH_COLUMNS, SimArm
 from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
+from ndoarm.telemetry.files import TRUTH_NEEDS
 from ndoarm.trajectory import Sinusoid, sample_sinusoid
 
 from .conftest import CONFIGS
@@ -150,3 +152,67 @@ def test_watch_shows_the_error_against_the_reference_of_the_replys_instant():
     console.print(render({**st, "joints": [joint]}, None))
     row = next(line for line in console.export_text().splitlines() if line.startswith("yaw"))
     assert "-1.00" in row and "-2.00" not in row  # e (mrad) = q - q_ref_meas
+
+
+def _synthetic(tmp_path, n: int = 2000, T: float = 1e-3):
+    """A recording whose arm follows q_d = sin t exactly, read one period late as the loop reads it, and
+    the matching ground truth (the arm's angle at each period)."""
+    t = np.arange(n) * T
+    rows = np.zeros((n, len(COLUMNS)))
+    rows[:, K], rows[:, TT], rows[:, STATE] = np.arange(n), t, int(State.RUNNING)
+    for j in range(3):
+        rows[:, QREF[j]] = np.sin(t)
+        rows[:, QMEAS[j]] = np.sin(t - T)
+        rows[:, Q[j]] = np.sin(t - T) + 1e-5  # the reply: the angle at t - T, off by a little
+    w = CsvWriter(tmp_path / "r.csv")
+    w.write(rows)
+    w.close()
+    truth = np.zeros((n, len(TRUTH_COLUMNS)))
+    truth[:, 0] = t
+    truth[:, 1:4] = np.sin(t)[:, None] + 2e-5  # the true angle, off by a little more
+    tp = tmp_path / "truth.csv"
+    np.savetxt(tp, truth, delimiter=",", header=",".join(TRUTH_COLUMNS), comments="", fmt="%.12g")
+    return w.path, tp
+
+
+def test_error_png_is_the_measured_instant_error_and_the_ground_truths(tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ndoarm.telemetry import plot_recording
+
+    rec, truth = _synthetic(tmp_path)
+    seen: dict[str, list] = {}
+    real = plt.Figure.savefig
+
+    def spy(fig, path, *a, **k):
+        seen[Path(path).name] = [{ln.get_label(): ln.get_ydata() for ln in ax.get_lines()} for ax in fig.axes]
+        return real(fig, path, *a, **k)
+
+    monkeypatch.setattr(plt.Figure, "savefig", spy)
+    plot_recording(rec, tmp_path / "plots")
+    (lines,) = {tuple(ax) for ax in seen["error.png"]}
+    assert len(lines) == 1
+    for ax in seen["error.png"]:
+        (e,) = ax.values()
+        np.testing.assert_allclose(e, 1e-5, atol=1e-8)  # %.9g rows; not the 1 ms lag (~1e-3)
+    plot_recording(rec, tmp_path / "plots", truth=truth)
+    for ax in seen["error.png"]:
+        e, e_true = ax.values()
+        np.testing.assert_allclose(e, 1e-5, atol=1e-8)
+        np.testing.assert_allclose(e_true, 2e-5, atol=1e-8)
+    from ndoarm.cli import main as ndoctl
+
+    assert ndoctl(["plot", str(rec), "--out", str(tmp_path / "p"), "--truth", str(truth)]) == 0
+    assert len(next(iter(seen["error.png"])).values()) == 2
+    assert ndoctl(["plot", str(rec), "--out", str(tmp_path / "p"), "--truth", str(rec)]) == 2  # not a truth
+    assert set(TRUTH_NEEDS) <= set(TRUTH_COLUMNS)  # what the reader asks of what the arm writes
+
+
+def test_ndod_refuses_ground_truth_without_an_embedded_arm(tmp_path):
+    from ndoarm.daemon.main import main as ndod
+
+    assert ndod(["--config", str(CONFIGS / "vcan.yaml"), "--ground-truth", str(tmp_path / "t.csv")]) == 2
+    assert not (tmp_path / "t.csv").exists()

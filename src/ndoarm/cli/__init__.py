@@ -180,6 +180,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("plot", help="PNG plots of a telemetry recording", parents=[common])
     s.add_argument("file")
     s.add_argument("--out", help="output directory (default: FILE without its suffix)")
+    s.add_argument(
+        "--truth",
+        metavar="CSV",
+        help="a simulated arm's ground truth (ndod / ndo-simarm --ground-truth): error.png shows"
+        " q_true - q_ref beside each reply's error",
+    )
     s.set_defaults(func=_cmd_plot)
 
     s = sub.add_parser(

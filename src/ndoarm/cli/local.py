@@ -14,7 +14,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from ndoarm.telemetry import plot_recording
 
     try:
-        files = plot_recording(args.file, args.out or Path(args.file).with_suffix(""))
+        files = plot_recording(args.file, args.out or Path(args.file).with_suffix(""), truth=args.truth)
     except (OSError, ValueError) as exc:
         _err(f"ndoctl plot: {args.file}: {exc}")
         return EXIT_USAGE

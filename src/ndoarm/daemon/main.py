@@ -51,6 +51,8 @@ from ndoarm.trajectory import TrajectoryError
 
 SHUTDOWN_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
 EMBEDDED_TRUTH_ROWS = 60_000  # ground-truth rows the embedded arm keeps (the last minute)
+# with --ground-truth, the last 5 minutes (CHOSEN: a demo or a short experiment; memory grows with the run)
+GROUND_TRUTH_ROWS = 300_000
 
 
 class SystemdHooks:
@@ -111,11 +113,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="where the calibration persists (default: $STATE_DIRECTORY, the unit's StateDirectory; else"
         " not persisted)",
     )
+    p.add_argument(
+        "--ground-truth",
+        metavar="FILE",
+        help="the embedded simulated arm only: write its ground truth (true q, qd, torques, disturbances per"
+        " period, as ndo-simarm --ground-truth) to this CSV on exit (the last 5 minutes)",
+    )
     p.add_argument("--log-level", default="info")
     return p
 
 
-def _open_bus(cfg: DaemonConfig, log: Any) -> Bus:
+def _open_bus(cfg: DaemonConfig, log: Any, truth_rows: int = EMBEDDED_TRUTH_ROWS) -> Bus:
     b = cfg.bus
     if cfg.sim is None:
         return Bus.open(b.interface, b.channel, b.bitrate, fast_path=b.fast_path)
@@ -126,7 +134,7 @@ def _open_bus(cfg: DaemonConfig, log: Any) -> Bus:
 
     def make_arm(arm_bus: can.BusABC) -> SimArm:
         codec = codec_for_config(cfg.path, cfg.joints)
-        return SimArm(cfg.arm, cfg.joints, codec, cfg.sim, arm_bus, log=log, truth_limit=EMBEDDED_TRUTH_ROWS)
+        return SimArm(cfg.arm, cfg.joints, codec, cfg.sim, arm_bus, log=log, truth_limit=truth_rows)
 
     log.info("embedded_simarm", pace=cfg.sim.pace, answers="inside the daemon's send")
     return EmbeddedBus(b.channel, make_arm)
@@ -205,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.socket:
             sock_path = Path(args.socket)
         codec = codec_for_config(cfg.path, cfg.joints)
+        if args.ground_truth and cfg.sim is None:
+            raise ConfigError("--ground-truth", "needs the embedded simulated arm (sim.embedded: true)")
     except (ConfigError, ValueError, KeyError) as exc:
         log.error("config_error", error=str(exc))
         return 2
@@ -218,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         observer_lambda_T_max=round(hi * cfg.controller.period, 3),
     )
     try:
-        bus = _open_bus(cfg, log)
+        bus = _open_bus(cfg, log, GROUND_TRUTH_ROWS if args.ground_truth else EMBEDDED_TRUTH_ROWS)
         cmd_ids = {j.can_id for j in cfg.joints}
         other = bus.foreign_commands(cmd_ids, args.listen_s)
         if other is not None:
@@ -279,8 +289,18 @@ def main(argv: list[str] | None = None) -> int:
         d.link.bulk.close()
         _reap(child)
         server.stop()
+        if args.ground_truth:
+            _write_truth(bus, args.ground_truth, log)
         bus.shutdown()
     return d.exit_code
+
+
+def _write_truth(bus: Any, path: str, log: Any) -> None:
+    """The embedded arm's ground truth to ``path`` (ndod is stopping; a failure is logged, not raised)."""
+    try:
+        log.info("ground_truth_written", path=str(bus.arm.write_truth(path)), rows=len(bus.arm.truth))
+    except OSError as exc:
+        log.error("ground_truth_not_written", path=path, error=str(exc))
 
 
 def _reap(pid: int, timeout: float = 2.0) -> None:

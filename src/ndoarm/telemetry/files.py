@@ -51,3 +51,24 @@ def load_recording(path: str | Path) -> dict[str, np.ndarray]:
     if data.dtype.names is None or tuple(data.dtype.names) != header:
         raise ValueError(f"{path}: not an ndod telemetry recording (columns differ)")
     return with_ref_meas({name: np.atleast_1d(data[name]) for name in header})
+
+
+# of a ground truth CSV (sim/server.py TRUTH_COLUMNS); dist: a telemetry recording is not one
+TRUTH_NEEDS = ("t", "q1", "q2", "q3", "dist1", "dist2", "dist3")
+
+
+def load_truth(path: str | Path) -> dict[str, np.ndarray]:
+    """A simulated arm's ground truth (``ndo-simarm --ground-truth``, ``ndod --ground-truth``): its columns,
+    one row per simulated period; ValueError naming the file when it is not one."""
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    names = data.dtype.names or ()
+    if data.size == 0 or not set(TRUTH_NEEDS) <= set(names):
+        raise ValueError(f"{path}: not a simulated arm's ground truth (needs {', '.join(TRUTH_NEEDS)}, rows)")
+    return {n: np.atleast_1d(data[n]) for n in names}
+
+
+def true_angle_at(truth: dict[str, np.ndarray], t: np.ndarray) -> np.ndarray:
+    """The true joint angles (n, 3) at times ``t`` on the arm's clock (interpolated between its periods;
+    NaN outside the file). The embedded arm in lockstep with replies pacing runs on the loop's t."""
+    tt = truth["t"]
+    return np.stack([np.interp(t, tt, truth[f"q{j}"], left=np.nan, right=np.nan) for j in (1, 2, 3)], axis=1)

@@ -1,5 +1,7 @@
 """The plots of a recording (matplotlib, Agg backend): tracking, error, torque and D-hat per joint (by
-name) with the daemon's phases shaded, and the timing histograms against the 1 ms budget."""
+name) with the daemon's phases shaded, and the timing histograms against the 1 ms budget. The error is
+each reply against the reference of the instant it measured (q - q_ref_meas, telemetry/ring.py); with a
+simulated arm's ground truth, the true angle against the reference beside it."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ndoarm.telemetry.files import load_recording
+from ndoarm.telemetry.files import load_recording, load_truth, true_angle_at
 
 JOINT_NAMES = ("yaw", "shoulder", "elbow")  # the arm's (configs/platform.yaml)
 PHASES = {  # state value -> (name, colour): daemon/safety.py State
@@ -33,9 +35,13 @@ def _spans(t: np.ndarray, state: np.ndarray) -> list[tuple[float, float, int]]:
 
 
 def plot_recording(
-    path: str | Path, out_dir: str | Path, joint_names: tuple[str, str, str] = JOINT_NAMES
+    path: str | Path,
+    out_dir: str | Path,
+    joint_names: tuple[str, str, str] = JOINT_NAMES,
+    truth: str | Path | None = None,
 ) -> list[Path]:
-    """PNGs of a recording: tracking, error, torque, disturbance estimate, timing histograms."""
+    """PNGs of a recording: tracking, error, torque, disturbance estimate, timing histograms. ``truth``: a
+    simulated arm's ground truth CSV; error.png then shows q_true - q_ref too."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,6 +49,7 @@ def plot_recording(
     from matplotlib.patches import Patch
 
     d = load_recording(path)
+    q_true = None if truth is None else true_angle_at(load_truth(truth), d["t"])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t = d["t"]
@@ -76,11 +83,19 @@ def plot_recording(
         lambda j: [("q_ref", d[f"q_ref{j + 1}"], "k:"), ("q", d[f"q{j + 1}"], "-")],
         "(rad)",
     )
+
+    def errors(j: int) -> list[tuple[str, Any, str]]:
+        e = [("reply: q - q_ref_meas", d[f"q{j + 1}"] - d[f"q_ref_meas{j + 1}"], "-")]
+        if q_true is not None:
+            e.append(("true: q_true - q_ref", q_true[:, j] - d[f"q_ref{j + 1}"], "-"))
+        return e
+
     fig3(
         "error.png",
-        "tracking error q - q_ref",
-        lambda j: [("e", d[f"q{j + 1}"] - d[f"q_ref{j + 1}"], "-")],
-        "(rad)",
+        "tracking error: each reply against the reference of the instant it measured"
+        + (", and the arm's true angle" if q_true is not None else ""),
+        errors,
+        "e (rad)",
     )
     fig3("torque.png", "commanded torque", lambda j: [("tau", d[f"tau{j + 1}"], "-")], "(N m)")
     fig3(
