@@ -92,8 +92,8 @@ def plot_recording(
 
     fig3(
         "error.png",
-        "tracking error: each reply against the reference of the instant it measured"
-        + (", and the arm's true angle" if q_true is not None else ""),
+        "tracking error at each reply's instant"
+        + (", and the arm's true error" if q_true is not None else ""),
         errors,
         "e (rad)",
     )
