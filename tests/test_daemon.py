@@ -139,7 +139,7 @@ def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
     t = data["t"]
     steady = running & (t >= t_start + approach + 1.0)
     assert steady.sum() > 8000
-    err = np.stack([np.abs(data[f"q{j}"] - data[f"q_ref{j}"])[steady] for j in (1, 2, 3)], axis=1)
+    err = np.stack([np.abs(data[f"q{j}"] - data[f"q_ref_meas{j}"])[steady] for j in (1, 2, 3)], axis=1)
     print("steady-state max |e| (rad):", err.max(axis=0), "rms:", np.sqrt((err**2).mean(axis=0)))
     assert err.max() < 0.01, err.max(axis=0)
     # the simulated arm's ground truth agrees (it is what the joints really did)

@@ -216,3 +216,15 @@ def test_ndod_refuses_ground_truth_without_an_embedded_arm(tmp_path):
 
     assert ndod(["--config", str(CONFIGS / "vcan.yaml"), "--ground-truth", str(tmp_path / "t.csv")]) == 2
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_the_offline_trace_of_a_recording_pairs_the_same_instants(run):
+    from ndoarm.offline.recording import trace_from_recording
+
+    rows, _, T, _ = run
+    d = {c: rows[:, i] for i, c in enumerate(COLUMNS)}
+    running = rows[:, STATE] == int(State.RUNNING)
+    t = rows[running, TT]
+    tr = trace_from_recording(d, "ndo-bgftsmc", t[0], t[-1], T)  # re-timed: q(t) is the state at t
+    e_meas = (rows[:, Q] - rows[:, QMEAS])[running]  # row k: the state at t_{k-1}
+    np.testing.assert_allclose((tr.q - tr.q_ref)[:-1], e_meas[1:], rtol=0, atol=1e-12)
