@@ -228,3 +228,26 @@ def test_the_offline_trace_of_a_recording_pairs_the_same_instants(run):
     tr = trace_from_recording(d, "ndo-bgftsmc", t[0], t[-1], T)  # re-timed: q(t) is the state at t
     e_meas = (rows[:, Q] - rows[:, QMEAS])[running]  # row k: the state at t_{k-1}
     np.testing.assert_allclose((tr.q - tr.q_ref)[:-1], e_meas[1:], rtol=0, atol=1e-12)
+
+
+def test_an_mcap_recording_without_the_column_reads_with_the_previous_rows_reference(tmp_path):
+    import json
+
+    from mcap.writer import Writer
+
+    from ndoarm.telemetry.mcapfile import TOPIC
+    from ndoarm.telemetry.ring import LEGACY_COLUMNS
+
+    p = tmp_path / "old.mcap"
+    with p.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="ndoarm")
+        sid = w.register_schema("ndod.Telemetry", "jsonschema", b"{}")
+        ch = w.register_channel(TOPIC, "json", sid)
+        for k in (0, 1, 2):
+            row = dict.fromkeys(LEGACY_COLUMNS, 0.0) | {"k": k, "t": k * 1e-3, "q_ref2": 0.1 * k}
+            w.add_message(ch, log_time=k, data=json.dumps(row).encode(), publish_time=k)
+        w.finish()
+    d = load_recording(p)
+    assert tuple(d) == COLUMNS
+    np.testing.assert_array_equal(d["q_ref_meas2"], [np.nan, 0.0, 0.1])
