@@ -154,6 +154,22 @@ def test_watch_shows_the_error_against_the_reference_of_the_replys_instant():
     assert "-1.00" in row and "-2.00" not in row  # e (mrad) = q - q_ref_meas
 
 
+def test_watch_shows_no_error_where_nothing_tracks_a_reference():
+    """After `disable` the shoulder sags: IDLE (and FAULT) track no reference, so the last one is not
+    shown against the sagging arm as an error (it showed e = -198.68 mrad)."""
+    from rich.console import Console
+
+    from ndoarm.cli.watch import render
+
+    joint = {"name": "shoulder", "q": -1.3987, "q_ref": -1.2, "q_ref_meas": -1.2, "homing_homed": True}
+    st = {"fault": "", "t": 1.0, "pacing": "replies", "controller": "c", "trajectory": ""}
+    for state, shown in (("IDLE", False), ("FAULT", False), ("HOLD", True)):
+        console = Console(width=120, record=True)
+        console.print(render({**st, "state": state, "joints": [{**joint, "fault": 0}]}, None))
+        row = next(line for line in console.export_text().splitlines() if line.startswith("shoulder"))
+        assert ("-198.70" in row) == shown and ("-1.2000" in row) == shown, (state, row)
+
+
 def _synthetic(tmp_path, n: int = 2000, T: float = 1e-3):
     """A recording whose arm follows q_d = sin t exactly, read one period late as the loop reads it, and
     the matching ground truth (the arm's angle at each period)."""

@@ -22,6 +22,10 @@ def _num(x: Any, fmt: str) -> str:
     return format(x, fmt)
 
 
+# the states whose torque tracks no reference: the last one is not shown against the arm as an error
+UNTRACKED = ("IDLE", "FAULT")
+
+
 def render(st: dict[str, Any], stats: dict[str, Any] | None) -> Any:
     from rich.console import Group
     from rich.table import Table
@@ -42,9 +46,10 @@ def render(st: dict[str, Any], stats: dict[str, Any] | None) -> Any:
     tab = Table(box=None, pad_edge=False, header_style="bold")
     for col in ("joint", "q", "q_ref", "e (mrad)", "tau (N m)", "D-hat", "age", "homed", "fault", "temp"):
         tab.add_column(col, justify="left" if col in ("joint", "fault", "homed") else "right")
+    tracking = state not in UNTRACKED
     for j in st["joints"]:
-        q, qr = j.get("q"), j.get("q_ref")
-        qm = j.get("q_ref_meas", qr)  # the reference at q's instant (an older ndod: this cycle's)
+        q, qr = j.get("q"), j.get("q_ref") if tracking else None
+        qm = j.get("q_ref_meas", qr) if tracking else None  # q's instant's (an older ndod: this cycle's)
         e = (q - qm) * 1e3 if isinstance(q, float) and isinstance(qm, float) else None
         tab.add_row(
             j["name"],
