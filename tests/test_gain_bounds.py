@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import can
 import numpy as np
 import pytest
 
@@ -17,12 +18,14 @@ from ndoarm.daemon.gains import as_section, change
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.tuning import GAINS_RAMP_S, ramp_in
 from ndoarm.schema import DAEMON_SECTIONS
-from ndoarm.sim.config import Disturbance, SimConfig
+from ndoarm.sim.config import SimConfig
+from ndoarm.sim.inject import OP_CONTACT, make_inject
 
 from .conftest import CONFIGS, ROOT
 from .test_daemon import rig  # noqa: F401  (the fixture)
 
 HANG = (0.0, -1.5707963, 0.0)
+INJECT_ID = 0x1F0ADA00  # the simulated arm's injection frames (sim/inject.py)
 # finding 4's absurd values, each with the bound its error must name
 ABSURD = [
     ("reaching.k1", [1e300, 0.3, 0.1], r"controller\.reaching\.k1\[0\]: .*exceeds the torque limit 18 N m"),
@@ -110,10 +113,17 @@ def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):  # noqa: F811
 
 
 def test_a_change_that_would_saturate_at_the_current_state_is_refused_with_the_figure(rig):  # noqa: F811
-    push = Disturbance("step", 0, torque=5.0, time=0.0)  # the yaw holds against 5 N m
-    r = rig(SimConfig(pace="lockstep", q0=HANG, disturbances=(push,)))
+    # the yaw holds against 5 N m, pushed once it holds: a push from t = 0 spun the free yaw for as many
+    # IDLE cycles as the loop ran before enable (6.9 rad on a loaded machine, then enable was refused)
+    r = rig(SimConfig(pace="lockstep", q0=HANG, inject_id=INJECT_ID))
     d = r.daemon
     d.enable()
+    t_push = d.t
+    r.spy_bus.send(
+        can.Message(arbitration_id=INJECT_ID, is_extended_id=True, data=make_inject(OP_CONTACT, 0, 5.0))
+    )
+    r.wait(lambda d: abs(d.status()["joints"][0]["tau"]) > 4.0, "the yaw holding against the push")
+    assert d.t > t_push
     r.wait_sim_time(d.t + 0.5)
     before = as_section(d.controller.cfg)
     with pytest.raises(RequestError, match=r"joint 0 \(yaw\) -?[45]\.\d N m, .*torque limit 3 N m") as ei:
