@@ -154,7 +154,7 @@ STEP = {"kind": "step", "joint": 0, "torque": 1}
     ("d", "where", "words"),
     [
         ({"period_s": 1.0}, "period_s", "expected a number >= 1e-05 <= 0.1, got 1.0"),
-        ({"plant_rate_hz": 1e7}, "plant_rate_hz", "expected a number >= 10000 <= 1000000, got 10000000.0"),
+        ({"plant_rate_hz": 1e7}, "plant_rate_hz", "expected a number >= 1000 <= 1000000, got 10000000.0"),
         ({"command_timeout_s": 60}, "command_timeout_s", "expected a number >= 0 <= 10, got 60"),
         ({"temperature": 300}, "temperature", "expected a number >= -40 <= 200, got 300"),
         ({"q0": [0, 10, 0]}, "q0[1]", f"{ONE_TURN}, got 10"),

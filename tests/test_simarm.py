@@ -311,8 +311,8 @@ def test_sim_config_errors_name_the_key():
         parse_sim({"disturbances": [{"kind": "step", "joint": 3, "torque": 1}]})
     with pytest.raises(ConfigError, match=r"sim\.faults\.errors\[0\]\.code: expected an error code"):
         parse_sim({"faults": {"errors": [{"joint": 0, "time": 1, "code": 99}]}})
-    with pytest.raises(ConfigError, match=r"sim\.plant_rate_hz: expected a number >= 10000"):
-        parse_sim({"plant_rate_hz": 1000})
+    with pytest.raises(ConfigError, match=r"sim\.plant_rate_hz: expected a number >= 1000"):
+        parse_sim({"plant_rate_hz": 500})
 
 
 def test_cli_runs_and_writes_ground_truth(tmp_path):

@@ -5,7 +5,8 @@ Two modes:
 - ``continuous``: the controller and observer inside the ODE right-hand side, fixed-step RK4 at
   ``scenario.continuous_dt`` (<= 1e-4 s): the paper's Simulink/ode45 setting.
 - ``sampled``: ``Controller.step`` at the loop rate with zero-order hold, feedback one sample old and
-  quantized to the configured motors' MIT-mode reply resolution, plant RK4 at ``plant_rate_hz``.
+  quantized to the configured motors' MIT-mode reply resolution, the plant (control/plant.py, with
+  stick-slip friction: docs/controller.md eq. 2.3a) stepped at ``plant_rate_hz``.
 
 Pure computation (offline/compare.py writes the files).
 """
@@ -22,7 +23,7 @@ import numpy as np
 
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.model import Vec3, consts, coriolis_times, forward_dynamics, mass_times, terms
-from ndoarm.control.plant import rk4_hold
+from ndoarm.control.plant import plant_accel, rk4_hold
 from ndoarm.offline.scenario import MODES, SimSetup
 from ndoarm.offline.trace import Trace
 from ndoarm.trajectory import Sinusoid
@@ -234,13 +235,14 @@ def _sampled(
         d = tau_d(t)
         tau_in = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
         q, qd = x[0:3], x[3:6]
-        qdd = forward_dynamics(arm, k_true, q, qd, tau_in)
+        first = plant_accel(arm, x, tau_in, k_true)  # eq. 2.3a: the mode too (a joint may be stuck)
+        qdd = first[1]
         D = _true_disturbance(k_nom, q, qd, qdd, tau)
         log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *ctrl.last_dhat, *D, *ctrl.last_s)
         if i == n:
             break
         y = measure(x)
-        x = rk4_hold(arm, x, tau_in, h, sub, a0=qdd)  # its first stage is the qdd just logged
+        x = rk4_hold(arm, x, tau_in, h, sub, first=first, k=k_true)  # its first stage: the qdd logged
     return _split(log)
 
 

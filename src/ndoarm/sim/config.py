@@ -126,7 +126,17 @@ class SimConfig:
         str, Key("realtime: on the wall clock; lockstep: one period per host cycle", choices=PACES)
     ] = "lockstep"
     period_s: Annotated[float, Key("the simulated arm's period", "s", 1e-5, 0.1)] = 1e-3
-    plant_rate_hz: Annotated[float, Key("the plant integrator's rate", "Hz", 10_000.0, 1e6)] = 10_000.0
+    plant_rate_hz: Annotated[
+        float,
+        Key(
+            "the plant's step rate (CHOSEN: 2 kHz, the offline sampled mode's, whose every metric is within"
+            " 1 % of 10 kHz: docs/controller.md 3.1); a motor's kp / kd or a near stop take 10 kHz",
+            "Hz",
+            1000.0,
+            1e6,
+            source="CHOSEN",
+        ),
+    ] = 2000.0
     command_timeout_s: Annotated[
         float,
         Key(

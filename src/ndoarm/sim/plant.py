@@ -1,11 +1,12 @@
-"""The simulated arm's physics: true parameters (with payload and friction), external disturbances,
-RK4 at >= 10 kHz with the joint torque held between commands. Pure."""
+"""The simulated arm's physics: true parameters (with payload and stick-slip friction, docs/controller.md
+eq. 2.3a), external disturbances, the plant of control/plant.py stepped at ``plant_rate_hz`` with the
+joint torque held between commands, and at STIFF_RATE_HZ near a mechanical stop. Pure."""
 
 from __future__ import annotations
 
 import math
 
-from ndoarm.control.model import ArmParams, Vec3
+from ndoarm.control.model import ArmParams, Vec3, consts
 from ndoarm.control.plant import rk4_hold
 from ndoarm.sim.config import Disturbance
 
@@ -29,6 +30,13 @@ def disturbance_at(dist: tuple[Disturbance, ...], t: float) -> Vec3:
 # platform's reflected inertia; both stable under RK4 at 10 kHz)
 STOP_STIFFNESS = 1.0e5
 STOP_DAMPING = 30.0
+# CHOSEN: the stops' spring (sqrt(1e5 / 5e-3) = 4.5e3 rad/s on the platform) needs RK4 steps of 0.1 ms
+# (h w = 0.45, its stability bound is 2.8); the free arm does not, so only an interval that may touch a
+# stop is stepped this fine
+STIFF_RATE_HZ = 10_000.0
+# CHOSEN: an interval may touch a stop when a joint is within this of one, plus the distance its velocity
+# covers: more than the 1.8 mrad a platform joint travels from rest in 1 ms at its motor's peak torque
+STOP_MARGIN = 0.02
 
 
 def stop_torque(stops: tuple[tuple[float, float], ...], q: Vec3, qd: Vec3) -> Vec3:
@@ -52,12 +60,14 @@ class SimPlant:
         hard_stops: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = None,
     ) -> None:
         self.arm = arm
+        self.k = consts(arm)
         self.stops = hard_stops
         self.extra = None if hard_stops is None else (lambda q, qd: stop_torque(hard_stops, q, qd))
         self.x = (*q0, 0.0, 0.0, 0.0)
         self.t = 0.0
         self.disturbances = disturbances
         self.h = 1.0 / rate_hz
+        self.h_stiff = min(self.h, 1.0 / STIFF_RATE_HZ)
         self.last_disturbance: Vec3 = disturbance_at(disturbances, 0.0)
 
     @property
@@ -68,16 +78,34 @@ class SimPlant:
     def qd(self) -> Vec3:
         return (self.x[3], self.x[4], self.x[5])
 
-    def advance(self, tau: Vec3, duration: float) -> None:
+    def near_stop(self, duration: float) -> bool:
+        """Whether a joint may touch its stop within ``duration`` (STOP_MARGIN)."""
+        stops = self.stops
+        if stops is None:
+            return False
+        x = self.x
+        for i in (0, 1, 2):
+            lo, hi = stops[i]
+            reach = STOP_MARGIN + abs(x[3 + i]) * duration
+            if x[i] > hi - reach or x[i] < lo + reach:
+                return True
+        return False
+
+    def advance(self, tau: Vec3, duration: float, stiff: bool = False) -> None:
         """Integrate ``duration`` seconds with joint torque ``tau`` held (plus the disturbances, which are
-        re-evaluated at every internal step)."""
-        n = max(1, math.ceil(duration / self.h - 1e-9))
+        re-evaluated at every internal step). ``stiff``: the caller's torque is itself stiff (a motor's
+        PD law): steps no longer than STIFF_RATE_HZ's, as near a stop."""
+        fine = stiff or self.near_stop(duration)
+        n = max(1, math.ceil(duration / (self.h_stiff if fine else self.h) - 1e-9))
         h = duration / n
+        extra = self.extra if fine else None
+        if not self.disturbances:
+            self.x = rk4_hold(self.arm, self.x, tau, h, n, extra, k=self.k)
+            self.t += duration
+            return
         for _ in range(n):
-            d = disturbance_at(self.disturbances, self.t) if self.disturbances else (0.0, 0.0, 0.0)
+            d = disturbance_at(self.disturbances, self.t)
             tau_d = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
-            self.x = rk4_hold(self.arm, self.x, tau_d, h, 1, self.extra)
+            self.x = rk4_hold(self.arm, self.x, tau_d, h, 1, extra, k=self.k)
             self.t += h
-        self.last_disturbance = (
-            disturbance_at(self.disturbances, self.t) if self.disturbances else (0.0, 0.0, 0.0)
-        )
+        self.last_disturbance = disturbance_at(self.disturbances, self.t)

@@ -32,7 +32,7 @@ from ndoarm.motor import Codec, JointMap, Rejected
 from ndoarm.sim.config import SimConfig
 from ndoarm.sim.inject import Injections
 from ndoarm.sim.motor import MotorEmulator
-from ndoarm.sim.plant import SimPlant
+from ndoarm.sim.plant import STIFF_RATE_HZ, SimPlant
 from ndoarm.sim.replies import ReplyFaults
 
 MAX_STEPS_PER_PUMP = 5  # realtime pacing: integrate at most this many periods between frame checks
@@ -129,15 +129,20 @@ class SimArm(ReplyFaults, Injections):
         return self.applied
 
     def advance(self, duration: float) -> None:
-        """Integrate the plant over ``duration`` (the motors' torque re-evaluated at every internal step,
-        so the command timeout and kp/kd act between frames)."""
+        """Integrate the plant over ``duration``. A motor's kp / kd act between frames: then the motors'
+        torque is re-evaluated at every step of STIFF_RATE_HZ. In torque mode (kp = kd = 0, what ndod
+        sends) the torque does not depend on the state: it is evaluated once (the command timeout and the
+        fault schedule are then resolved to one interval) and held over the plant's own steps."""
         plant = self.plant
-        n = max(1, math.ceil(duration * self.cfg.plant_rate_hz - 1e-9))
-        h = duration / n
         t_end = plant.t + duration
-        for _ in range(n):
-            tau = self._torques(plant.t, plant.q, plant.qd)
-            plant.advance(tau, h)
+        if any(m.kp != 0.0 or m.kd != 0.0 for m in self.motors):
+            n = max(1, math.ceil(duration * max(self.cfg.plant_rate_hz, STIFF_RATE_HZ) - 1e-9))
+            h = duration / n
+            for _ in range(n):
+                tau = self._torques(plant.t, plant.q, plant.qd)
+                plant.advance(tau, h, stiff=True)
+        else:
+            plant.advance(self._torques(plant.t, plant.q, plant.qd), duration)
         plant.t = t_end
         self.counters["advances"] += 1
         self._record()
