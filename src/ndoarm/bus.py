@@ -78,6 +78,10 @@ HOST_CLOCK_STAMPS = ("socketcan", "virtual")  # interfaces whose msg.timestamp i
 
 
 class Bus:
+    # seconds spent so far in a simulated arm answering inside ``send`` (sim/embedded.py); a real bus
+    # has none. The loop takes it out of its own compute (daemon/pacing.py)
+    arm_s: float = 0.0
+
     def __init__(
         self,
         bus: can.BusABC,

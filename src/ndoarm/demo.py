@@ -82,9 +82,11 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.5)
         ctl("record", "stop")
         ctl("stats")
+        stats = json.loads(ctl("stats", "--json").stdout)["result"]
         ctl("disable")
         ctl("plot", str(rec), "--out", str(out))
         metrics = tracking_metrics(rec, started["approach_s"])
+        metrics["timing"].update(arm_timing(stats))
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         say("\ntracking of the paper trajectory (q_d = sin t, 10 s) on the platform arm, after the approach:")
         say(
@@ -98,8 +100,12 @@ def main(argv: list[str] | None = None) -> int:
             )
         tm = metrics["timing"]
         say(
-            f"compute per cycle: median {tm['compute_median_us']:.0f} us,"
+            f"ndod compute per cycle: median {tm['compute_median_us']:.0f} us,"
             f" p99 {tm['compute_p99_us']:.0f} us (budget 1000)"
+        )
+        say(
+            f"simulated arm per cycle (in ndod's process, not counted above): median"
+            f" {tm['arm_median_us']:.0f} us, p99 {tm['arm_p99_us']:.0f} us"
         )
         say(f"\nwrote {out}/metrics.json, {rec.name} and plots in {out}/ ({time.monotonic() - t0:.0f} s)")
         return 0
@@ -116,6 +122,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 JOINT_NAMES = ("yaw", "shoulder", "elbow")
+
+
+def arm_timing(stats: dict) -> dict:
+    """The embedded simulated arm's time per cycle (``ndoctl stats``' ``arm``): the arm answers inside
+    ndod's sends, and ndod's ``compute`` (telemetry ``compute_us``) leaves it out."""
+    a = stats["arm"]
+    return {"arm_median_us": a["median_us"], "arm_p99_us": a["p99_us"], "arm_max_us": a["max_us"]}
 
 
 def tracking_metrics(path: Path, approach_s: float) -> dict:

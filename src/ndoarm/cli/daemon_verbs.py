@@ -65,7 +65,10 @@ def _human(verb: str, res: Any, args: argparse.Namespace) -> None:
                 "(replies pacing: cycles wait for the motors' replies, there are no deadlines to be late for)"
             )
         _out(f"{'':<10} {'median us':>10} {'p99 us':>10} {'p99.9 us':>10} {'max us':>10}")
-        for name, x in (("lateness", la), ("compute", co)):
+        rows = [("lateness", la), ("compute", co)]
+        if (res.get("arm") or {}).get("max_us"):  # the embedded simulated arm: its time, not ndod's
+            rows.append(("sim arm", res["arm"]))
+        for name, x in rows:
             _out(
                 f"{name:<10} {_f(x['median_us'], '10.1f')} {_f(x['p99_us'], '10.1f')} "
                 f"{_f(x['p999_us'], '10.1f')} {_f(x['max_us'], '10.1f')}"

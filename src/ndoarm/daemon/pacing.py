@@ -48,14 +48,19 @@ class Pacing:
             self.log.info("loop_stopped", cycles=self.stats.cycles, state=self.state.name)
 
     def _step(self, k: int, late: float, max_cycles: int | None, max_time: float | None) -> bool:
-        """Run cycle k (with its wake lateness), record its timing; True once a run bound is reached."""
+        """Run cycle k (with its wake lateness), record its timing; True once a run bound is reached.
+        ``compute`` is ndod's own: the time an embedded simulated arm spent answering inside the cycle's
+        sends (``bus.arm_s``) is taken out of it and recorded apart (``arm``)."""
+        bus = self.bus
+        arm0 = bus.arm_s
         t0 = time.perf_counter()
         self.k = k
         self.t = k * self.T
         self.lateness = late
         self.cycle(self.clock())
-        self.compute = time.perf_counter() - t0
-        self.stats.record(late, self.compute)
+        arm = bus.arm_s - arm0
+        self.compute = time.perf_counter() - t0 - arm
+        self.stats.record(late, self.compute, arm)
         if self.on_cycle is not None:
             self.on_cycle(self)
         return (max_cycles is not None and self.stats.cycles >= max_cycles) or (

@@ -157,7 +157,8 @@ HIST_EDGES_US = (0.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0
 
 
 class LoopStats:
-    """Wake lateness and compute time per cycle, kept in preallocated arrays: a ring of the last ``n``
+    """Wake lateness, compute time and an embedded simulated arm's time per cycle (``arm``: zero on a
+    real bus; not part of ``compute``), kept in preallocated arrays: a ring of the last ``n``
     samples (for median / p99 / p99.9, computed on request, off the RT thread), histograms over
     HIST_EDGES_US (last bin open-ended), maxima and counts."""
 
@@ -165,17 +166,22 @@ class LoopStats:
         self.n = n
         self.lateness = np.zeros(n)
         self.compute = np.zeros(n)
+        self.arm = np.zeros(n)
         self.hist_lateness = np.zeros(len(HIST_EDGES_US), dtype=np.int64)
         self.hist_compute = np.zeros(len(HIST_EDGES_US), dtype=np.int64)
         self.cycles = 0
         self.max_lateness = 0.0
         self.max_compute = 0.0
+        self.max_arm = 0.0
         self._edges = list(HIST_EDGES_US)
 
-    def record(self, lateness_s: float, compute_s: float) -> None:
+    def record(self, lateness_s: float, compute_s: float, arm_s: float = 0.0) -> None:
         i = self.cycles % self.n
         self.lateness[i] = lateness_s
         self.compute[i] = compute_s
+        self.arm[i] = arm_s
+        if arm_s > self.max_arm:
+            self.max_arm = arm_s
         self.hist_lateness[max(0, bisect.bisect_right(self._edges, lateness_s * 1e6) - 1)] += 1
         self.hist_compute[max(0, bisect.bisect_right(self._edges, compute_s * 1e6) - 1)] += 1
         if lateness_s > self.max_lateness:
@@ -199,6 +205,7 @@ class LoopStats:
             "window": m,
             "lateness": {**pct(self.lateness), "max_us": self.max_lateness * 1e6},
             "compute": {**pct(self.compute), "max_us": self.max_compute * 1e6},
+            "arm": {**pct(self.arm), "max_us": self.max_arm * 1e6},
             "histogram_edges_us": list(HIST_EDGES_US),
             "histogram_lateness": self.hist_lateness.tolist(),
             "histogram_compute": self.hist_compute.tolist(),
