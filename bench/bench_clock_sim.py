@@ -1,10 +1,14 @@
 """`ndod --config sim --pacing clock`, enable, start paper, S seconds, N tries (issue 10, item 8): the
 embedded arm in real time, which is what a user runs to see it work. Prints per try whether it faulted,
-the deadlines run and the loop's compute. Usage: bench_clock_sim.py [TRIES [SECONDS]] (default 10 x 60).
+the deadlines run, ndod's own compute and the embedded arm's time per cycle (issue 25 item 2: reported
+apart; a tree from before that has no "arm" figure and counts the arm in compute), and the machine's load
+average before and after each try (the machine is shared). Usage: bench_clock_sim.py [TRIES [SECONDS]]
+(default 10 x 60).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -29,8 +33,13 @@ def one(seconds: float) -> dict:
             "fault": st.get("fault", ""),
             "deadlines_run_pct": 100.0 * run / max(1, run + skipped),
             "compute_median_us": s.get("compute", {}).get("median_us"),
+            "arm_median_us": s.get("arm", {}).get("median_us"),
             "stale_cycles": s.get("feedback", {}).get("stale_cycles"),
         }
+
+
+def _us(x: float | None) -> str:
+    return "-" if x is None else f"{x:.0f} us"
 
 
 def main() -> int:
@@ -39,13 +48,17 @@ def main() -> int:
     print(f"ndod --config sim --pacing clock: enable, start paper ({seconds:g} s), {tries} tries")
     faults = 0
     for i in range(tries):
+        load0 = os.getloadavg()[0]
         r = one(seconds)
+        load1 = os.getloadavg()[0]
         bad = not r["started"] or r["state"] != "HOLD" or bool(r["fault"])
         faults += bad
         print(
             f"try {i + 1:2d}: {'FAULT ' + r['fault'] if bad else 'ok, ended in HOLD'}"
-            f"   deadlines run {r['deadlines_run_pct']:.2f} %   compute median {r['compute_median_us']} us"
-            f"   stale cycles {r['stale_cycles']}"
+            f"   deadlines run {r['deadlines_run_pct']:.2f} %"
+            f"   ndod compute median {_us(r['compute_median_us'])}"
+            f"   sim arm median {_us(r['arm_median_us'])}   stale cycles {r['stale_cycles']}"
+            f"   load {load0:.2f} -> {load1:.2f}"
         )
     print(f"{tries - faults} of {tries} tries without a fault")
     return 0

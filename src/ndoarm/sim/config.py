@@ -129,8 +129,8 @@ class SimConfig:
     plant_rate_hz: Annotated[
         float,
         Key(
-            "the plant's step rate (CHOSEN: 2 kHz, the offline sampled mode's, whose every metric is within"
-            " 1 % of 10 kHz: docs/controller.md 3.1); a motor's kp / kd or a near stop take 10 kHz",
+            "the plant's step rate (CHOSEN: 2 kHz, the offline sampled mode's, its metrics held within 1 %"
+            " of 10 kHz: docs/controller.md 3.1); a motor's kp / kd or a near stop take 10 kHz",
             "Hz",
             1000.0,
             1e6,
