@@ -22,10 +22,15 @@ class ReplyFaults:
                 self.motors[i].fault_code = e.code
 
     def silent(self, i: int, t: float) -> bool:
-        return self.powered_off(t) or any(e.joint == i and t >= e.time for e in self.cfg.faults.silent)
+        if self.powered_off(t):
+            return True
+        quiet = self.cfg.faults.silent
+        return bool(quiet) and any(e.joint == i and t >= e.time for e in quiet)
 
     def powered_off(self, t: float) -> bool:
         """In a power cut: no motor receives or answers, and each comes back disabled (a cold start)."""
+        if not self._off and not self.extra_cuts and not self.cfg.faults.power_cuts:
+            return False  # no cut configured nor injected (the common case, on every frame)
         off = any(t0 <= t < t0 + dt for t0, dt in self.cfg.faults.power_cuts) or any(
             t0 <= t < t0 + dt for t0, dt in self.extra_cuts
         )
