@@ -52,13 +52,13 @@ class Pacing:
         ``compute`` is ndod's own: the time an embedded simulated arm spent answering inside the cycle's
         sends (``bus.arm_s``) is taken out of it and recorded apart (``arm``)."""
         bus = self.bus
-        arm0 = bus.arm_s
+        arm0 = getattr(bus, "arm_s", 0.0)  # a stand-in bus (benches, tests) may not have it
         t0 = time.perf_counter()
         self.k = k
         self.t = k * self.T
         self.lateness = late
         self.cycle(self.clock())
-        arm = bus.arm_s - arm0
+        arm = getattr(bus, "arm_s", 0.0) - arm0
         self.compute = time.perf_counter() - t0 - arm
         self.stats.record(late, self.compute, arm)
         if self.on_cycle is not None:
