@@ -69,7 +69,7 @@ scenario:
   trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}   # q_d = sin t, INFERRED
   disturbance_step: {time: 1.57, torque: [10.0, 8.0, 5.0]}  # optional explicit step (--disturbance-step)
   clean_step: {time: 3.0, torque: [10.0, 8.0, 5.0]}        # the metric's known external step (5.5)
-  plant_rate_hz: 2000               # sampled mode: plant RK4 rate, CHOSEN: every controller's MSE within
-                                    # 0.35 % of the 10 kHz reference at 2.5x the speed (docs/controller.md 5.4)
+  plant_rate_hz: 2000               # sampled mode: the stick-slip plant's RK4 rate, CHOSEN: every metric
+                                    # within 1 % of the 10 kHz reference (docs/controller.md 3.1)
   continuous_dt: 1.0e-4             # continuous mode: RK4 step with the controller in the RHS
   use_motor_torque_limits: false

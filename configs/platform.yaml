@@ -73,6 +73,6 @@ scenario:
   trajectory: {kind: sinusoid, amplitude: 1.0, omega: 1.0}
   disturbance_step: {time: 1.57, torque: [0.3, 0.3, 0.1]}
   clean_step: {time: 3.0, torque: [0.3, 0.3, 0.1]}
-  plant_rate_hz: 2000              # CHOSEN: MSE within 0.12 % of 10 kHz (docs/controller.md 5.4)
+  plant_rate_hz: 2000              # CHOSEN: the stick-slip plant at 2 kHz (docs/controller.md 3.1)
   continuous_dt: 1.0e-4
   use_motor_torque_limits: true

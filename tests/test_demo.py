@@ -28,5 +28,8 @@ def test_demo_prints_metrics_and_writes_plots(tmp_path, capsys):
     assert {"e", "e_true"} <= set(m["notes"]) and m["units"]["e_true"] == "rad"
     assert "e_true = q_true - q_ref" in out and (tmp_path / "truth.csv").stat().st_size > 0
     assert 0 < m["timing"]["compute_median_us"] <= m["timing"]["compute_p99_us"]
+    # issue 25 item 2: the embedded arm's time apart from ndod's own
+    assert "ndod compute per cycle" in out and "simulated arm per cycle" in out
+    assert 0 < m["timing"]["arm_median_us"] <= m["timing"]["arm_p99_us"] <= m["timing"]["arm_max_us"]
     for name in ("tracking", "error", "torque", "disturbance", "timing"):
         assert (tmp_path / f"{name}.png").stat().st_size > 5000

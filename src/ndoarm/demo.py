@@ -88,16 +88,22 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.5)
         ctl("record", "stop")
         ctl("stats")
+        stats = json.loads(ctl("stats", "--json").stdout)["result"]
         ctl("disable")
         _stop(daemon)  # ndod writes the simulated arm's ground truth as it exits
         ctl("plot", str(rec), "--out", str(out), "--truth", str(truth))
         metrics = tracking_metrics(rec, started["approach_s"], truth)
+        metrics["timing"].update(arm_timing(stats))
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         say_tracking(metrics)
         tm = metrics["timing"]
         say(
-            f"compute per cycle: median {tm['compute_median_us']:.0f} us,"
+            f"ndod compute per cycle: median {tm['compute_median_us']:.0f} us,"
             f" p99 {tm['compute_p99_us']:.0f} us (budget 1000)"
+        )
+        say(
+            f"simulated arm per cycle (in ndod's process, not counted above): median"
+            f" {tm['arm_median_us']:.0f} us, p99 {tm['arm_p99_us']:.0f} us"
         )
         say(f"\nwrote {out}/metrics.json, {rec.name} and plots in {out}/ ({time.monotonic() - t0:.0f} s)")
         return 0
@@ -132,6 +138,13 @@ NOTES = {  # what each figure of metrics.json measures
     "reply_minus_true_max_abs": "max |q - q_true| at the reply's instant: at most reply_lsb / 2 when a reply"
     " and its instant are paired right (the check of the pairing and of the ground truth's clock)",
 }
+
+
+def arm_timing(stats: dict) -> dict:
+    """The embedded simulated arm's time per cycle (``ndoctl stats``' ``arm``): the arm answers inside
+    ndod's sends, and ndod's ``compute`` (telemetry ``compute_us``) leaves it out."""
+    a = stats["arm"]
+    return {"arm_median_us": a["median_us"], "arm_p99_us": a["p99_us"], "arm_max_us": a["max_us"]}
 
 
 def _stats(e: np.ndarray, tracking: np.ndarray, steady: np.ndarray, pre: str = "") -> dict[str, float]:
