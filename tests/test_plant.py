@@ -7,10 +7,11 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
 import pytest
 
-from ndoarm.control.model import consts
-from ndoarm.control.plant import plant_accel, rk4_hold
+from ndoarm.control.model import ArmParams, consts
+from ndoarm.control.plant import accel_mode, decide, plant_accel, rk4_hold, step
 from ndoarm.offline.compare import controller_metrics
 from ndoarm.offline.scenario import load_setup
 from ndoarm.offline.simulate import simulate
@@ -136,3 +137,42 @@ def test_every_platform_metric_of_the_chosen_plant_step_is_within_1pct_of_a_10kh
     refs = [_metrics(_at(s, REFERENCE_HZ, start), ("run",)) for start in starts]
     offs = [_off(run, r) for r in refs]
     assert min(len(o) for o in offs) == 0, offs
+
+
+def _consistent(p: ArmParams, x, tau, mode, acc, r) -> list[str]:
+    """What is wrong with a mode at a state where some joints are at rest (eq. 2.3a): a joint that slips
+    from rest must accelerate the way it slips (else its friction pushes it), a stuck one must be held
+    within F_s."""
+    bad = []
+    for j in (0, 1, 2):
+        if x[3 + j] != 0.0 or p.coulomb[j] == 0.0:
+            continue
+        if mode[j] == 0 and abs(r[j]) > p.coulomb[j] * (1 + 1e-12):
+            bad.append(f"joint {j + 1} stuck with |r| {abs(r[j]):.4g} > F_s {p.coulomb[j]}")
+        if mode[j] != 0 and acc[j] * mode[j] < 0.0:
+            bad.append(f"joint {j + 1} slips {mode[j]:+d} accelerating {acc[j]:+.4g}: friction pushes it")
+    return bad
+
+
+def test_a_joint_breaking_away_from_rest_is_never_pushed_by_its_friction():
+    """Review finding: when the shoulder breaks away, the coupling can turn the elbow's acceleration
+    against the direction it was set to slip in; friction then drives the joint. The mode decided at
+    rest must be consistent for every joint at rest, and a step must not end with friction's work
+    positive. Seeded states around the reviewer's reproducer (seed printed)."""
+    arm = ArmParams((1.0, 1.0, 1.0), (0.3, 0.3, 0.3), 0.01, coulomb=(0.5,) * 3, viscous=(0.1,) * 3)
+    k = consts(arm)
+    x = (0.0, -0.30305, 0.90956, 0.0, 0.0, 0.0)
+    tau = (5.774, -8.123, -9.433)
+    mode, acc = decide(arm, k, x, tau)
+    _, r = accel_mode(arm, k, x[:3], x[3:], tau, mode)
+    assert not _consistent(arm, x, tau, mode, acc, r), (mode, acc, r)
+    x1 = step(arm, k, x, tau, 5e-4)
+    assert all(x1[3 + j] * mode[j] >= 0.0 for j in (0, 1, 2)), (mode, x1)
+    seed = 20261221
+    rng = np.random.default_rng(seed)
+    for i in range(3000):
+        xs = (*rng.uniform(-3, 3, 3), 0.0, 0.0, 0.0)
+        ts = tuple(rng.uniform(-12, 12, 3))
+        mode, acc = decide(arm, k, xs, ts)
+        _, r = accel_mode(arm, k, xs[:3], xs[3:], ts, mode)
+        assert not _consistent(arm, xs, ts, mode, acc, r), (seed, i, xs, ts, mode)

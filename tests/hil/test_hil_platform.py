@@ -1,8 +1,9 @@
-"""HIL gate, the platform arm over the bus: NDO-BGFTSMC tracks a short cut of the paper trajectory (4 s of
-q_d = sin t, then its smooth stop) to HOLD with no fault and no rejected frame, with its contact detection
-on (no false contact); the arm's ground truth follows the reference and every reply is the true angle one
-period old; a second daemon on the same bus is refused; then a contact injected mid-motion (sim.inject_id,
-op 5) ends a second run in a contact FAULT within 20 cycles.
+"""HIL gate, the platform arm over the bus, each law once: NDO-LSMC tracks a short cut of the paper
+trajectory (4 s of q_d = sin t, then its smooth stop) to HOLD with no fault and no rejected frame; a
+second daemon on the same bus is refused; NDO-BGFTSMC, its contact detection on, tracks the same cut until
+a contact injected mid-motion (sim.inject_id, op 5) ends the run in a contact FAULT within 20 cycles, with
+no false contact before it. In both runs the arm's ground truth follows the reference and every reply is
+the true angle one period old.
 
 These prove behaviour. The comparison of the laws on the whole paper trajectory over the bus (which law
 tracks better) is an experiment: tests/hil/test_hil_experiment.py, run by `make hil-full`."""
@@ -26,7 +27,7 @@ def _print(*a: object) -> None:
 def runs(tmp_path_factory) -> dict:
     hil = Hil(tmp_path_factory.mktemp("platform"))
     try:
-        whole = run(hil, "ndo-bgftsmc", Plan(DURATION, (0.0, DURATION)), second=True, contact_on=True)
+        whole = run(hil, "ndo-lsmc", Plan(DURATION, (0.0, DURATION)), second=True)
         contact = run(hil, "ndo-bgftsmc", Plan(DURATION, (0.0, CONTACT_AT - 0.1), CONTACT_AT))
         return {"whole": whole, "contact": contact}
     finally:
@@ -64,3 +65,4 @@ def test_a_contact_mid_motion_faults_within_20_cycles(runs):
     assert b["t_inject"] >= b["t_track"] + CONTACT_AT - 0.005, b  # mid-motion, as meant
     assert b["fault_t"] >= b["t_inject"], b  # no false contact before it
     assert b["cycles"] <= 20, b
+    assert b["max_e"] < 0.01, b["max_e"]  # it tracked until the contact

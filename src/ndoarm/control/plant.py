@@ -111,12 +111,18 @@ def decide(p: ArmParams, k: Consts, x: State6, tau: Vec3, extra: Extra | None = 
     """The mode at x and the acceleration in it (eq. 2.3a). A moving joint slips its own way (a joint
     without friction always slips: nothing to stick on); a joint at rest sticks unless the torque that
     would hold it exceeds F_s, and then it breaks away in the direction of that torque. Where several
-    would break away, the one furthest beyond its F_s goes first and the others are judged again."""
+    would break away, the one furthest beyond its F_s goes first and the others are judged again.
+
+    The mode found must be consistent for every joint at rest: a stuck one held within F_s, and one that
+    slips from rest accelerating the way it slips (else its friction would push it). Through the 2-3
+    coupling a joint's break-away can turn its partner's acceleration around; then every mode of the
+    joints at rest is tried (at most 27) and the first consistent one, in a fixed order, is taken."""
     q = (x[0], x[1], x[2])
     v = (x[3], x[4], x[5])
     fc = p.coulomb
     fs = _static(p)
     m = [_sgn(v[j]) if fc[j] > 0.0 or fs[j] > 0.0 else 1 for j in (0, 1, 2)]
+    rest = [j for j in (0, 1, 2) if m[j] == 0]
     t = _tau_at(tau, extra, q, v)
     while True:
         mode = (m[0], m[1], m[2])
@@ -128,8 +134,38 @@ def decide(p: ArmParams, k: Consts, x: State6, tau: Vec3, extra: Extra | None = 
                 if worst < 0 or ratio > over:
                     worst, over = j, ratio
         if worst < 0:
-            return mode, acc
+            break
         m[worst] = 1 if r[worst] > 0.0 else -1
+    if _consistent(rest, mode, acc, r, fs):
+        return mode, acc
+    for trial in _modes(m, rest):
+        a2, r2 = accel_mode(p, k, q, v, t, trial)
+        if _consistent(rest, trial, a2, r2, fs):
+            return trial, a2
+    return mode, acc  # none consistent (not met with a positive definite M): the greedy mode
+
+
+def _consistent(rest: list[int], mode: Mode, acc: Vec3, r: Vec3, fs: Vec3) -> bool:
+    """Eq. 2.3a at the joints at rest: stuck within F_s, or slipping the way they accelerate."""
+    for j in rest:
+        if mode[j] == 0:
+            if not stuck(r[j], fs[j]):
+                return False
+        elif acc[j] * mode[j] < 0.0:
+            return False
+    return True
+
+
+def _modes(m: list[int], rest: list[int]) -> list[Mode]:
+    """Every mode with the moving joints as in m and each joint at rest stuck, forwards or backwards."""
+    out: list[Mode] = []
+    for code in range(3 ** len(rest)):
+        trial = list(m)
+        for j in rest:
+            trial[j] = (0, 1, -1)[code % 3]
+            code //= 3
+        out.append((trial[0], trial[1], trial[2]))
+    return out
 
 
 def plant_accel(p: ArmParams, x: State6, tau: Vec3, k: Consts | None = None) -> tuple[Mode, Vec3]:
@@ -173,9 +209,12 @@ def _rk4(
 
 def _crossing(v0: float, a0: float, v1: float, dt: float) -> float:
     """When (in (0, dt]) the velocity, v0 at the start with slope a0 and v1 at the end, reaches zero:
-    the root of the quadratic through them (one Newton step from the chord's root)."""
-    t = dt * v0 / (v0 - v1)
+    the root of the quadratic through them (one Newton step from the chord's root). From rest (v0 = 0)
+    the root other than 0: -a0 / c (0 when a0 = 0: the caller then does not cut)."""
     c = (v1 - v0 - a0 * dt) / (dt * dt)
+    if v0 == 0.0:
+        return min(max(-a0 / c, 0.0), dt) if c != 0.0 else 0.0
+    t = dt * v0 / (v0 - v1)
     g = a0 + 2.0 * c * t
     if g != 0.0:
         t2 = t - (v0 + a0 * t + c * t * t) / g
@@ -204,9 +243,10 @@ def step(
         for j in (0, 1, 2):
             s = mode[j]
             v0 = x[3 + j]
-            if s and fc[j] > 0.0 and v0 * s > 0.0 and x1[3 + j] * s < 0.0:
+            if s and fc[j] > 0.0 and v0 * s >= 0.0 and x1[3 + j] * s < 0.0:
+                # a joint that broke away from rest this step (v0 = 0) and turned back is cut too
                 tj = _crossing(v0, acc[j], x1[3 + j], left)
-                if tj < when or j_at < 0:
+                if tj > 0.0 and (tj < when or j_at < 0):
                     when, j_at = tj, j
         if j_at < 0:
             return x1
