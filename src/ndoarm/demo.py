@@ -148,6 +148,8 @@ def arm_timing(stats: dict) -> dict:
 
 
 def _stats(e: np.ndarray, tracking: np.ndarray, steady: np.ndarray, pre: str = "") -> dict[str, float]:
+    ok = np.isfinite(e)  # q_ref_meas is NaN where no reference was in force at the reply's instant
+    tracking, steady = tracking & ok, steady & ok
     return {
         f"{pre}max_abs_e": float(np.abs(e[tracking]).max()),
         f"{pre}rms_e": float(np.sqrt(np.mean(e[tracking] ** 2))),

@@ -159,7 +159,7 @@ class RequestApi:
                     "q": fb.q[i],
                     "qd": fb.qd[i],
                     "q_ref": self.motion.ref.q[i],
-                    "q_ref_meas": self.motion.ref_meas.q[i],  # the reference at q's instant (one cycle ago)
+                    "q_ref_meas": self.motion.ref_meas_q[i],  # the reference at q's instant
                     "tau": self.tau[i],
                     "dhat": self.controller.last_dhat[i],
                     "reply_age_cycles": fb.ages[i] if fb.have[i] else None,

@@ -168,8 +168,8 @@ class Daemon(RequestApi, Pacing):
                 on_reply(r, stamp, wall)
 
     def _end_read(self, truncated: bool) -> None:
-        self.motion.ref_meas = self.motion.ref  # the replies just read measured the last cycle's instant
         self.feedback.end_read(self.k, truncated)
+        self.motion.measured(self.k, self.feedback.ages)  # each reply's instant's reference: q_ref_meas
         self.homing.power_fault = self.homing.check_power_cycles()
         temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
         if not (self.warm or temps[0] >= w[0] or temps[1] >= w[1] or temps[2] >= w[2]):
@@ -196,7 +196,7 @@ class Daemon(RequestApi, Pacing):
         else:
             prop, event = self.motion.reference(self.k)
         ref = self.governor.step(prop, bounded)
-        self.motion.ref = ref
+        self.motion.governed(self.k, ref)
         if event and self.state in (State.RUNNING, State.STOPPING):
             self.motion.hold_q = ref.q  # where the reference is (the source's end, unless braked short)
             self.go(Event.FINISHED if self.state == State.RUNNING else Event.STOPPED, event)
@@ -262,7 +262,7 @@ class Daemon(RequestApi, Pacing):
 
     def hold_here(self, q: Vec3) -> None:
         """Enabling (HOLD or HOMING): held pose, governor, saturation timers, controller start at q."""
-        self.motion.hold(q)
+        self.motion.hold(q, self.k)
         self.governor.reset(q)
         self.safety.reset_saturation()
         self.controller.reset(ArmState(q, self.feedback.velocity()))
@@ -314,7 +314,7 @@ class Daemon(RequestApi, Pacing):
             *self.tau,
             *c.last_dhat,
             *c.last_s,
-            *m.ref_meas.q,
+            *m.ref_meas_q,
         )
 
     # ------------------------------------------------------------------------------------------------

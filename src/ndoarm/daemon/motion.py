@@ -14,6 +14,9 @@ NAN3: Vec3 = (math.nan, math.nan, math.nan)
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
 
+REF_HISTORY = 8  # CHOSEN: cycles of references kept for q_ref_meas; an older reply's q_ref_meas is NaN
+
+
 class Motion:
     def __init__(self, period: float) -> None:
         self.T = period
@@ -26,12 +29,36 @@ class Motion:
         self.stop_k0 = 0
         self.stop_n = 0
         self.ref: RefSample = RefSample(NAN3, ZERO3, ZERO3)
-        self.ref_meas: RefSample = self.ref  # the previous cycle's: the instant this cycle's replies measured
+        # the governed reference of the last REF_HISTORY cycles (cycle number, q), for q_ref_meas
+        self._hist_k = [-1] * REF_HISTORY
+        self._hist_q: list[Vec3] = [NAN3] * REF_HISTORY
+        self.ref_meas_q = [math.nan, math.nan, math.nan]  # per joint: the reference at its reply's instant
 
-    def hold(self, q: Vec3) -> None:
+    def governed(self, k: int, ref: RefSample) -> None:
+        """Cycle k's reference, as the governor passed it: in force, and kept for the replies that will
+        measure this instant."""
+        self.ref = ref
+        i = k % REF_HISTORY
+        self._hist_k[i], self._hist_q[i] = k, ref.q
+
+    def measured(self, k: int, ages: list[int]) -> None:
+        """At cycle k's read: each joint's reply of age a measured the arm when cycle k-1-a's command
+        arrived, so its reference is cycle k-1-a's (NaN where no reference was in force then, or it is
+        older than REF_HISTORY cycles)."""
+        hk, hq, out = self._hist_k, self._hist_q, self.ref_meas_q
+        for j in (0, 1, 2):
+            kk = k - 1 - ages[j]
+            i = kk % REF_HISTORY
+            out[j] = hq[i][j] if hk[i] == kk else math.nan
+
+    def hold(self, q: Vec3, k: int | None = None) -> None:
+        """Hold q from here. ``k``: enabled at cycle k, so the hold is the reference in force from this
+        cycle on (no reference was before it)."""
         self.hold_q = q
         self.plan = None
         self.stop = None
+        if k is not None:
+            self.governed(k, RefSample(q, ZERO3, ZERO3))
 
     def clear(self) -> None:
         self.plan = None
