@@ -38,10 +38,6 @@ def _scale(k: float, a: Vec3) -> Vec3:
     return (k * a[0], k * a[1], k * a[2])
 
 
-def _towards(a: Vec3, b: Vec3, g: Vec3) -> Vec3:
-    return (a[0] + g[0] * (b[0] - a[0]), a[1] + g[1] * (b[1] - a[1]), a[2] + g[2] * (b[2] - a[2]))
-
-
 def _add(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
@@ -153,26 +149,29 @@ class Controller(ABC):
             self.ff = replace(self.ff, coulomb=tuple(old.adapter.coulomb))
 
     def saturate(self, tau: Vec3) -> Vec3:
-        lim = self.tau_limit
-        return (
-            min(max(tau[0], -lim[0]), lim[0]),
-            min(max(tau[1], -lim[1]), lim[1]),
-            min(max(tau[2], -lim[2]), lim[2]),
-        )
+        """Each joint's torque within +-torque_limit: min(max(tau, -lim), lim), as conditionals."""
+        l0, l1, l2 = self.tau_limit
+        t0, t1, t2 = tau
+        t0 = -l0 if -l0 > t0 else t0
+        t1 = -l1 if -l1 > t1 else t1
+        t2 = -l2 if -l2 > t2 else t2
+        return (l0 if l0 < t0 else t0, l1 if l1 < t1 else t1, l2 if l2 < t2 else t2)
 
     def step(self, state: ArmState, ref: RefSample) -> Vec3:
-        """One sample: the reply (one sample old when feedback_delay = 1) -> the torque to send now."""
+        """One sample: the reply (one sample old when feedback_delay = 1) -> the torque to send now.
+        (The small vector helpers written out on locals: this is the daemon's 1 kHz call.)"""
         q, qd = state
         if self._prior is not None:  # eqs. 8h, 8l
             q, qd = in_cells(q, qd, self._qprior, self._prior, self.qcell, self.cell, self._pos_k)
         t = terms(self.k, q[1], q[2])
         cqd = coriolis_times(t, qd, qd)
         obs = self.observer
+        tau1 = self._tau1
         if obs is not None:
             # The interval the observer closes now (previous sample -> this one) was driven by the
             # torque sent ``feedback_delay`` steps before the previous one: an MIT-mode reply carries
             # the state at the command's arrival, so feedback is one sample old (8e).
-            obs.update(t, cqd, qd, self._tau2 if self.feedback_delay else self._tau1, self.dt)
+            obs.update(t, cqd, qd, self._tau2 if self.feedback_delay else tau1, self.dt)
             dhat = obs.estimate(qd)
         else:
             dhat = _ZERO
@@ -180,12 +179,20 @@ class Controller(ABC):
         # 5.5: the prior (8h) takes D_hat itself, or through a first-order filter (prior_bandwidth), so
         # the estimate inside a cell, which follows the prior, does not confirm the observer's own fast
         # error back to it
-        dp = self._dprior = dhat if not self._prior_g else _towards(self._dprior or dhat, dhat, self._prior_g)
+        g = self._prior_g
+        if g:
+            a = self._dprior or dhat
+            dp = (
+                a[0] + g[0] * (dhat[0] - a[0]),
+                a[1] + g[1] * (dhat[1] - a[1]),
+                a[2] + g[2] * (dhat[2] - a[2]),
+            )
+        else:
+            dp = dhat
+        self._dprior = dp
         if self.predicts:  # eq. 8g: the state at the instant this command starts to act
-            qp, qdp = predict(t, cqd, q, qd, self._tau1, dhat, self.dt)
-            self._qprior, self._prior = qp, qdp
-            if dp is not dhat:
-                self._qprior, self._prior = predict(t, cqd, q, qd, self._tau1, dp, self.dt)
+            qp, qdp = predict(t, cqd, q, qd, tau1, dhat, self.dt)
+            self._qprior, self._prior = (qp, qdp) if dp is dhat else predict(t, cqd, q, qd, tau1, dp, self.dt)
             t = terms(self.k, qp[1], qp[2])
             cqd = coriolis_times(t, qdp, qdp)
             law_state = ArmState(qp, qdp)
@@ -193,14 +200,16 @@ class Controller(ABC):
             law_state = ArmState(q, qd)
         f = self.ff
         ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
-        tau = self.saturate(_add(self._law(t, cqd, law_state, ref, dhat), ff))
-        u = (tau[0] - ff[0], tau[1] - ff[1], tau[2] - ff[2])
+        ff0, ff1, ff2 = ff
+        law = self._law(t, cqd, law_state, ref, dhat)
+        tau = self.saturate((law[0] + ff0, law[1] + ff1, law[2] + ff2))
+        u = (tau[0] - ff0, tau[1] - ff1, tau[2] - ff2)
         if (self.cell or self.qcell) and not self.predicts:  # the next reply's prior (8h)
-            acting = u if self.feedback_delay == 0 else self._tau1
+            acting = u if self.feedback_delay == 0 else tau1
             self._qprior, self._prior = predict(t, cqd, q, qd, acting, dp, self.dt)
-        self._tau2 = self._tau1
+        self._tau2 = tau1
         self._tau1 = u
-        d = (dhat[0] - ff[0], dhat[1] - ff[1], dhat[2] - ff[2])
+        d = (dhat[0] - ff0, dhat[1] - ff1, dhat[2] - ff2)
         self.last_dhat = d
         if self.contact is not None:  # eq. 8j
             fr = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, qd)
@@ -209,8 +218,8 @@ class Controller(ABC):
             if self.last_contact is not None:
                 self.adapter.reset()  # a contact is not friction
             self.last_adaptations = self.adapter.update(ref.qd, qd, dhat)
-            for a in self.last_adaptations:
-                take_adaptation(self, a, ref.qd[a.joint])
+            for ad in self.last_adaptations:
+                take_adaptation(self, ad, ref.qd[ad.joint])
         return tau
 
     def continuous(self, state: ArmState, ref: RefSample, z: Vec3) -> tuple[Vec3, Vec3, Vec3]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from ndoarm.control.model import Terms, Vec3, solve_mass
+from ndoarm.control.model import Terms, Vec3
 
 
 def in_cell(prior: Vec3, reply: Vec3, half: Vec3) -> Vec3:
@@ -40,29 +40,66 @@ def in_cells(
 ) -> tuple[Vec3, Vec3]:
     """The reply (q, qd) as the estimate takes it: the position prior kept in the reply's position cell
     (8h), the velocity prior corrected by that position (8l, k = position_gain / T; 0: off) and kept in
-    the velocity cell (8h). A cell that is None leaves that part of the reply as received."""
+    the velocity cell (8h). A cell that is None leaves that part of the reply as received.
+
+    :func:`in_cell` and :func:`innovate` written out on locals (the controller's every step): the
+    clamps are ``min(max(p, lo), hi)`` exactly, NaN and signed zeros included (max keeps its first
+    argument unless the second is greater, min unless the second is smaller); tests/test_feedback.py
+    checks it against the two functions."""
     if qcell is not None and prior_q is not None:
-        qc = in_cell(prior_q, q, qcell)
-        if k:
-            prior_qd = innovate(prior_qd, prior_q, qc, k)
-        q = qc
+        r0, r1, r2 = q
+        p0, p1, p2 = prior_q
+        h0, h1, h2 = qcell
+        lo, hi = r0 - h0, r0 + h0
+        x0 = lo if lo > p0 else p0
+        x0 = hi if hi < x0 else x0
+        lo, hi = r1 - h1, r1 + h1
+        x1 = lo if lo > p1 else p1
+        x1 = hi if hi < x1 else x1
+        lo, hi = r2 - h2, r2 + h2
+        x2 = lo if lo > p2 else p2
+        x2 = hi if hi < x2 else x2
+        if k:  # eq. 8l
+            prior_qd = (
+                prior_qd[0] + k * (x0 - p0),
+                prior_qd[1] + k * (x1 - p1),
+                prior_qd[2] + k * (x2 - p2),
+            )
+        q = (x0, x1, x2)
     if cell is not None:
-        qd = in_cell(prior_qd, qd, cell)
+        r0, r1, r2 = qd
+        p0, p1, p2 = prior_qd
+        h0, h1, h2 = cell
+        lo, hi = r0 - h0, r0 + h0
+        x0 = lo if lo > p0 else p0
+        x0 = hi if hi < x0 else x0
+        lo, hi = r1 - h1, r1 + h1
+        x1 = lo if lo > p1 else p1
+        x1 = hi if hi < x1 else x1
+        lo, hi = r2 - h2, r2 + h2
+        x2 = lo if lo > p2 else p2
+        x2 = hi if hi < x2 else x2
+        qd = (x0, x1, x2)
     return q, qd
 
 
 def predict(t: Terms, cqd: Vec3, q: Vec3, qd: Vec3, u: Vec3, dhat: Vec3, dt: float) -> tuple[Vec3, Vec3]:
     """eq. 8g: (q, qd) one period ahead under the torque u that acts over it, on the nominal model with
     the estimated disturbance: qdd = M0^-1 (u + D_hat - C0 qd - G0), q+ = q + T qd + T^2/2 qdd,
-    qd+ = qd + T qdd."""
-    a = solve_mass(
-        t,
-        (u[0] + dhat[0] - cqd[0], u[1] + dhat[1] - cqd[1] - t.G2, u[2] + dhat[2] - cqd[2] - t.G3),
-    )
+    qd+ = qd + T qdd. (model.py's ``solve_mass`` written out: this runs once or twice a step.)"""
+    m11, m22, m23, m33, _, _, _, g2, g3 = t
+    f1 = u[1] + dhat[1] - cqd[1] - g2
+    f2 = u[2] + dhat[2] - cqd[2] - g3
+    det = m22 * m33 - m23 * m23
+    a0 = (u[0] + dhat[0] - cqd[0]) / m11
+    a1 = (m33 * f1 - m23 * f2) / det
+    a2 = (m22 * f2 - m23 * f1) / det
     h = 0.5 * dt * dt
+    q0, q1, q2 = q
+    v0, v1, v2 = qd
     return (
-        (q[0] + dt * qd[0] + h * a[0], q[1] + dt * qd[1] + h * a[1], q[2] + dt * qd[2] + h * a[2]),
-        (qd[0] + dt * a[0], qd[1] + dt * a[1], qd[2] + dt * a[2]),
+        (q0 + dt * v0 + h * a0, q1 + dt * v1 + h * a1, q2 + dt * v2 + h * a2),
+        (v0 + dt * a0, v1 + dt * a1, v2 + dt * a2),
     )
 
 

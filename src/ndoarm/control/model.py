@@ -125,27 +125,34 @@ class Terms(NamedTuple):
     G3: float
 
 
+_new_terms = tuple.__new__  # Terms(...) without the keyword call
+
+
 def terms(k: Consts, q2: float, q3: float) -> Terms:
-    """All q-dependent terms of M, C and G (section 2.1). M is block diagonal: M12 = M13 = 0."""
+    """All q-dependent terms of M, C and G (section 2.1). M is block diagonal: M12 = M13 = 0.
+    (Built positionally through tuple.__new__: the controller calls this twice a step.)"""
     c2 = _cos(q2)
     s2 = _sin(q2)
     q23 = q2 + q3
     c23 = _cos(q23)
     s23 = _sin(q23)
     c3 = _cos(q3)
-    a, b, c = k.a, k.b, k.c
+    I1, a, b, c, r2, r3, g2, g3 = k
     cs23 = c * c23 * s23
-    return Terms(
-        m11=k.I1 + a * c2 * c2 + b * c2 * c23 + c * c23 * c23,
-        m22=a + c + b * c3 + k.r2,
-        m23=c + 0.5 * b * c3,
-        m33=c + k.r3,
-        # d2 = -a sin 2q2 - b sin(2q2+q3) - c sin(2q2+2q3); d3 = -b c2 sin(q2+q3) - c sin(2q2+2q3)
-        d2=-2.0 * a * c2 * s2 - b * (s2 * c23 + c2 * s23) - 2.0 * cs23,
-        d3=-b * c2 * s23 - 2.0 * cs23,
-        hb=0.5 * b * _sin(q3),
-        G2=k.g2 * c2 + k.g3 * c23,
-        G3=k.g3 * c23,
+    return _new_terms(
+        Terms,
+        (
+            I1 + a * c2 * c2 + b * c2 * c23 + c * c23 * c23,  # m11
+            a + c + b * c3 + r2,  # m22
+            c + 0.5 * b * c3,  # m23
+            c + r3,  # m33
+            # d2 = -a sin 2q2 - b sin(2q2+q3) - c sin(2q2+2q3); d3 = -b c2 sin(q2+q3) - c sin(2q2+2q3)
+            -2.0 * a * c2 * s2 - b * (s2 * c23 + c2 * s23) - 2.0 * cs23,  # d2
+            -b * c2 * s23 - 2.0 * cs23,  # d3
+            0.5 * b * _sin(q3),  # hb
+            g2 * c2 + g3 * c23,  # G2
+            g3 * c23,  # G3
+        ),
     )
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from ndoarm.control.model import Terms, Vec3, bump, mass_times
+from ndoarm.control.model import Terms, Vec3, bump
 
 
 def _ctqd_minus_g(t: Terms, cqd: Vec3, qd: Vec3) -> Vec3:
@@ -65,23 +65,31 @@ class MomentumObserver:
 
     def update(self, t: Terms, cqd: Vec3, qd: Vec3, tau: Vec3, dt: float) -> None:
         """Take the sample (nominal terms t, C0 qd and qd at it); ``tau`` acted over the interval since
-        the previous sample (eq. 8f)."""
-        mom = mass_times(t, qd)
-        h = _ctqd_minus_g(t, cqd, qd)
+        the previous sample (eq. 8f). ``mass_times`` and ``_ctqd_minus_g`` written out on locals (every
+        step; tests/test_momentum.py checks them against the two functions)."""
+        m11, m22, m23, m33, d2, d3, hb, g2, g3 = t
+        v1, v2, v3 = qd
+        mom = (m11 * v1, m22 * v2 + m23 * v3, m23 * v2 + m33 * v3)  # p = M0 qd
+        m22d = -2.0 * hb * v3
+        m23d = -hb * v3
+        h = (  # C0^T qd - G0
+            (d2 * v2 + d3 * v3) * v1 - cqd[0],
+            m22d * v2 + m23d * v3 - cqd[1] - g2,
+            m23d * v2 - cqd[2] - g3,
+        )
         if self.primed:
             pm, ph, a = self.mom, self.h, self.a
             d1 = self.d1
-            n1 = [0.0, 0.0, 0.0]
-            for i in range(3):
-                dbar = (mom[i] - pm[i]) / dt - tau[i] - 0.5 * (h[i] + ph[i])
-                n1[i] = d1[i] + a[i] * (dbar - d1[i])
-            self.d1 = (n1[0], n1[1], n1[2])
+            n0 = d1[0] + a[0] * ((mom[0] - pm[0]) / dt - tau[0] - 0.5 * (h[0] + ph[0]) - d1[0])
+            n1 = d1[1] + a[1] * ((mom[1] - pm[1]) / dt - tau[1] - 0.5 * (h[1] + ph[1]) - d1[1])
+            n2 = d1[2] + a[2] * ((mom[2] - pm[2]) / dt - tau[2] - 0.5 * (h[2] + ph[2]) - d1[2])
+            self.d1 = (n0, n1, n2)
             if self.second:
-                d2 = self.d2
+                d2_ = self.d2
                 self.d2 = (
-                    d2[0] + a[0] * (n1[0] - d2[0]),
-                    d2[1] + a[1] * (n1[1] - d2[1]),
-                    d2[2] + a[2] * (n1[2] - d2[2]),
+                    d2_[0] + a[0] * (n0 - d2_[0]),
+                    d2_[1] + a[1] * (n1 - d2_[1]),
+                    d2_[2] + a[2] * (n2 - d2_[2]),
                 )
             else:
                 self.d2 = self.d1
