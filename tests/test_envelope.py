@@ -20,6 +20,8 @@ from ndoarm.trajectory.envelope import (
     Envelope,
     Governor,
     JointEnvelope,
+    _continuous,
+    _track,
     safe,
     safe_exact,
     stop_extent,
@@ -241,3 +243,72 @@ def test_a_joint_homed_while_enabled_is_not_frozen_inside_the_margin() -> None:
     for _ in range(2000):
         r = g.step(ref1(0.5, 0.0, 0.0), (True,))
     assert abs(r.q[0] - 0.5) < 1e-6
+
+
+class _ComposedGovernor(Governor):
+    """The governor's step composed of ``_continuous``, ``safe`` and ``_track`` (as it was before
+    ``step`` wrote them out on locals, issue 25 item 4): the written-out step must decide the same."""
+
+    def step(self, prop: RefSample, bounded) -> RefSample:
+        for i in range(self.n):
+            e = self.env.joints[i]
+            p, v, a = self.p[i], self.v[i], self.a[i]
+            if bounded[i] and not self.was_bounded[i]:
+                self.lo[i], self.hi[i] = min(e.lo, p), max(e.hi, p)
+            self.was_bounded[i] = bounded[i]
+            lo, hi = (self.lo[i], self.hi[i]) if bounded[i] else (-math.inf, math.inf)
+            pp, pv, pa = prop.q[i], prop.qd[i], prop.qdd[i]
+            if _continuous(e, self.T, p, v, a, pp, pv, pa) and safe(e, lo, hi, pp, pv, pa):
+                out, mode = (pp, pv, pa), PASSED
+            else:
+                out, mode = _track(e, self.T, lo, hi, p, v, a, pp, pv, pa)
+            self.p[i], self.v[i], self.a[i] = out
+            self.mode[i] = mode
+            if bounded[i]:
+                self.lo[i] = min(e.lo, max(self.lo[i], out[0]))
+                self.hi[i] = max(e.hi, min(self.hi[i], out[0]))
+        self.ref = self._sample()
+        return self.ref
+
+
+def _feasible(
+    rng: np.random.Generator, p0: float, n: int, j: JointEnvelope
+) -> list[tuple[float, float, float]]:
+    """A motion within the rate limits (continuous: it passes) that accelerates towards a position limit
+    until the stop from it no longer fits (then the governor brakes it)."""
+    sign, frac = (1.0 if rng.random() < 0.5 else -1.0), rng.uniform(0.3, 1.0)
+    p, v, a = p0, 0.0, 0.0
+    out = []
+    for _ in range(n):
+        at = 0.0 if abs(v) > 0.8 * j.v else sign * frac * j.a
+        an = min(max(at, a - j.j * T), a + j.j * T)
+        p, v, a = p + v * T + (2.0 * a + an) * T * T / 6.0, v + (a + an) * T / 2.0, an
+        out.append((p, v, a))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_written_out_step_decides_as_continuous_safe_and_track(seed: int) -> None:
+    print(f"seed {seed}")
+    rng = np.random.default_rng(seed)
+    e = Envelope.from_limits(
+        [LIM, (-1.0, 2.0), (-2.5, 0.5)], [V, 2.0, 10.0], [A, 20.0, 200.0], [J, 2000.0, 50_000.0], MARGIN, T
+    )
+    fast, composed = Governor(e), _ComposedGovernor(e)
+    start = [rng.uniform(j.lo - MARGIN, j.hi + MARGIN) for j in e.joints]  # inside the margin too
+    fast.reset(start)
+    composed.reset(start)
+    kinds = [int(rng.integers(0, 6)) for _ in range(3)]
+    srcs = [
+        _source(kinds[i], rng, start[i], 600) if kinds[i] < 4 else _feasible(rng, start[i], 600, e.joints[i])
+        for i in range(3)
+    ]
+    for k in range(600):
+        now = [srcs[i][k] for i in range(3)]
+        if k % 50 == 25:  # a hostile source proposes the governor's own reference: passes, moving or not
+            now = [now[i] if kinds[i] >= 4 else (fast.p[i], fast.v[i], fast.a[i]) for i in range(3)]
+        prop = RefSample(*(tuple(now[i][c] for i in range(3)) for c in range(3)))  # type: ignore[arg-type]
+        bounded = [bool(rng.random() > 0.05) for _ in range(3)]
+        got, want = fast.step(prop, bounded), composed.step(prop, bounded)
+        assert got == want or repr(got) == repr(want), (seed, k)  # NaN never reaches a reference
+        assert fast.mode == composed.mode and fast.lo == composed.lo and fast.hi == composed.hi

@@ -198,6 +198,20 @@ class Governor:
         self.was_bounded = [True] * n
         self.shaped = 0  # cycles in which some joint's proposal was shaped (tracked within the bounds)
         self.braked = 0  # cycles in which some joint braked to stay inside
+        T = self.T
+        # per joint, the bounds of _continuous and safe as they compute them (step writes both out)
+        self._bounds = [
+            (
+                e.j * T + EPS,
+                e.a * T + EPS,
+                e.v * T + EPS,
+                e.j * T * T / 2.0 + EPS,
+                e.j * T**3 / 6.0 + EPS,
+                e.v + EPS,
+                e.a + EPS,
+            )
+            for e in env.joints
+        ]
 
     def reset(self, q: Sequence[float]) -> None:
         for i in range(self.n):
@@ -215,31 +229,65 @@ class Governor:
         return RefSample(tuple(p), tuple(v), tuple(a))  # type: ignore[arg-type]
 
     def step(self, prop: RefSample, bounded: Sequence[bool]) -> RefSample:
+        """The proposal through the envelope. ``_continuous`` and ``safe`` written out on locals (every
+        cycle; tests/test_envelope.py checks the written-out decisions against the two functions)."""
         T = self.T
         any_shaped = any_braked = False
+        P, V, Acc, LO, HI, WB, MODE = self.p, self.v, self.a, self.lo, self.hi, self.was_bounded, self.mode
+        joints, bounds = self.env.joints, self._bounds
+        pq, pqd, pqdd = prop
         for i in range(self.n):
-            e = self.env.joints[i]
-            p, v, a = self.p[i], self.v[i], self.a[i]
-            if bounded[i] and not self.was_bounded[i]:  # limits apply from now: from where it is
-                self.lo[i], self.hi[i] = min(e.lo, p), max(e.hi, p)
-            self.was_bounded[i] = bounded[i]
-            lo, hi = (self.lo[i], self.hi[i]) if bounded[i] else (-math.inf, math.inf)
-            pp, pv, pa = prop.q[i], prop.qd[i], prop.qdd[i]
-            if _continuous(e, T, p, v, a, pp, pv, pa) and safe(e, lo, hi, pp, pv, pa):
-                out, mode = (pp, pv, pa), PASSED
+            e = joints[i]
+            p, v, a = P[i], V[i], Acc[i]
+            b = bounded[i]
+            if b and not WB[i]:  # limits apply from now: from where it is
+                LO[i], HI[i] = min(e.lo, p), max(e.hi, p)
+            WB[i] = b
+            lo, hi = (LO[i], HI[i]) if b else (-math.inf, math.inf)
+            pp, pv, pa = pq[i], pqd[i], pqdd[i]
+            jT, aT, vT, jT2, jT3, vE, aE = bounds[i]
+            mode = PASSED
+            # _continuous: the proposal is where a motion with |jerk| <= J goes from (p, v, a) in T
+            if not (
+                _isfinite(pp)
+                and _isfinite(pv)
+                and _isfinite(pa)
+                and not abs(pa - a) > jT
+                and not abs(pv - v) > aT
+                and not abs(pp - p) > vT
+                and not abs(pv - v - (a + pa) * T / 2.0) > jT2
+                and abs(pp - p - v * T - (2.0 * a + pa) * T * T / 6.0) <= jT3
+            ) or not (lo - EPS <= pp <= hi + EPS and abs(pv) <= vE and abs(pa) <= aE):
+                mode = SHAPED
+            elif not (pv == 0.0 and pa == 0.0):
+                sp = abs(pv) + pa * pa / (2.0 * e.j)
+                reach = sp * (abs(pa) / e.j + sp / e.a + 2.0 * e.a / e.j)
+                if not (lo <= pp - reach and pp + reach <= hi and sp <= e.v) and not safe_exact(
+                    e, lo, hi, pp, pv, pa
+                ):
+                    mode = SHAPED
+            if mode == PASSED:
+                P[i], V[i], Acc[i] = pp, pv, pa
             else:
-                out, mode = _track(e, T, lo, hi, p, v, a, pp, pv, pa)
-            self.p[i], self.v[i], self.a[i] = out
-            self.mode[i] = mode
-            any_shaped |= mode == SHAPED
-            any_braked |= mode == BRAKED
-            if bounded[i]:  # a widened range shrinks back as the joint moves in
-                self.lo[i] = min(e.lo, max(self.lo[i], out[0]))
-                self.hi[i] = max(e.hi, min(self.hi[i], out[0]))
+                (P[i], V[i], Acc[i]), mode = _track(e, T, lo, hi, p, v, a, pp, pv, pa)
+                any_shaped |= mode == SHAPED
+                any_braked |= mode == BRAKED
+            MODE[i] = mode
+            if b:  # a widened range shrinks back as the joint moves in
+                x = P[i]
+                LO[i] = min(e.lo, max(LO[i], x))
+                HI[i] = max(e.hi, min(HI[i], x))
         self.shaped += any_shaped
         self.braked += any_braked
-        self.ref = self._sample()
+        if self.n == 3:
+            self.ref = _new_ref(RefSample, ((P[0], P[1], P[2]), (V[0], V[1], V[2]), (Acc[0], Acc[1], Acc[2])))
+        else:
+            self.ref = self._sample()
         return self.ref
+
+
+_isfinite = math.isfinite
+_new_ref = tuple.__new__  # RefSample(...) without the generated __new__
 
 
 def _continuous(
