@@ -103,3 +103,18 @@ def test_replies_read_again_at_one_cycle_cannot_raise():
         assert _feed(fb, 7, (0.0, 0.1, 0.0), (0.0, 0.0, 0.0)) is None
     qs = np.full(MOTION_WINDOW + 10, 0.1)
     assert _first_refusal(fb, qs, np.zeros(len(qs)), ks=list(range(8, 8 + len(qs)))) is None
+
+
+@pytest.mark.parametrize("bias", [2.5, -2.5])
+def test_a_velocity_that_goes_wrong_once_the_window_is_full_is_refused(bias):
+    """The window's usual case (full, one more reply: written out in end_read) judges as its first."""
+    n = 3 * MOTION_WINDOW
+    t = np.arange(n) * T
+    v = 2.0 * np.cos(3.0 * t)
+    v[2 * MOTION_WINDOW :] += bias  # wrong from here on, by less than a cycle's bound
+    got = _first_refusal(JointFeedback(CFG, T), (2.0 / 3.0) * np.sin(3.0 * t), v)
+    assert got is not None, "a velocity 2.5 rad/s off for 50 ms was trusted"
+    k, why = got
+    assert 2 * MOTION_WINDOW < k <= 3 * MOTION_WINDOW, k
+    assert why.startswith("implausible_feedback: joint 1 velocity replies average"), why
+    assert "from the velocity's" in why, why

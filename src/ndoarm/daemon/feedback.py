@@ -104,7 +104,8 @@ class JointFeedback:
             ages[i] = 0
             p = prev[i]
             qi, vi = q[i], qd[i]
-            if p is not None and 0 < k - p[0] <= CONSISTENCY_WINDOW and isfinite(qi) and isfinite(vi):
+            finite = isfinite(qi) and isfinite(vi)
+            if p is not None and 0 < k - p[0] <= CONSISTENCY_WINDOW and finite:
                 dt = (k - p[0]) * T
                 a = acc[i]
                 v_lim = a * dt + tol_v
@@ -121,6 +122,19 @@ class JointFeedback:
                         f" {dt * 1e3:g} ms (at most {q_lim:.4f} rad at the replied velocities)"
                     )
             prev[i] = (k, qi, vi)
+            # the motion window (_check_motion), its usual case here: a full window, one more reply
+            h = self._motion[i]
+            if finite and len(h) == MOTION_WINDOW + 1:
+                kp, _, vp, ip, sp = h[-1]
+                if k > kp:
+                    dt = (k - kp) * T
+                    ik, sk = ip + 0.5 * (vp + vi) * dt, sp + dt * dt
+                    h.append((k, qi, vi, ik, sk))  # drops the oldest
+                    kb, qb, _, ib, sb = h[0]
+                    lim = tol_q + (k - kb) * T * tol_v + 0.25 * acc[i] * (sk - sb)
+                    if abs(qi - qb - (ik - ib)) > lim:
+                        self._motion_failed(i, k, qi, ik, sk, h[0])
+                    continue
             self._check_motion(i, k, qi, vi)
 
     def _check_motion(self, i: int, k: int, qi: float, vi: float) -> None:
@@ -141,15 +155,22 @@ class JointFeedback:
         if len(h) <= MOTION_WINDOW:
             return
         kb, qb, _, ib, sb = h[0]
+        lim = self._tol_q + (k - kb) * self.T * self._tol_v + 0.25 * self._acc[i] * (sk - sb)
+        if abs(qi - qb - (ik - ib)) > lim:
+            self._motion_failed(i, k, qi, ik, sk, h[0])
+
+    def _motion_failed(
+        self, i: int, k: int, qi: float, ik: float, sk: float, b: tuple[int, float, float, float, float]
+    ) -> None:
+        kb, qb, _, ib, sb = b
         span = (k - kb) * self.T
         moved, integral = qi - qb, ik - ib
         lim = self._tol_q + span * self._tol_v + 0.25 * self._acc[i] * (sk - sb)
-        if abs(moved - integral) > lim:
-            self._inconsistent(
-                f"implausible_feedback: joint {i} velocity replies average {integral / span:+.3f} rad/s"
-                f" over {span * 1e3:g} ms but its position moved {moved:+.4f} rad ({moved / span:+.3f}"
-                f" rad/s; at most {lim:.4f} rad from the velocity's {integral:+.4f} rad)"
-            )
+        self._inconsistent(
+            f"implausible_feedback: joint {i} velocity replies average {integral / span:+.3f} rad/s"
+            f" over {span * 1e3:g} ms but its position moved {moved:+.4f} rad ({moved / span:+.3f}"
+            f" rad/s; at most {lim:.4f} rad from the velocity's {integral:+.4f} rad)"
+        )
 
     def _inconsistent(self, why: str) -> None:
         if self.inconsistency is None:  # the cycle's first
