@@ -130,6 +130,26 @@ class CodecTables:
                 j.zero_offset,
             )
         self._reply_len = {rid: m.length for rid, m in self._reply_by_id.items()}
+        # the decoder's fast path per (reply id, motor id): the plan flattened, and the two extra fields
+        # its variant reads (fault, temperature), as shift / mask
+        self._reply_flat: dict[tuple[int, int], tuple[Any, ...]] = {}
+        for key, (joint, pf, vf, tf, extras, variant, d, g, zero) in self._reply_plan.items():
+            ex = dict((k, (sh, mk)) for k, sh, mk in extras)
+            pair = {"cubemars8": ("error", "temperature"), "damiao8": ("status", "t_rotor")}.get(variant)
+            if pair is not None and not all(k in ex for k in pair):
+                continue  # a DBC without them: the general path raises as it always did
+            (fs, fm), (ts, tm) = (ex[pair[0]], ex[pair[1]]) if pair else ((0, 0), (0, 0))
+            self._reply_flat[key] = (
+                joint,
+                *(pf.shift, pf.mask, pf.scale, pf.offset),
+                *(vf.shift, vf.mask, vf.scale, vf.offset),
+                *(tf.shift, tf.mask, tf.scale, tf.offset),
+                variant,
+                *(fs, fm, ts, tm),
+                d,
+                g,
+                zero,
+            )
 
     @classmethod
     def from_files(cls, dbc_path: str | Path, joints: tuple[JointMap, JointMap, JointMap], **kw: Any) -> Self:
