@@ -298,9 +298,13 @@ def test_the_written_out_step_decides_as_continuous_safe_and_track(seed: int) ->
     start = [rng.uniform(j.lo - MARGIN, j.hi + MARGIN) for j in e.joints]  # inside the margin too
     fast.reset(start)
     composed.reset(start)
-    kinds = [int(rng.integers(0, 6)) for _ in range(3)]
+    kinds = [int(rng.integers(0, 7)) for _ in range(3)]
     srcs = [
-        _source(kinds[i], rng, start[i], 600) if kinds[i] < 4 else _feasible(rng, start[i], 600, e.joints[i])
+        _source(kinds[i], rng, start[i], 600)
+        if kinds[i] < 4
+        else _feasible(rng, start[i], 600, e.joints[i])
+        if kinds[i] < 6
+        else [(start[i], 0.0, 0.0)] * 300 + [(start[i] + 1e-4, 0.0, 0.0)] * 300  # held, then a step
         for i in range(3)
     ]
     for k in range(600):

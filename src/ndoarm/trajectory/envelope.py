@@ -209,6 +209,8 @@ class Governor:
                 e.j * T**3 / 6.0 + EPS,
                 e.v + EPS,
                 e.a + EPS,
+                # the bounds pass a proposal at rest where the governor is at rest (only a NaN fails)
+                e.j * T**3 / 6.0 + EPS >= 0.0 and e.v + EPS >= 0.0 and e.a + EPS >= 0.0,
             )
             for e in env.joints
         ]
@@ -245,10 +247,14 @@ class Governor:
             WB[i] = b
             lo, hi = (LO[i], HI[i]) if b else (-math.inf, math.inf)
             pp, pv, pa = pq[i], pqd[i], pqdd[i]
-            jT, aT, vT, jT2, jT3, vE, aE = bounds[i]
+            jT, aT, vT, jT2, jT3, vE, aE, rest = bounds[i]
             mode = PASSED
+            if rest and pp == p and pv == 0.0 and pa == 0.0 and v == 0.0 and a == 0.0:
+                # held at rest (HOLD): continuous whatever the bounds; safe where it is inside
+                if not lo - EPS <= pp <= hi + EPS:
+                    mode = SHAPED
             # _continuous: the proposal is where a motion with |jerk| <= J goes from (p, v, a) in T
-            if not (
+            elif not (
                 _isfinite(pp)
                 and _isfinite(pv)
                 and _isfinite(pa)
@@ -274,9 +280,11 @@ class Governor:
                 any_braked |= mode == BRAKED
             MODE[i] = mode
             if b:  # a widened range shrinks back as the joint moves in
-                x = P[i]
-                LO[i] = min(e.lo, max(LO[i], x))
-                HI[i] = max(e.hi, min(HI[i], x))
+                x = P[i]  # min(e.lo, max(lo, x)) and max(e.hi, min(hi, x)), as conditionals
+                y = x if x > LO[i] else LO[i]
+                LO[i] = y if y < e.lo else e.lo
+                y = x if x < HI[i] else HI[i]
+                HI[i] = y if y > e.hi else e.hi
         self.shaped += any_shaped
         self.braked += any_braked
         if self.n == 3:
