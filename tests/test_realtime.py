@@ -14,6 +14,7 @@ from ndoarm.config import ConfigError
 from ndoarm.daemon import Daemon, load_config
 from ndoarm.daemon.main import SystemdHooks
 from ndoarm.daemon.realtime import RealtimeNotGrantedError, missing_grants, read_back
+from ndoarm.daemon.safety import State
 from ndoarm.daemon.timing import RtConfig, parse_timing
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor.dbcgen import codec_for_config
@@ -99,3 +100,23 @@ def test_can0_requires_its_real_time_grants():
 
     assert load_yaml(CONFIGS / "can0.yaml")["timing"]["rt"]["required"] is True
     assert can.__version__  # python-can is the bus behind it
+
+
+def test_the_watchdog_is_not_fed_by_a_cycle_that_overran_in_the_embedded_arm():
+    """Review finding: compute no longer holds the embedded arm's time, so a cycle that overran only
+    because of the arm fed the watchdog; the hook counts both."""
+    from types import SimpleNamespace
+
+    n = FakeNotifier()
+    n.watchdog_interval_s = 0.5  # type: ignore[assignment]
+    now = [10.0]
+    hooks = SystemdHooks(n, clock=lambda: now[0])  # type: ignore[arg-type]
+    d = SimpleNamespace(
+        have=[True] * 3, state=State.HOLD, fault_reason="", compute=0.3e-3, arm=0.8e-3, T=1e-3
+    )
+    hooks(d)  # type: ignore[arg-type]
+    assert "WATCHDOG=1" not in n.sent  # 1.1 ms of a 1 ms period
+    d.arm = 2e-4
+    now[0] += 1.0
+    hooks(d)  # type: ignore[arg-type]
+    assert n.sent.count("WATCHDOG=1") == 1

@@ -46,6 +46,9 @@ def test_the_budget_is_the_proposed_laws_own_peak_where_the_scenario_has_no_clam
     assert "ndo-bgftsmc" not in b["clamped"] and "run" in b["clamped"]["ctpd"]
     assert b["controllers"]["ndo-bgftsmc"]["mse"] == ndo["mse"]
     assert b["controllers"]["ctpd"]["mse"] != data["controllers"]["ctpd"]["mse"]
+    # metrics.json says what its torque figures are, and each one it explains is in it
+    for key in data["notes"]:
+        assert key in data or key in ndo, key
 
 
 def test_the_budgeted_runs_saturate_at_the_budget(paper):

@@ -111,7 +111,7 @@ class Daemon(RequestApi, Pacing):
         self._stop_loop = threading.Event()
         self._exit_done = threading.Event()
         self._truncated = False
-        self.lateness = self.compute = 0.0
+        self.lateness = self.compute = self.arm = 0.0  # s; arm: an embedded arm's, apart
         self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
         self.on_cycle: Callable[[Daemon], None] | None = None  # e.g. the systemd watchdog
         self.exit_code = 0

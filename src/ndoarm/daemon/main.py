@@ -76,8 +76,8 @@ class SystemdHooks:
         if iv is not None and self.ready:
             now = self.clock()
             # healthy: the motors have answered, this cycle ran (the hook is called by the loop itself)
-            # and it did not overrun
-            if now - self.last_ping >= iv and d.compute < d.T:
+            # and it did not overrun (an embedded simulated arm's time counts: it is the cycle's too)
+            if now - self.last_ping >= iv and d.compute + d.arm < d.T:
                 self.last_ping = now
                 self.n.watchdog()
 

@@ -58,7 +58,7 @@ class Pacing:
         self.t = k * self.T
         self.lateness = late
         self.cycle(self.clock())
-        arm = getattr(bus, "arm_s", 0.0) - arm0
+        self.arm = arm = getattr(bus, "arm_s", 0.0) - arm0
         self.compute = time.perf_counter() - t0 - arm
         self.stats.record(late, self.compute, arm)
         if self.on_cycle is not None:

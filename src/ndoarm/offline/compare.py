@@ -26,6 +26,19 @@ from ndoarm.offline.trace import Trace
 Runs = dict[str, Trace]  # variant ("run", "clean_step", "hold") -> its trace
 
 
+NOTES = {  # what the torque figures of metrics.json measure
+    "peak_torque": "N m per joint: max |tau| over the whole run, the start-up transient included",
+    "actuator_peak": "N m per joint: the scenario's motors' peak torque through the gear",
+    "actuator_clamp": "whether the scenario clamps the torque at actuator_peak (false: the motors only"
+    " set the replies' resolution, so a law may command more than they have)",
+    "over_actuator": "per joint: peak_torque above actuator_peak",
+    "peak_over_budget": "per joint: peak_torque / the budget's torque (a ratio; <= 1 within it)",
+    "torque_budgets": "every law again with its torque clamped at a common budget: the motors' peak"
+    " where the scenario clamps at its motors, else NDO-BGFTSMC's own peak per joint as configured;"
+    " 'clamped' lists the runs simulated again (a run within the budget is the same run)",
+}
+
+
 def _variants(setup: Any, controller: str) -> tuple[str, ...]:
     """The runs of one controller: the scenario, the clean step (when the scenario has one, for the
     observer's controllers) and the static hold (docs/controller.md 5.5)."""
@@ -130,6 +143,7 @@ def run_comparison(
             }
         },
         "wall_s": time.perf_counter() - t0,
+        "notes": NOTES,
     }
     (out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "table.md").write_text(format_table(result))
