@@ -13,7 +13,7 @@ from ndoarm.daemon import RequestError
 from ndoarm.daemon.safety import State
 from ndoarm.sim.config import SimConfig
 
-from .test_daemon import Rig
+from .support import Rig
 
 CAN_ERR_CRTL, CAN_ERR_ACK, CAN_ERR_BUSOFF, CAN_ERR_RESTARTED = 0x4, 0x20, 0x40, 0x100
 

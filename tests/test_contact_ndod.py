@@ -11,8 +11,8 @@ from ndoarm.daemon.safety import State
 from ndoarm.motor import EXIT_MOTOR_MODE
 from ndoarm.sim.inject import OP_CONTACT
 
-from .test_daemon import _tracking, rig  # noqa: F401  (the fixture)
-from .test_injection import _inject, _sim
+from .support import exited, inject_sim, tracking
+from .support import inject as _inject
 
 THRESHOLDS = (0.03, 0.1, 0.02)  # N m: as tested offline on the platform (tests/test_offline_feedback.py)
 
@@ -25,11 +25,11 @@ def _with_contact(reaction: str):
     return edit
 
 
-def test_a_contact_while_tracking_faults_within_20_ms_naming_the_joint(rig):  # noqa: F811
-    r = rig(_sim(), edit=_with_contact("fault"))
+def test_a_contact_while_tracking_faults_within_20_ms_naming_the_joint(rig):
+    r = rig(inject_sim(), edit=_with_contact("fault"))
     d = r.daemon
     t0 = d.t
-    res = _tracking(r)
+    res = tracking(r)
     r.wait_sim_time(t0 + res["approach_s"] + 3.0)  # mid-motion: qd_ref = cos 3 = -0.99 rad/s
     assert d.state == State.RUNNING and d.safety.counters.contacts == 0, d.fault_reason  # no false contact
     n0 = len(r.spy.frames)
@@ -39,7 +39,7 @@ def test_a_contact_while_tracking_faults_within_20_ms_naming_the_joint(rig):  # 
     k_inject = round(r.sim.last_inject_t / d.T) - 1
     assert d.fault_k - k_inject <= 20, (d.fault_k, k_inject)
     print(f"contact: FAULT {d.fault_k - k_inject} cycles after the injection")
-    frames = r.spied(n0)
+    frames = r.spy.wait_for(exited, "exit motor mode to every joint", n0)  # sent in the FAULT's cycle
     for cmd_id in (1, 2, 3):  # zero torque, then exit motor mode, on every joint
         mine = [m for m in frames if m.arbitration_id == cmd_id]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
@@ -49,11 +49,11 @@ def test_a_contact_while_tracking_faults_within_20_ms_naming_the_joint(rig):  # 
     assert d.safety.counters.contacts == 1
 
 
-def test_the_stop_reaction_holds_the_measured_pose_even_for_a_contact_at_a_reversal(rig):  # noqa: F811
-    r = rig(_sim(), edit=_with_contact("stop"))
+def test_the_stop_reaction_holds_the_measured_pose_even_for_a_contact_at_a_reversal(rig):
+    r = rig(inject_sim(), edit=_with_contact("stop"))
     d = r.daemon
     t0 = d.t
-    res = _tracking(r)
+    res = tracking(r)
     r.wait_sim_time(t0 + res["approach_s"] + 1.6)  # at a reversal (qd_ref = cos 1.6 = -0.03 rad/s)
     assert d.state == State.RUNNING
     _inject(r, OP_CONTACT, 2, -0.06)

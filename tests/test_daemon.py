@@ -9,7 +9,6 @@ import math
 import signal
 import threading
 import time
-from dataclasses import replace
 
 import can
 import numpy as np
@@ -17,10 +16,8 @@ import pytest
 
 from ndoarm.bus import Bus
 from ndoarm.daemon import Daemon, RequestError, load_config
-from ndoarm.daemon.homing_config import parse_homing
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.timing import PeriodicTimer, parse_timing
-from ndoarm.logs import setup as setup_logs
 from ndoarm.motor import EXIT_MOTOR_MODE, JointReply
 from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.config import ErrorEvent, FaultConfig, JointEvent, SimConfig
@@ -28,92 +25,7 @@ from ndoarm.sim.server import SimArm
 from ndoarm.telemetry import COLUMNS, CsvWriter, load_recording
 from ndoarm.trajectory import TrajectoryError
 
-from .conftest import CONFIGS
-from .support import Spy
-
-PLATFORM = CONFIGS / "platform.yaml"
-_chan = itertools.count()
-LOG = setup_logs("warning", json=True)
-
-
-class Rig:
-    def __init__(
-        self, sim: SimConfig, replies_timeout: float = 0.5, homing: dict | None = None, edit=None
-    ) -> None:
-        chan = f"daemontest{next(_chan)}"
-        cfg = load_config(PLATFORM)
-        cfg = replace(cfg, timing=replace(cfg.timing, pacing="replies", replies_timeout_s=replies_timeout))
-        if homing is not None:
-            cfg = replace(cfg, homing=parse_homing(homing, cfg.joints, cfg.safety.torque_limit))
-        if edit is not None:
-            cfg = edit(cfg)
-        self.cfg = cfg
-        self.sim_bus = can.Bus(interface="virtual", channel=chan)
-        self.spy_bus = can.Bus(interface="virtual", channel=chan)
-        self.spy = Spy()
-        self.notifier = can.Notifier(self.spy_bus, [self.spy], timeout=0.01)
-        self.sim = SimArm(cfg.arm, cfg.joints, codec_for_config(PLATFORM, cfg.joints), sim, self.sim_bus)
-        self.stop_sim = threading.Event()
-        self.sim_thread = threading.Thread(target=self.sim.serve_forever, args=(self.stop_sim,), daemon=True)
-        self.bus = Bus.open("virtual", chan)
-        self.daemon = Daemon(cfg, self.bus, codec_for_config(PLATFORM, cfg.joints), LOG)
-        self.loop = threading.Thread(target=self.daemon.run, daemon=True)
-
-    def start(self, wait_all: bool = True) -> Rig:
-        self.sim_thread.start()
-        self.loop.start()
-        if wait_all:
-            self.wait(lambda d: d.running and all(d.have), "first replies")
-        else:
-            self.wait(lambda d: d.running and d.k > 20, "20 cycles")
-        return self
-
-    def wait(self, cond, what: str, timeout: float = 120.0) -> None:
-        t_end = time.monotonic() + timeout
-        while not cond(self.daemon):
-            if time.monotonic() > t_end:
-                raise AssertionError(f"timed out waiting for {what}; status {self.daemon.status()}")
-            time.sleep(0.002)
-
-    def wait_sim_time(self, t: float) -> None:
-        self.wait(lambda d: d.t >= t, f"t >= {t}")
-
-    def close(self) -> None:
-        self.daemon.shutdown()
-        self.loop.join(5)
-        self.stop_sim.set()
-        self.sim_thread.join(5)
-        self.notifier.stop()
-        for b in (self.sim_bus, self.spy_bus):
-            b.shutdown()
-        self.bus.shutdown()
-
-    def spied(self, start: int = 0) -> list[can.Message]:
-        """The frames seen on the bus from index ``start``, once the spy has caught up."""
-        time.sleep(0.1)
-        return list(self.spy.frames[start:])
-
-
-@pytest.fixture
-def rig():
-    made: list[Rig] = []
-
-    def make(sim: SimConfig | None = None, wait_all: bool = True, **kw) -> Rig:
-        r = Rig(sim or SimConfig(pace="lockstep", q0=(0.0, 0.0, 0.0)), **kw).start(wait_all)
-        made.append(r)
-        return r
-
-    yield make
-    for r in made:
-        r.close()
-
-
-def _tracking(r: Rig):
-    d = r.daemon
-    d.enable()
-    res = d.start("paper")
-    assert res["state"] == "RUNNING" and res["approach_s"] >= 0.5
-    return res
+from .support import LOG, PLATFORM, exited, tracking
 
 
 def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
@@ -122,7 +34,7 @@ def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
     with pytest.raises(RequestError, match="start needs HOLD"):
         d.start("paper")
     first_row = d.ring.count  # the recording: the rows the ring gained, written as a client would
-    res = _tracking(r)
+    res = tracking(r)
     approach = res["approach_s"]
     r.wait(lambda d: d.state == State.HOLD, "trajectory finished", timeout=300)
     rows, _, lost = d.ring.read(first_row)
@@ -158,7 +70,7 @@ def test_tracks_the_paper_trajectory_then_stops_and_disables(rig, tmp_path):
 def test_stop_is_smooth_and_ends_in_hold(rig):
     r = rig()
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 3.0)
     res = d.stop_motion()
     assert res["state"] == "STOPPING"
@@ -175,10 +87,10 @@ def test_a_silent_joint_faults_within_3_cycles_with_zero_torque(rig):
         SimConfig(pace="lockstep", faults=FaultConfig(silent=(JointEvent(1, 1.0),))), replies_timeout=0.02
     )
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait(lambda d: d.state == State.FAULT, "fault", timeout=60)
     assert d.fault_reason.startswith("reply_timeout: joint 1")
-    frames = r.spied()
+    frames = r.spy.wait_for(exited, "exit motor mode to every joint")  # sent in the FAULT's cycle
     # the shoulder's last reply, then count the daemon's command cycles until zero torque + exit
     last_reply = max(i for i, m in enumerate(frames) if m.arbitration_id == 0x12)
     after = frames[last_reply + 1 :]
@@ -199,7 +111,7 @@ def test_a_silent_joint_faults_within_3_cycles_with_zero_torque(rig):
 def test_a_malformed_reply_is_rejected_and_counted_without_a_fault(rig):
     r = rig(SimConfig(pace="lockstep", faults=FaultConfig(malformed=(JointEvent(2, 1.0),))))
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 2.0)
     assert d.stats_summary()["rejected_frames"]["length"] == 1
     assert d.state == State.RUNNING
@@ -208,7 +120,7 @@ def test_a_malformed_reply_is_rejected_and_counted_without_a_fault(rig):
 def test_a_nan_reply_faults(rig, monkeypatch):
     r = rig()
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     real = d.codec.decode
     hit = threading.Event()
 
@@ -227,14 +139,15 @@ def test_a_nan_reply_faults(rig, monkeypatch):
 def test_estop_zero_torque_and_exit_in_the_next_cycle(rig):
     r = rig()
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 1.0)
     n0 = len(r.spy.frames)
     k0 = d.k
     d.estop()
     assert d.state == State.FAULT and d.fault_reason.startswith("estop")
     assert d.k <= k0 + 2
-    after = [m for m in r.spied(n0) if m.arbitration_id in (1, 2, 3)]
+    frames = r.spy.wait_for(exited, "exit motor mode to every joint", n0)
+    after = [m for m in frames if m.arbitration_id in (1, 2, 3)]
     exits = [i for i, m in enumerate(after) if bytes(m.data) == EXIT_MOTOR_MODE]
     assert exits and exits[0] <= 3 + 3 + 3  # at most one ordinary cycle, then 3 zero-torque + 3 exit
     r.wait(lambda d: not any(m.enabled for m in r.sim.motors), "motors off", 10)
@@ -249,7 +162,7 @@ def test_estop_zero_torque_and_exit_in_the_next_cycle(rig):
 def test_sigterm_stops_with_zero_torque_and_exit(rig):
     r = rig()
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 0.5)
     n0 = len(r.spy.frames)
     old = signal.signal(signal.SIGTERM, lambda *_: threading.Thread(target=d.shutdown).start())
@@ -258,8 +171,8 @@ def test_sigterm_stops_with_zero_torque_and_exit(rig):
         r.loop.join(10)
     finally:
         signal.signal(signal.SIGTERM, old)
-    assert not r.loop.is_alive()
-    after = [m for m in r.spied(n0) if m.arbitration_id in (1, 2, 3)]
+    assert not r.loop.is_alive()  # so every frame it sent is in the spy's queue
+    after = [m for m in r.spy.frames[n0:] if m.arbitration_id in (1, 2, 3)]
     assert [bytes(m.data) for m in after[-3:]] == [EXIT_MOTOR_MODE] * 3
     zeros = [d.codec.motor.decode_command(m.arbitration_id, bytes(m.data)) for m in after[-6:-3]]
     assert all(z.kind == "command" and abs(z.t_ff) < 0.005 for z in zeros)
@@ -269,7 +182,7 @@ def test_sigterm_stops_with_zero_torque_and_exit(rig):
 def test_bad_trajectories_are_rejected_while_the_running_one_continues(rig, tmp_path):
     r = rig()
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 1.0)
     nan = tmp_path / "nan.csv"
     nan.write_text("t,q1,q2,q3\n0,0,0,0\n1,0.1,nan,0\n2,0.2,0.1,0\n")
@@ -319,7 +232,7 @@ def test_enable_is_refused_when_a_motor_reports_an_error(rig):
 def test_clock_pacing_runs_and_counts(tmp_path):
     """Clock pacing against a realtime simulated arm: IDLE polling for ~0.3 s of wall time. No timing
     assertions (shared machine); the figures are in bench/bench_loop.py."""
-    chan = f"daemonclock{next(_chan)}"
+    chan = "daemonclock"  # the one rig of its own in this module (the others are support.Rig's)
     cfg = load_config(PLATFORM)
     sim_bus = can.Bus(interface="virtual", channel=chan)
     sim = SimArm(
@@ -371,7 +284,7 @@ def test_timing_config_errors():
 def test_a_motor_fault_faults_with_its_name(rig):
     r = rig(SimConfig(pace="lockstep", faults=FaultConfig(errors=(ErrorEvent(0, 1.0, code=2),))))
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait(lambda d: d.state == State.FAULT, "fault", timeout=60)
     assert d.fault_reason == "motor_fault: joint 0 reports code 0x2 (over-current)"
     assert d.status()["joints"][0]["fault_name"] == "over-current"
@@ -393,10 +306,10 @@ def test_a_power_cut_of_every_motor_faults_and_reset_then_enable_work_once_they_
     sim = SimConfig(pace="lockstep", q0=(0.0, 0.0, 0.0), faults=FaultConfig(power_cuts=((1.0, 0.1),)))
     r = rig(sim, replies_timeout=0.02)
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait(lambda d: d.state == State.FAULT, "fault", timeout=60)
     assert d.fault_reason.startswith("reply_timeout: no motor answers"), d.fault_reason
-    frames = r.spied()
+    frames = r.spy.wait_for(exited, "exit motor mode to every joint")
     for cmd_id in (1, 2, 3):
         mine = [m for m in frames if m.arbitration_id == cmd_id]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]

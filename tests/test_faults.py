@@ -9,7 +9,6 @@ import itertools
 import math
 import signal
 import threading
-import time
 from dataclasses import replace
 
 import can
@@ -25,8 +24,7 @@ from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.sim.config import SimConfig
 from ndoarm.sim.server import SimArm
 
-from .conftest import CONFIGS
-from .support import Spy
+from .support import CONFIGS, Spy, exited, until
 
 PLATFORM = CONFIGS / "platform.yaml"
 REPLY_IDS = {0x11, 0x12, 0x13}
@@ -49,8 +47,7 @@ class ClockRig:
         self.codec = codec_for_config(PLATFORM, cfg.joints)
         self.arm_bus = can.Bus(interface="virtual", channel=chan)
         self.spy_bus = can.Bus(interface="virtual", channel=chan)
-        self.spy = Spy()
-        self.notifier = can.Notifier(self.spy_bus, [self.spy], timeout=0.01)
+        self.spy = Spy(self.spy_bus)
         self.sim = SimArm(
             cfg.arm,
             cfg.joints,
@@ -107,11 +104,8 @@ class ClockRig:
         return self
 
     def wait(self, cond, what: str, timeout: float = 60.0) -> None:
-        t_end = time.monotonic() + timeout
-        while not cond(self.daemon):
-            if time.monotonic() > t_end:
-                raise AssertionError(f"timed out waiting for {what}; status {self.daemon.status()}")
-            time.sleep(0.002)
+        if not until(lambda: cond(self.daemon), timeout):
+            raise AssertionError(f"timed out waiting for {what}; status {self.daemon.status()}")
 
     def cycles(self, n: int) -> None:
         k0 = self.daemon.k
@@ -120,7 +114,6 @@ class ClockRig:
     def close(self) -> None:
         self.daemon.shutdown()
         self.loop.join(5)
-        self.notifier.stop()
         for b in (self.arm_bus, self.spy_bus):
             b.shutdown()
         self.bus.shutdown()
@@ -233,8 +226,7 @@ def test_a_wrapped_position_in_hold_faults_without_a_torque_from_it(clock_rig, m
     assert hit.is_set()
     assert d.fault_reason.startswith("implausible_feedback: joint 0 position"), d.fault_reason
     assert r.stale_steps == []  # no torque was computed from the reading (nor from any other old one)
-    time.sleep(0.1)
-    _zero_then_exit(r, r.spy.frames[n0:])
+    _zero_then_exit(r, r.spy.wait_for(exited, "exit motor mode to every joint", n0))
 
 
 def _enabled(clock_rig, state: str) -> tuple[ClockRig, Daemon]:
@@ -345,8 +337,7 @@ def test_a_signal_while_running_ends_with_zero_then_exit_for_every_joint(clock_r
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    assert not r.loop.is_alive()
-    time.sleep(0.1)
+    assert not r.loop.is_alive()  # so every frame it sent is in the spy's queue
     after = [m for m in r.spy.frames[n0:] if m.arbitration_id in (1, 2, 3)]
     assert [bytes(m.data) for m in after[-3:]] == [EXIT_MOTOR_MODE] * 3
     _zero_then_exit(r, after)
@@ -368,7 +359,6 @@ def test_an_exception_escaping_the_loop_ends_with_zero_then_exit(clock_rig, monk
     r.loop.join(10)
     assert not r.loop.is_alive()
     assert [str(e) for e in escaped] == ["a bug in the controller"]  # it escaped run(), after the frames
-    time.sleep(0.1)
     after = [m for m in r.spy.frames[n0:] if m.arbitration_id in (1, 2, 3)]
     _zero_then_exit(r, after)
     assert not any(m.enabled for m in r.sim.motors)

@@ -9,7 +9,8 @@ import pytest
 
 from ndoarm.daemon.feedback import MOTION_WINDOW, JointFeedback
 
-from .test_safety import CFG, _feed
+from .support import SAFETY_CFG as CFG
+from .support import feed_replies as _feed
 
 T = 1e-3
 

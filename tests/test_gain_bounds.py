@@ -20,7 +20,6 @@ from ndoarm.schema import DAEMON_SECTIONS
 from ndoarm.sim.config import Disturbance, SimConfig
 
 from .conftest import CONFIGS, ROOT
-from .test_daemon import rig  # noqa: F401  (the fixture)
 
 HANG = (0.0, -1.5707963, 0.0)
 # finding 4's absurd values, each with the bound its error must name
@@ -96,7 +95,7 @@ def test_a_parameter_set_with_gains_beyond_its_motors_is_no_daemon_config():
         load_config("paper-sim")
 
 
-def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):  # noqa: F811
+def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):
     r = rig(SimConfig(pace="lockstep", q0=HANG))
     d = r.daemon
     d.enable()
@@ -109,7 +108,7 @@ def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):  # noqa: F811
     assert d.state == State.HOLD and np.abs(rows[:, 17:20]).max() < 2.0  # nowhere near 18 N m
 
 
-def test_a_change_that_would_saturate_at_the_current_state_is_refused_with_the_figure(rig):  # noqa: F811
+def test_a_change_that_would_saturate_at_the_current_state_is_refused_with_the_figure(rig):
     push = Disturbance("step", 0, torque=5.0, time=0.0)  # the yaw holds against 5 N m
     r = rig(SimConfig(pace="lockstep", q0=HANG, disturbances=(push,)))
     d = r.daemon

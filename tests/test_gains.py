@@ -16,8 +16,7 @@ from ndoarm.daemon.safety import State
 from ndoarm.sim.config import Disturbance, SimConfig
 
 from .conftest import CONFIGS
-from .support import Ndod, run
-from .test_daemon import LOG, _tracking, rig  # noqa: F401  (the fixture)
+from .support import LOG, Ndod, run
 
 HANG = (0.0, -1.5707963, 0.0)
 
@@ -48,7 +47,7 @@ def test_saved_gains_are_read_back_over_the_config(tmp_path):
     assert load_saved(tmp_path / "none.yaml", c, LOG) is None
 
 
-def test_gains_change_bumplessly_in_hold_and_are_refused_while_running(rig):  # noqa: F811
+def test_gains_change_bumplessly_in_hold_and_are_refused_while_running(rig):
     push = Disturbance("step", 0, torque=1.0, time=0.0)  # D-hat ~ 1 N m in HOLD: a reset would show
     r = rig(SimConfig(pace="lockstep", q0=HANG, disturbances=(push,)))
     d = r.daemon

@@ -15,12 +15,8 @@ from ndoarm.daemon.homing_config import ambiguity_period, parse_homing
 from ndoarm.daemon.safety import State
 from ndoarm.sim.config import SimConfig
 
-from .conftest import CONFIGS
-from .test_daemon import rig  # noqa: F401  (the fixture)
+from .support import BANDS, CONFIGS, HANG, LSB
 
-HANG = (0.0, -1.5707963, 0.0)
-LSB = 25.0 / 65535  # one 16-bit position step of the platform's motors (+-12.5 rad)
-BANDS = {"joints": [{"method": "band", "band": b} for b in ([-0.3, 0.3], [-1.9, -1.25], [-0.3, 0.3])]}
 STOPS = {
     "joints": [
         {"method": "stop", "direction": -1, "angle": -0.5, "speed": 0.4},
@@ -117,7 +113,7 @@ def _truth_error(r) -> list[float]:
     return [abs(q[i] - r.sim.plant.q[i]) for i in range(3)]
 
 
-def test_band_homing_recovers_the_true_angles_and_enable_waits_for_it(rig):  # noqa: F811
+def test_band_homing_recovers_the_true_angles_and_enable_waits_for_it(rig):
     r = rig(SimConfig(pace="lockstep", q0=HANG, power_up_turns=(1, -2, 2)), homing=BANDS)
     d = r.daemon
     assert max(_truth_error(r)) > 0.6  # what the encoders say after power-up is off by whole periods
@@ -132,14 +128,14 @@ def test_band_homing_recovers_the_true_angles_and_enable_waits_for_it(rig):  # n
     assert d.state == State.HOLD
 
 
-def test_band_homing_refuses_a_joint_outside_its_band(rig):  # noqa: F811
+def test_band_homing_refuses_a_joint_outside_its_band(rig):
     r = rig(SimConfig(pace="lockstep", q0=(0.0, -1.5707963, 0.31)), homing=BANDS)
     with pytest.raises(RequestError, match=r"cannot home joint 2 \(elbow\): no angle"):
         r.daemon.home()
     assert not r.daemon.cal.joints[0].homed  # all or nothing
 
 
-def test_stop_homing_finds_each_stop_within_one_lsb_then_holds(rig):  # noqa: F811
+def test_stop_homing_finds_each_stop_within_one_lsb_then_holds(rig):
     sim = SimConfig(pace="lockstep", q0=HANG, power_up_turns=(-1, 2, 1), hard_stops=HARD_STOPS)
     r = rig(sim, homing=STOPS)
     d = r.daemon
@@ -156,7 +152,7 @@ def test_stop_homing_finds_each_stop_within_one_lsb_then_holds(rig):  # noqa: F8
         assert lo + 0.03 < r.sim.plant.q[i] < hi - 0.03 or i == 1
 
 
-def test_a_stop_beyond_the_position_limits_is_found_and_left_for_inside_them(rig):  # noqa: F811
+def test_a_stop_beyond_the_position_limits_is_found_and_left_for_inside_them(rig):
     """As on a real arm (and configs/vcan.yaml): the limits lie inside the hard stops."""
     lims = ((-1.2, 1.2), (-1.7, 1.7), (-1.2, 1.2))
     stops = ((-1.3, 1.3), (-1.9, 1.5), (-1.3, 1.3))
@@ -179,7 +175,7 @@ def test_a_stop_beyond_the_position_limits_is_found_and_left_for_inside_them(rig
     assert max(_truth_error(r)) <= LSB, _truth_error(r)
 
 
-def test_stop_homing_without_a_stop_faults_after_max_travel(rig):  # noqa: F811
+def test_stop_homing_without_a_stop_faults_after_max_travel(rig):
     homing = {
         "joints": [
             {"method": "stop", "direction": -1, "angle": -0.5, "speed": 0.5, "max_travel": 0.3},
@@ -195,7 +191,7 @@ def test_stop_homing_without_a_stop_faults_after_max_travel(rig):  # noqa: F811
     assert not d.cal.joints[0].homed
 
 
-def test_manual_zero_by_offset_or_by_the_set_zero_frame(rig):  # noqa: F811
+def test_manual_zero_by_offset_or_by_the_set_zero_frame(rig):
     homing = {"joints": [{"method": "manual", "pose": 0.0}, {"method": "manual"}, {}]}
     r = rig(SimConfig(pace="lockstep", q0=HANG, power_up_turns=(2, 1, 0)), homing=homing)
     d = r.daemon

@@ -4,30 +4,17 @@ through reset (+ home) without a restart. A motor power cycle mid-run also unhom
 
 from __future__ import annotations
 
-import can
 import pytest
 
 from ndoarm.daemon import RequestError
 from ndoarm.daemon.safety import State
 from ndoarm.motor import EXIT_MOTOR_MODE
-from ndoarm.sim.config import SimConfig
-from ndoarm.sim.inject import OP_ERROR_FRAME, OP_FAULT, OP_POWER_CUT, OP_TEMPERATURE, make_inject
+from ndoarm.sim.inject import OP_ERROR_FRAME, OP_FAULT, OP_POWER_CUT, OP_TEMPERATURE
 
-from .test_daemon import _tracking, rig  # noqa: F401  (the fixture)
-from .test_homing import BANDS, HANG, LSB
+from .support import BANDS, LSB, exited, inject_sim, tracking
+from .support import inject as _inject
 
-INJECT_ID = 0x1F0ADA00
 PASSIVE, BUS_OFF, RESTARTED, ACTIVE = 0, 1, 2, 4
-
-
-def _sim(**kw) -> SimConfig:
-    return SimConfig(pace="lockstep", q0=HANG, inject_id=INJECT_ID, **kw)
-
-
-def _inject(r, op: int, joint: int, value: float) -> None:
-    r.spy_bus.send(
-        can.Message(arbitration_id=INJECT_ID, is_extended_id=True, data=make_inject(op, joint, value))
-    )
 
 
 def _faulted_within_3_cycles_with_zero_torque(r, n0: int, start: str, silent: bool = False) -> None:
@@ -39,7 +26,7 @@ def _faulted_within_3_cycles_with_zero_torque(r, n0: int, start: str, silent: bo
     k_inject = round(r.sim.last_inject_t / d.T) - 1  # the arm's clock runs one period ahead of the daemon's
     assert d.fault_k - k_inject - (1 if silent else 0) <= 3, (d.fault_k, k_inject)
     print(f"{start}: FAULT {d.fault_k - k_inject} cycles after the injection")
-    frames = r.spied(n0)
+    frames = r.spy.wait_for(exited, "exit motor mode to every joint", n0)  # sent in the FAULT's cycle
     for cmd_id in (1, 2, 3):
         mine = [m for m in frames if m.arbitration_id == cmd_id]
         exits = [i for i, m in enumerate(mine) if bytes(m.data) == EXIT_MOTOR_MODE]
@@ -70,11 +57,13 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_an_injected_fault_faults_within_3_cycles_and_recovers_without_a_restart(rig, case):  # noqa: F811
+def test_an_injected_fault_faults_within_3_cycles_and_recovers_without_a_restart(rig, case):
     inject, reason, undo = CASES[case]
-    r = rig(_sim(), replies_timeout=0.02)
+    # a power cut silences the motors: each silent cycle lasts replies_timeout (wall time), so short there;
+    # elsewhere the default, so that a starved simulated-arm thread cannot look like a silent arm
+    r = rig(inject_sim(), **({"replies_timeout": 0.02} if case == "power cut" else {}))
     d = r.daemon
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 0.7)
     n0 = len(r.spy.frames)
     _inject(r, *inject)
@@ -97,11 +86,11 @@ def test_an_injected_fault_faults_within_3_cycles_and_recovers_without_a_restart
     assert d.state == State.HOLD
 
 
-def test_a_power_cycle_mid_run_faults_unhomes_and_home_recovers_the_angles(rig):  # noqa: F811
-    r = rig(_sim(power_up_turns=(1, -2, 2)), replies_timeout=0.02, homing=BANDS)
+def test_a_power_cycle_mid_run_faults_unhomes_and_home_recovers_the_angles(rig):
+    r = rig(inject_sim(power_up_turns=(1, -2, 2)), replies_timeout=0.02, homing=BANDS)
     d = r.daemon
     d.home()
-    _tracking(r)
+    tracking(r)
     r.wait_sim_time(d.t + 0.5)
     n0 = len(r.spy.frames)
     _inject(r, OP_POWER_CUT, 0, 0.1)

@@ -10,17 +10,17 @@ import pytest
 
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.plans import TrajectoryStore
+from ndoarm.daemon.requests import Request
 from ndoarm.daemon.safety import State
 from ndoarm.sim.config import SimConfig
 from ndoarm.trajectory import Waypoints
 
-from .test_daemon import PLATFORM, rig  # noqa: F401  (the fixture)
+from .support import HANG, PLATFORM, setpoint
 
-HANG = (0.0, -1.5707963, 0.0)
 Q1, QREF1 = 5, 11  # telemetry columns q1, q_ref1 (joint 0)
 
 
-def test_stream_begin_without_a_setpoint_holds_the_pose(rig):  # noqa: F811
+def test_stream_begin_without_a_setpoint_holds_the_pose(rig):
     """Finding 1: after 1 s the shoulder was at -1.25 rad instead of the held -1.57."""
     r = rig(SimConfig(pace="lockstep", q0=HANG))
     d = r.daemon
@@ -37,7 +37,7 @@ def test_stream_begin_without_a_setpoint_holds_the_pose(rig):  # noqa: F811
     assert d.state == State.STREAMING  # still waiting for its first setpoint, holding
 
 
-def test_a_stream_that_goes_silent_near_a_limit_stops_inside_it(rig):  # noqa: F811
+def test_a_stream_that_goes_silent_near_a_limit_stops_inside_it(rig):
     """Finding 2: yaw streamed 0 -> 2.9 rad at 2 rad/s in 100 Hz setpoints, then nothing: the reference
     coasted on and the arm faulted position_limit at 3.02-3.07 rad (limit 3.0)."""
     r = rig(SimConfig(pace="lockstep", q0=HANG))
@@ -45,14 +45,9 @@ def test_a_stream_that_goes_silent_near_a_limit_stops_inside_it(rig):  # noqa: F
     d.enable()
     d.stream_begin()
     n0 = d.ring.count
-    t0 = d.t
-    x = 0.0
-    i = 0
-    while x < 2.9:
-        i += 1
-        r.wait_sim_time(t0 + i / 100.0)
-        x = min(2.9, 2.0 * i / 100.0)
-        d.setpoint((x, HANG[1], 0.0), qd=(2.0, 0.0, 0.0))
+    xs = [min(2.9, 2.0 * i / 100.0) for i in range(1, 146)]  # 100 Hz, to 2.9 (i = 145)
+    reqs = r.in_cadence([setpoint((x, HANG[1], 0.0), qd=(2.0, 0.0, 0.0)) for x in xs], every=10)
+    assert [q.error for q in reqs] == [None] * len(xs)
     r.wait(lambda d: d.state in (State.HOLD, State.FAULT), "the stop after the holdover", timeout=60)
     assert d.state == State.HOLD, d.fault_reason
     rows, _, _ = d.ring.read(n0)
@@ -135,18 +130,16 @@ def test_a_plan_error_names_the_time_in_the_file(cfg):
     assert 1.0 < t_file < 2.0, msg
 
 
-def test_the_operators_stop_ends_a_stream_smoothly(rig):  # noqa: F811
+def test_the_operators_stop_ends_a_stream_smoothly(rig):
     """Review: `stop` was refused while STREAMING ("stop needs RUNNING"); it now ends the stream as
     stream_end does (the smooth stop, then HOLD)."""
     r = rig(SimConfig(pace="lockstep", q0=HANG))
     d = r.daemon
     d.enable()
     d.stream_begin()
-    t0 = d.t
-    for i in range(1, 11):
-        r.wait_sim_time(t0 + i / 100.0)
-        d.setpoint((0.005 * i, HANG[1], 0.0))
-    res = d.stop_motion()
-    assert res["state"] == "STOPPING"
+    stop = Request("stop", {})  # 10 ms after the last setpoint: the stream still on (holdover 0.1 s)
+    reqs = r.in_cadence([*(setpoint((0.005 * i, HANG[1], 0.0)) for i in range(1, 11)), stop], every=10)
+    assert [q.error for q in reqs] == [None] * 11
+    assert stop.result["state"] == "STOPPING"
     r.wait(lambda d: d.state in (State.HOLD, State.FAULT), "the stop", timeout=60)
     assert d.state == State.HOLD, d.fault_reason

@@ -10,10 +10,11 @@ import pytest
 
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.safety import Safety, SafetyConfig
-from ndoarm.motor import JointReply
 
-LIMITS = ((-3.0, 3.0), (-1.7, 1.7), (-2.6, 2.6))
-CFG = SafetyConfig(torque_limit=(18.0, 18.0, 7.0), position_limits=LIMITS)
+from .support import SAFETY_CFG as CFG
+from .support import feed_replies as _feed
+from .support import joint_reply as _reply
+
 Z = (0.0, 0.0, 0.0)
 
 
@@ -66,18 +67,6 @@ def test_the_clamp_counts_and_a_joint_held_at_its_limit_faults_after_max_saturat
     assert s.check_saturation().startswith("torque_saturated: joint 2 at its 7 N m limit for 11 cycles")
     s.clamp((0.0, 0.0, 6.9))  # one cycle inside the limit resets the count
     assert s.check_saturation() is None and s.counters.clamped == [0, 0, 11]
-
-
-def _reply(joint: int, q: float, qd: float) -> JointReply:
-    return JointReply(joint, q, qd, 0.0, 30.0, 0, True, q)
-
-
-def _feed(fb: JointFeedback, k: int, q: tuple, qd: tuple, stamp: float | None = None) -> str | None:
-    fb.commanded(float(k) - 0.5)
-    for i in range(3):
-        fb.on_reply(_reply(i, q[i], qd[i]), float(k) if stamp is None else stamp, float(k))
-    fb.end_read(k, False)
-    return fb.inconsistency
 
 
 def test_consecutive_replies_must_be_physically_consistent():

@@ -4,6 +4,7 @@ behind), the holdover's smooth stop to rest; in the daemon with the simulated ar
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -13,11 +14,10 @@ from ndoarm.daemon.safety import State
 from ndoarm.daemon.streaming import Stream, StreamingConfig, check_setpoint
 from ndoarm.sim.config import SimConfig
 
-from .test_daemon import rig  # noqa: F401  (the fixture)
+from .support import HANG, setpoint
 
 LIMS = ((-3.0, 3.0), (-1.7, 1.7), (-2.6, 2.6))
 VEL = (10.0, 10.0, 10.0)
-HANG = (0.0, -1.5707963, 0.0)
 
 
 def test_a_setpoint_is_checked_against_limits_and_the_step_bound():
@@ -56,16 +56,13 @@ def test_the_reference_is_smooth_between_100_hz_setpoints_and_stops_on_holdover(
     assert lag.max() < 0.01, lag.max()
 
 
-def _stream_sine(r, d, seconds: float, rate_hz: float = 100.0) -> None:
-    t0 = d.t
-    n = int(seconds * rate_hz)
-    for i in range(1, n + 1):
-        r.wait_sim_time(t0 + i / rate_hz)
-        x = 0.15 * (1.0 - math.cos(2 * math.pi * 0.5 * i / rate_hz))  # from rest
-        d.setpoint((x, HANG[1] + 0.5 * x, x))
+def _sine(n: int, rate_hz: float = 100.0) -> list[tuple[float, float, float]]:
+    """``n`` setpoints at ``rate_hz`` of a 0.5 Hz cosine from rest."""
+    xs = (0.15 * (1.0 - math.cos(2 * math.pi * 0.5 * i / rate_hz)) for i in range(1, n + 1))
+    return [(x, HANG[1] + 0.5 * x, x) for x in xs]
 
 
-def test_streaming_in_the_daemon_then_a_holdover_decelerates_to_rest_and_holds(rig):  # noqa: F811
+def test_streaming_in_the_daemon_then_a_holdover_decelerates_to_rest_and_holds(rig):
     r = rig(SimConfig(pace="lockstep", q0=HANG))
     d = r.daemon
     with pytest.raises(RequestError, match="stream_begin needs HOLD"):
@@ -74,10 +71,14 @@ def test_streaming_in_the_daemon_then_a_holdover_decelerates_to_rest_and_holds(r
     res = d.stream_begin()
     assert res["state"] == "STREAMING" and d.state == State.STREAMING
     n0 = d.ring.count
-    _stream_sine(r, d, 0.5)  # stops mid-motion: at its fastest, 0.47 rad/s
-    with pytest.raises(RequestError, match=r"setpoint refused: joint 0 .* from the previous one"):
-        d.setpoint((2.0, HANG[1], 0.0))
-    assert d.state == State.STREAMING  # a refused setpoint changes nothing
+    after: list[State] = []  # the state once the refused one was taken
+    bad = setpoint((2.0, HANG[1], 0.0), on_done=lambda _: after.append(d.state))
+    # 0.5 s at 100 Hz, stopping mid-motion (at its fastest, 0.47 rad/s), then one 10 ms later too far
+    reqs = r.in_cadence([*map(setpoint, _sine(50)), bad], every=10)
+    assert [q.error for q in reqs[:-1]] == [None] * 50
+    assert isinstance(bad.error, RequestError)
+    assert re.search(r"setpoint refused: joint 0 .* from the previous one", str(bad.error)), bad.error
+    assert after == [State.STREAMING]  # a refused setpoint changes nothing
     r.wait(lambda d: d.state == State.HOLD, "the holdover's stop", timeout=60)
     rows, _, _ = d.ring.read(n0)
     cols = {name: i for i, name in enumerate(("k", "t", "state"))}

@@ -66,7 +66,7 @@ def test_no_torque_jump_at_the_end_of_the_paper_trajectory():
     from ndoarm.sim.config import SimConfig
     from ndoarm.telemetry import COLUMNS
 
-    from .test_daemon import Rig
+    from .support import Rig
 
     r = Rig(SimConfig(pace="lockstep", q0=(0.0, 0.0, 0.0))).start()
     try:
