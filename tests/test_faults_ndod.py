@@ -22,7 +22,7 @@ import pytest
 from ndoarm.ipc import MAX_CLIENTS, Client, IpcError, check_dir
 from ndoarm.ipc.requests import SCHEMA
 
-from .support import BIN, Ndod, _config, _raw, run
+from .support import BIN, Ndod, _config, _raw, run, wait_until
 
 ROOT_ONLY = pytest.mark.skipif(os.getuid() != 0, reason="needs root to act as another uid")
 
@@ -53,7 +53,8 @@ def test_sighup_while_running_ends_cleanly_with_zero_then_exit(tmp_path, capsys)
     try:
         assert run(capsys, d.ctl("enable"))[0] == 0
         assert run(capsys, d.ctl("start", "paper"))[0] == 0
-        time.sleep(0.5)
+        t0 = d.status()["t"]
+        d.wait_status(lambda st: st["t"] >= t0 + 0.5, "0.5 s into the run")
         d.proc.send_signal(signal.SIGHUP)
         rc = d.proc.wait(10)
     finally:
@@ -134,6 +135,12 @@ def test_a_fake_server_is_not_believed(tmp_path, capsys):
 # --- item 5: the e-stop always gets through, and no request pattern slows the loop ------------------------
 
 
+def _taken(c: Client) -> int:
+    """The connections the server has taken: admitted, or put in the overflow queue (or refused busy)."""
+    ipc = c.call("stats")["ipc"]
+    return ipc["accepted"] + ipc["overflow"]
+
+
 def _hold(sock: Path, n: int) -> list[socket.socket]:
     held = []
     for _ in range(n):
@@ -149,11 +156,13 @@ def test_estop_gets_through_with_idle_clients_connected(tmp_path, capsys, idle):
     held: list[socket.socket] = []
     try:
         assert run(capsys, d.ctl("enable"))[0] == 0
-        held = _hold(d.sock, idle)
-        time.sleep(0.3)
-        t0 = time.monotonic()
-        rc, out, err = run(capsys, d.ctl("estop"))
-        dt = time.monotonic() - t0
+        with Client(d.sock) as watch:  # one busy slot: the server's count of the connections it took
+            taken = _taken(watch)
+            held = _hold(d.sock, idle)
+            wait_until(lambda: _taken(watch) >= taken + idle, f"the server taking {idle}", 60, 0.02)
+            t0 = time.monotonic()
+            rc, out, err = run(capsys, d.ctl("estop"))
+            dt = time.monotonic() - t0
         print(f"estop with {idle} idle clients: {dt * 1e3:.1f} ms")
         assert rc == 0 and out.startswith("state FAULT"), (out, err)
     finally:
@@ -177,7 +186,8 @@ def test_a_status_flood_does_not_lock_out_estop_nor_stop_the_loop(ndod, capsys):
     for t in threads:
         t.start()
     try:
-        time.sleep(1.0)
+        # the flood answered, and the loop ran on under it (its rate: bench/bench_isolation.py)
+        st = ndod.wait_status(lambda st: answered[0] > 50 and st["k"] > k0 + 500, "50 answers, 500 cycles")
         assert run(capsys, ndod.ctl("enable"))[0] == 0
         rc, out, _ = run(capsys, ndod.ctl("estop"))
         assert rc == 0 and out.startswith("state FAULT")
@@ -186,7 +196,7 @@ def test_a_status_flood_does_not_lock_out_estop_nor_stop_the_loop(ndod, capsys):
         stop.set()
         for t in threads:
             t.join(5)
-    assert answered[0] > 50 and k1 > k0 + 500  # the loop ran on (its rate: bench/bench_isolation.py)
+    assert k1 > st["k"]  # and on, through the enable and the e-stop
     assert run(capsys, ndod.ctl("reset"))[0] == 0
 
 
@@ -268,8 +278,9 @@ def test_a_240_s_trajectory_loads_while_the_arm_runs(tmp_path, capsys):
         d.wait_state("HOLD")
         rc, out, _ = run(capsys, d.ctl("start", "long"))
         assert rc == 0 and "RUNNING" in out  # a 240 s plan reaches the loop and runs
-        time.sleep(1.0)
-        assert d.status()["state"] == "RUNNING"
+        t0 = d.status()["t"]
+        st = d.wait_status(lambda st: st["state"] != "RUNNING" or st["t"] >= t0 + 1.0, "1 s of the run")
+        assert st["state"] == "RUNNING", st
     finally:
         d.stop()
 
@@ -282,10 +293,7 @@ def test_clock_pacing_with_the_embedded_arm_runs_the_paper_trajectory_without_a_
     try:
         assert run(capsys, d.ctl("enable"))[0] == 0
         assert run(capsys, d.ctl("start", "paper"))[0] == 0
-        t_end = time.monotonic() + 20
-        while time.monotonic() < t_end and d.status()["state"] == "RUNNING":
-            time.sleep(0.2)
-        st = d.status()
+        st = d.wait_status(lambda st: st["state"] != "RUNNING", "the end of the run", 60)
         assert st["state"] == "HOLD" and not st["fault"], st
         stats = Client(d.sock).connect().call("stats")
         assert stats["pacing"] == "clock" and stats["faults"] == 0

@@ -4,9 +4,8 @@ the calibration persisted in the state directory and read back at the next start
 from __future__ import annotations
 
 import json
-import time
 
-from .support import Ndod, run
+from .support import Ndod, run, wait_until
 
 SIM_BAND = """
 homing:
@@ -41,9 +40,7 @@ def test_enable_waits_for_home_and_the_calibration_persists(tmp_path, capsys):
         rc, out, err = run(capsys, d.ctl("home"))
         assert rc == 0 and out.count(" yes ") == 3 and "band" in out, out + err
         f = state / "calibration-ndoarm-sim.json"
-        t_end = time.monotonic() + 10
-        while not f.exists() and time.monotonic() < t_end:
-            time.sleep(0.1)
+        wait_until(f.exists, f"{f.name} written", 10)
         saved = json.loads(f.read_text())
         assert [j["by"] for j in saved["joints"]] == ["band"] * 3 and saved["joints"][0]["at"]
         assert abs(saved["joints"][1]["offset"] + 2 * 2 * 3.141592653589793 / 9) < 1e-9  # turns -2
@@ -75,9 +72,7 @@ def test_home_moves_the_stop_joints_with_progress_and_ends_holding(tmp_path, cap
 def test_clear_faults_clears_a_latched_motor_fault(tmp_path, capsys):
     d = Ndod(tmp_path, yaml="sim:\n  faults: {errors: [{joint: 2, time: 0.2, code: 12}]}\n")
     try:
-        t_end = time.monotonic() + 20
-        while not d.status()["joints"][2]["fault"] and time.monotonic() < t_end:
-            time.sleep(0.05)
+        d.wait_status(lambda st: st["joints"][2]["fault"], "joint 2's fault", 20)
         rc, out, _ = run(capsys, d.ctl("status"))
         assert "coil over-temperature" in out
         rc, out, err = run(capsys, d.ctl("clear-faults"))

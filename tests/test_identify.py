@@ -11,7 +11,7 @@ import yaml
 from ndoarm.cli import main as ndoctl
 from ndoarm.identify.friction import fit, sweep
 
-from .support import Ndod
+from .support import Ndod, wait_until
 
 HOLD = (0.0, -1.2, 0.3)
 
@@ -91,7 +91,6 @@ def test_speeds_must_be_positive_numbers(capsys):
 
 def test_a_fault_during_a_sweep_ends_the_identification_at_once(tmp_path, capsys):
     import threading
-    import time
 
     from ndoarm.client import Arm
 
@@ -103,9 +102,7 @@ def test_a_fault_during_a_sweep_ends_the_identification_at_once(tmp_path, capsys
         th = threading.Thread(target=lambda: got.append(ndoctl(d.ctl(*argv, "--out", str(tmp_path / "f")))))
         th.start()
         with Arm(d.sock) as arm:
-            t_end = time.monotonic() + 30
-            while arm.status()["state"] != "RUNNING" and time.monotonic() < t_end:
-                time.sleep(0.02)
+            wait_until(lambda: arm.status()["state"] == "RUNNING", "the identification's run", 30)
             arm.estop()
         th.join(30)
         assert got == [1]

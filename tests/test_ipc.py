@@ -24,7 +24,7 @@ from ndoarm.ipc import MAX_LINE, Client, IpcError
 from ndoarm.ipc.requests import validate
 
 from .conftest import CONFIGS, ROOT
-from .support import BIN, Ndod, _config, _raw, run
+from .support import BIN, Ndod, _config, _raw, run, until
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,8 @@ def test_every_verb_human_and_json(ndod, capsys, tmp_path):
     ndod.wait_state("HOLD")  # the approach and the 2 s wave ran to the end
     rc, out, _ = run(capsys, ndod.ctl("start", "paper"))
     assert rc == 0 and "RUNNING" in out
-    time.sleep(1.0)
+    t0 = ndod.status()["t"]
+    ndod.wait_status(lambda st: st["t"] >= t0 + 1.0, "1 s of the run")
     rc, out, _ = run(capsys, ndod.ctl("stop"))
     assert rc == 0 and out.startswith("state STOPPING")
     ndod.wait_state("HOLD")
@@ -408,9 +409,7 @@ def test_ndoctl_finds_ndod_started_as_the_unit_starts_it(tmp_path, capsys, monke
         env=env,
     )
     try:
-        t_end = time.monotonic() + 30
-        while not (rd / f"{chan}.sock").exists() and p.poll() is None and time.monotonic() < t_end:
-            time.sleep(0.05)
+        until(lambda: (rd / f"{chan}.sock").exists() or p.poll() is not None, 30, 0.05)
         rc, out, err = run(capsys, ["status", "--config", str(cfg), "--bus", chan])
         assert rc == 0 and out.startswith("state IDLE"), (
             out + err + (tmp_path / "ndod.log").read_text()[-1500:]

@@ -15,7 +15,6 @@ import shutil
 import socket
 import tempfile
 import threading
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -28,19 +27,13 @@ from ndoarm.ipc import MAX_CLIENTS, Client, IpcError
 from ndoarm.logs import setup as setup_logs
 
 from .conftest import CONFIGS
-from .support import Ndod
+from .support import Ndod, until
 
 LOG = setup_logs("error", json=True)
 
 
 def _until(cond: Callable[[], bool], timeout: float = 20.0) -> bool:
-    """Wait for ``cond`` (polled: the event is another thread's or process's), at most ``timeout``."""
-    t_end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > t_end:
-            return False
-        time.sleep(0.01)
-    return True
+    return until(cond, timeout, 0.01)
 
 
 @contextlib.contextmanager
