@@ -138,3 +138,82 @@ def test_each_layer_imports_only_the_layers_above_it():
     g = _graph()
     bad = sorted(f"{m} -> {x}" for m in g for x in g[m] if _layer(x) > _layer(m))
     assert bad == []
+
+
+# --- the tests' own rules (CONTRIBUTING: tests wait for events, never for time; randomness seeded) -------
+
+TESTS = Path(__file__).resolve().parent
+SHARED = ("support", "conftest")  # the modules a test module may import helpers from
+# where a test may call time.sleep: the one polling helper, and a test whose behaviour is a late caller
+SLEEP_OK = {("support.py", "until"), ("test_daemon.py", "test_timer_skips_missed_periods_and_counts_them")}
+SEEDED = ("random.Random", "np.random.default_rng", "numpy.random.default_rng", "default_rng")
+
+
+def _dotted(node: ast.AST) -> str:
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        return f"{_dotted(node.value)}.{node.attr}"
+    return ""
+
+
+def _rule_breaks(name: str, source: str) -> list[str]:
+    """What a test module ``name`` does against the rules: an import from another test module, a
+    time.sleep outside SLEEP_OK, a seed from hash() (randomized per process for str), a generator
+    without a seed or the global one."""
+    out = []
+    tree = ast.parse(source)
+    where: dict[ast.AST, str] = {}
+    for f in ast.walk(tree):
+        if isinstance(f, ast.FunctionDef | ast.AsyncFunctionDef):
+            for n in ast.walk(f):
+                where.setdefault(n, f.name)
+    for n in sorted((n for n in ast.walk(tree) if hasattr(n, "lineno")), key=lambda n: n.lineno):
+        if isinstance(n, ast.ImportFrom):
+            mods = [n.module] if n.module else [a.name for a in n.names]  # from . import test_x
+            for m in mods:
+                top = m.removeprefix("tests.").split(".")[0]
+                if (n.level or m.startswith("tests.")) and top.startswith("test_"):
+                    out.append(f"{name}:{n.lineno} imports from {top}: move it to support.py")
+        if not isinstance(n, ast.Call):
+            continue
+        f = _dotted(n.func)
+        if f in ("time.sleep", "sleep") and (name, where.get(n, "")) not in SLEEP_OK:
+            out.append(f"{name}:{n.lineno} sleeps in {where.get(n, 'the module')}: wait for the event")
+        elif f == "hash":
+            out.append(f"{name}:{n.lineno} hash(): randomized per process, use zlib.crc32")
+        elif f in SEEDED and not (n.args or n.keywords):
+            out.append(f"{name}:{n.lineno} {f}() without a seed")
+        elif f.startswith(("random.", "np.random.", "numpy.random.")) and f not in SEEDED:
+            out.append(f"{name}:{n.lineno} {f}(): the global generator, unseeded")
+    return out
+
+
+BAD = """
+import random, time
+import numpy as np
+from .test_ipc import Ndod
+from . import test_daemon
+def test_x():
+    time.sleep(0.1)
+    rnd = random.Random(hash(("a", 1)))
+    np.random.default_rng()
+    random.random()
+"""
+
+
+def test_the_rule_check_finds_each_break():
+    got = [b.split(" ", 1)[1] for b in _rule_breaks("bad.py", BAD)]
+    assert got == [
+        "imports from test_ipc: move it to support.py",
+        "imports from test_daemon: move it to support.py",
+        "sleeps in test_x: wait for the event",
+        "hash(): randomized per process, use zlib.crc32",
+        "np.random.default_rng() without a seed",
+        "random.random(): the global generator, unseeded",
+    ], got
+
+
+def test_no_test_imports_another_sleeps_for_an_event_or_draws_unseeded():
+    breaks = [b for p in sorted(TESTS.glob("*.py")) for b in _rule_breaks(p.name, p.read_text())]
+    assert breaks == []
