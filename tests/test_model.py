@@ -24,8 +24,6 @@ from ndoarm.control.plant import rk4_hold
 
 from .conftest import CONFIGS
 
-RNG = np.random.default_rng(12345)
-
 
 def _arms(paper_arm, platform_arm):
     from dataclasses import replace
@@ -42,31 +40,31 @@ def test_load_arm_reads_both_parameter_sets():
     assert platform.rotor_inertia[0] > 0.0
 
 
-def test_mass_matrix_symmetric_positive_definite(paper_arm, platform_arm):
+def test_mass_matrix_symmetric_positive_definite(paper_arm, platform_arm, rng):
     for arm in _arms(paper_arm, platform_arm):
         for _ in range(500):
-            M = mass_matrix(arm, RNG.uniform(-np.pi, np.pi, 3))
+            M = mass_matrix(arm, rng.uniform(-np.pi, np.pi, 3))
             assert np.allclose(M, M.T, atol=0.0)
             assert np.linalg.eigvalsh(M).min() > 0.0
 
 
-def test_rotor_inertia_adds_to_the_diagonal(paper_arm):
+def test_rotor_inertia_adds_to_the_diagonal(paper_arm, rng):
     from dataclasses import replace
 
     r = (0.1, 0.2, 0.3)
-    q = RNG.uniform(-np.pi, np.pi, 3)
+    q = rng.uniform(-np.pi, np.pi, 3)
     diff = mass_matrix(replace(paper_arm, rotor_inertia=r), q) - mass_matrix(paper_arm, q)
     assert np.allclose(diff, np.diag(r))
 
 
-def test_mdot_minus_2c_is_skew(paper_arm, platform_arm):
+def test_mdot_minus_2c_is_skew(paper_arm, platform_arm, rng):
     h = 1e-6
     for arm in _arms(paper_arm, platform_arm):
         worst = 0.0
         for _ in range(300):
-            q = RNG.uniform(-np.pi, np.pi, 3)
-            qd = RNG.uniform(-3, 3, 3)
-            x = RNG.uniform(-1, 1, 3)
+            q = rng.uniform(-np.pi, np.pi, 3)
+            qd = rng.uniform(-3, 3, 3)
+            x = rng.uniform(-1, 1, 3)
             Mdot = (mass_matrix(arm, q + h * qd) - mass_matrix(arm, q - h * qd)) / (2 * h)
             N = Mdot - 2.0 * coriolis_matrix(arm, q, qd)
             scale = np.abs(Mdot).max() + 1e-12
@@ -74,11 +72,11 @@ def test_mdot_minus_2c_is_skew(paper_arm, platform_arm):
         assert worst < 1e-7
 
 
-def test_gravity_is_gradient_of_potential(paper_arm, platform_arm):
+def test_gravity_is_gradient_of_potential(paper_arm, platform_arm, rng):
     h = 1e-6
     for arm in _arms(paper_arm, platform_arm):
         for _ in range(200):
-            q = RNG.uniform(-np.pi, np.pi, 3)
+            q = rng.uniform(-np.pi, np.pi, 3)
             grad = np.array(
                 [
                     (
@@ -92,12 +90,12 @@ def test_gravity_is_gradient_of_potential(paper_arm, platform_arm):
             assert np.allclose(gravity(arm, q), grad, rtol=1e-6, atol=1e-8)
 
 
-def test_coriolis_is_the_christoffel_form(paper_arm):
+def test_coriolis_is_the_christoffel_form(paper_arm, rng):
     """C qd equals the Lagrangian velocity term Mdot qd - 1/2 d/dq (qd^T M qd)."""
     h = 1e-6
     for _ in range(100):
-        q = RNG.uniform(-np.pi, np.pi, 3)
-        qd = RNG.uniform(-2, 2, 3)
+        q = rng.uniform(-np.pi, np.pi, 3)
+        qd = rng.uniform(-2, 2, 3)
         Mdot = (mass_matrix(paper_arm, q + h * qd) - mass_matrix(paper_arm, q - h * qd)) / (2 * h)
         dT = np.array(
             [
@@ -112,14 +110,14 @@ def test_coriolis_is_the_christoffel_form(paper_arm):
         assert np.allclose(coriolis_matrix(paper_arm, q, qd) @ qd, Mdot @ qd - dT, atol=1e-6)
 
 
-def test_fused_forward_dynamics_matches_public_functions(paper_arm, platform_arm):
+def test_fused_forward_dynamics_matches_public_functions(paper_arm, platform_arm, rng):
     for arm in _arms(paper_arm, platform_arm):
         k = consts(arm)
         for _ in range(300):
-            q = RNG.uniform(-np.pi, np.pi, 3)
-            qd = RNG.uniform(-3, 3, 3)
-            qd[RNG.integers(0, 3)] = 0.0  # exercise sgn(0) = 0
-            tau = RNG.uniform(-20, 20, 3)
+            q = rng.uniform(-np.pi, np.pi, 3)
+            qd = rng.uniform(-3, 3, 3)
+            qd[rng.integers(0, 3)] = 0.0  # exercise sgn(0) = 0
+            tau = rng.uniform(-20, 20, 3)
             want = np.linalg.solve(
                 mass_matrix(arm, q),
                 tau - coriolis_matrix(arm, q, qd) @ qd - gravity(arm, q) - friction(arm, qd),
@@ -128,7 +126,7 @@ def test_fused_forward_dynamics_matches_public_functions(paper_arm, platform_arm
             assert np.allclose(got, want, rtol=1e-10, atol=1e-10)
 
 
-def test_payload_is_a_point_mass_at_the_tip(platform_arm):
+def test_payload_is_a_point_mass_at_the_tip(platform_arm, rng):
     """Check the payload terms against kinetic energy computed from the tip's velocity directly."""
     from dataclasses import replace
 
@@ -136,8 +134,8 @@ def test_payload_is_a_point_mass_at_the_tip(platform_arm):
     with_p = replace(platform_arm, payload_mass=mp)
     _, l2, l3 = platform_arm.link_lengths
     for _ in range(100):
-        q = RNG.uniform(-np.pi, np.pi, 3)
-        qd = RNG.uniform(-2, 2, 3)
+        q = rng.uniform(-np.pi, np.pi, 3)
+        qd = rng.uniform(-2, 2, 3)
 
         def tip(q):
             rho = l2 * np.cos(q[1]) + l3 * np.cos(q[1] + q[2])
