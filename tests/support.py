@@ -281,15 +281,17 @@ class Ndod:
         with Client(self.sock) as c:
             return c.call("status")
 
-    def wait_status(self, cond: Callable[[dict], bool], what: str, timeout: float = 60) -> dict:
-        """The status once ``cond`` holds for it (polled over the socket)."""
+    def wait_status(
+        self, cond: Callable[[dict], bool], what: str, timeout: float = 60, poll: float = 0.05
+    ) -> dict:
+        """The status once ``cond`` holds for it (polled over the socket every ``poll`` s)."""
         last: list[dict] = []
 
         def ok() -> bool:
             last[:] = [self.status()]
             return cond(last[0])
 
-        if not until(ok, timeout, 0.05):
+        if not until(ok, timeout, poll):
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what}; status {last[0]}")
         return last[0]
 

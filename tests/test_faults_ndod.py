@@ -293,7 +293,8 @@ def test_clock_pacing_with_the_embedded_arm_runs_the_paper_trajectory_without_a_
     try:
         assert run(capsys, d.ctl("enable"))[0] == 0
         assert run(capsys, d.ctl("start", "paper"))[0] == 0
-        st = d.wait_status(lambda st: st["state"] != "RUNNING", "the end of the run", 60)
+        # polled as slowly as before: each status costs the clock-paced loop a round trip
+        st = d.wait_status(lambda st: st["state"] != "RUNNING", "the end of the run", 60, poll=0.2)
         assert st["state"] == "HOLD" and not st["fault"], st
         stats = Client(d.sock).connect().call("stats")
         assert stats["pacing"] == "clock" and stats["faults"] == 0
