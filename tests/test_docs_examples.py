@@ -21,7 +21,6 @@ import shlex
 import shutil
 import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from ndoarm.cli import main as ndoctl
 from ndoarm.ipc import Client, IpcError
 
 from .conftest import ROOT
+from .support import until, wait_until
 
 BIN = Path(sys.executable).parent
 DOCS = ("README.md", "docs/client.md")
@@ -234,21 +234,19 @@ class Session:
             return c.call("status")
 
     def _wait_ready(self) -> None:
-        t_end = time.monotonic() + 60
-        while time.monotonic() < t_end and self.proc.poll() is None:
+        def up() -> bool:
+            if self.proc.poll() is not None:
+                return True  # it exited: said below
             try:
-                if all(j["reply_age_cycles"] is not None for j in self.status()["joints"]):
-                    return
+                return all(j["reply_age_cycles"] is not None for j in self.status()["joints"])
             except IpcError:
-                pass
-            time.sleep(0.05)
-        raise RuntimeError(f"ndod did not come up: {(self.tmp / 'ndod.log').read_text()[-2000:]}")
+                return False
+
+        if not until(up, 60, 0.05) or self.proc.poll() is not None:
+            raise RuntimeError(f"ndod did not come up: {(self.tmp / 'ndod.log').read_text()[-2000:]}")
 
     def wait_state(self, state: str, timeout: float = 60.0) -> None:
-        t_end = time.monotonic() + timeout
-        while (now := self.status()["state"]) != state:
-            assert time.monotonic() < t_end, f"state {now}, expected {state}"
-            time.sleep(0.05)
+        wait_until(lambda: self.status()["state"] == state, f"state {state}", timeout, 0.05)
 
     def to_idle(self) -> None:
         with Client(self.sock) as c:

@@ -22,7 +22,6 @@ from ndoarm.sim.config import SimConfig
 from ndoarm.sim.inject import OP_CONTACT, make_inject
 
 from .conftest import CONFIGS, ROOT
-from .test_daemon import rig  # noqa: F401  (the fixture)
 
 HANG = (0.0, -1.5707963, 0.0)
 INJECT_ID = 0x1F0ADA00  # the simulated arm's injection frames (sim/inject.py)
@@ -99,7 +98,7 @@ def test_a_parameter_set_with_gains_beyond_its_motors_is_no_daemon_config():
         load_config("paper-sim")
 
 
-def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):  # noqa: F811
+def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):
     r = rig(SimConfig(pace="lockstep", q0=HANG))
     d = r.daemon
     d.enable()
@@ -112,7 +111,7 @@ def test_absurd_k1_in_hold_is_refused_and_the_arm_holds(rig):  # noqa: F811
     assert d.state == State.HOLD and np.abs(rows[:, 17:20]).max() < 2.0  # nowhere near 18 N m
 
 
-def test_a_change_that_would_saturate_at_the_current_state_is_refused_with_the_figure(rig):  # noqa: F811
+def test_a_change_that_would_saturate_at_the_current_state_is_refused_with_the_figure(rig):
     # the yaw holds against 5 N m, pushed once it holds: a push from t = 0 spun the free yaw for as many
     # IDLE cycles as the loop ran before enable (6.9 rad on a loaded machine, then enable was refused)
     r = rig(SimConfig(pace="lockstep", q0=HANG, inject_id=INJECT_ID))

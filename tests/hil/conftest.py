@@ -10,13 +10,14 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import can
 import pytest
 
 from ndoarm.client import Arm, ArmError
+
+from ..support import Spy, until
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -29,6 +30,7 @@ T_START = 240.0 if SLOW else 30.0  # seconds a process may take to come up
 IDLE_ADVANCE_S = 60.0 if SLOW else 5.0
 # how often a wait polls the daemon; an emulated guest has two vCPUs shared by ndod, ndo-simarm and this
 POLL_S = 0.5 if SLOW else 0.1
+SENTINEL_ID = 0x1FFFFFF0  # extended: no daemon's or arm's filter takes it (spy_caught_up)
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -69,16 +71,6 @@ class Proc:
         return self.p.returncode
 
 
-class Spy(can.Listener):
-    """Every frame on the bus, seen from a third socket."""
-
-    def __init__(self) -> None:
-        self.frames: list[can.Message] = []
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self.frames.append(msg)
-
-
 class Hil:
     """The processes of one test. Commands go through ndoctl (a process each, as an operator runs them);
     the waits poll the daemon through the Python client in this process instead, because in an emulated
@@ -93,6 +85,7 @@ class Hil:
         self.sock = self.sockdir / "ndod.sock"
         self.bus = can.Bus(interface="socketcan", channel=VCAN, receive_own_messages=False)
         self.spy = Spy()
+        self._sentinels = 0
         self.notifier: can.Notifier | None = None
 
     def watch_bus(self) -> Spy:
@@ -186,12 +179,33 @@ class Hil:
             return arm.status()
 
     def wait_for(self, cond, what: str, timeout: float) -> None:
-        t_end = time.monotonic() + timeout
-        while not cond():
-            if time.monotonic() > t_end:
-                logs = "\n".join(f"--- {p.name}\n{p.text()[-1500:]}" for p in self.procs)
-                raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{logs}")
-            time.sleep(POLL_S)
+        if not until(cond, timeout, POLL_S):
+            logs = "\n".join(f"--- {p.name}\n{p.text()[-1500:]}" for p in self.procs)
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}\n{logs}")
+
+    def spy_caught_up(self) -> list[can.Message]:
+        """Every frame the bus carried until now, once the spy has them: a sentinel sent from a socket
+        of its own reaches the spy after every frame sent before it (one bus, one order). The frames
+        before the sentinel (their indices as in ``spy.frames``)."""
+        n = len(self.spy.frames)
+        self._sentinels += 1
+        tag = self._sentinels.to_bytes(4, "little")
+        with can.Bus(interface="socketcan", channel=VCAN) as b:
+            b.send(can.Message(arbitration_id=SENTINEL_ID, is_extended_id=True, data=tag))
+
+        def seen() -> int | None:
+            fr = self.spy.frames
+            return next(
+                (
+                    i
+                    for i in range(n, len(fr))
+                    if fr[i].arbitration_id == SENTINEL_ID and bytes(fr[i].data) == tag
+                ),
+                None,
+            )
+
+        self.wait_for(lambda: seen() is not None, "the spy's sentinel frame", T_START)
+        return list(self.spy.frames[: seen()])
 
     def wait_state(self, state: str, timeout: float) -> dict:
         last: dict = {}

@@ -45,8 +45,7 @@ def test_kill_9_the_arm_faults_within_3_cycles_then_a_dead_daemon_is_reported(hi
     sim.signal(signal.SIGKILL)
     st = hil.wait_state("FAULT", T_START)
     assert st["fault"].startswith("reply_timeout")
-    time.sleep(1.0)
-    frames = list(hil.spy.frames)
+    frames = hil.spy_caught_up()
     codec = codec_for_config(cfg, parse_joints(load_yaml(cfg)["joints"]))
     for joint, (reply_id, cmd_id) in enumerate(((0x11, 0x1), (0x12, 0x2), (0x13, 0x3))):
         n, zero = _last_reply_then_exit(frames, reply_id, cmd_id)
@@ -113,7 +112,7 @@ def test_realtime_clock_pacing_at_1khz(hil):
     hil.ndod(cfg)
     hil.ctl("enable")
     hil.ctl("start", "paper")
-    time.sleep(5.0)
+    hil.wait_for(lambda: hil.status()["t"] > 5.0, "5 s of the loop's clock", RUN_TIMEOUT)
     st = hil.status()
     stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
     _print(f"real-time HIL: state {st['state']}, {stats['cycles']} cycles, lateness {stats['lateness']}")

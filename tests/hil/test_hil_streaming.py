@@ -5,7 +5,7 @@ decelerates to rest within streaming.max_accel and the daemon holds, near the la
 
 from __future__ import annotations
 
-from ..test_streaming_ndod import Recorder, check_stopped_stream, run_streamer
+from ..support import Recorder, check_stopped_stream, run_streamer
 from .conftest import ACCEL, SLOW
 
 WAIT = 1800.0 if SLOW else 120.0
