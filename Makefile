@@ -39,7 +39,7 @@ hil: $(STAMP)
 
 # the HIL experiments (the laws compared over the bus on the whole paper trajectory): not in `make test`;
 # run them whenever the controller, the plant, the codec or the loop changes, and keep
-# out/hil-full/results.md in docs/results/
+# out/hil-full/results.md as docs/results/<date>-hil-full.md (tools/hil-full-due.sh reads it)
 hil-full: $(STAMP)
 	bash tools/hil.sh --full
 

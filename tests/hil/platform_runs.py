@@ -45,6 +45,23 @@ def second_daemon(hil: Hil, cfg) -> tuple[int | None, str]:
     return second.p.returncode, second.text()
 
 
+def _stop_then_disable(hil: Hil) -> dict:
+    """Start, stop mid-motion, disable: the states each verb answered and the states reached."""
+    res = json.loads(hil.ctl("start", "paper", "--json").stdout)["result"]
+    t0 = hil.status()["t"] + res["approach_s"]
+    hil.wait_for(lambda: hil.status()["t"] >= t0 + 1.0, "1 s into the trajectory", RUN_TIMEOUT)
+    stopped = json.loads(hil.ctl("stop", "--json").stdout)["result"]
+    held = hil.wait_state("HOLD", RUN_TIMEOUT)
+    disabled = json.loads(hil.ctl("disable", "--json").stdout)["result"]
+    idle = hil.wait_state("IDLE", RUN_TIMEOUT)
+    return {
+        "stop_answered": stopped["state"],
+        "held": held["state"],
+        "disable_answered": disabled["state"],
+        "idle_tau": [j["tau"] for j in idle["joints"]],
+    }
+
+
 def truth_error(truth_csv, d: dict, t0: float, t1: float) -> dict[str, list[float]]:
     """Over [t0, t1] of the daemon's clock, per joint: the arm's true angles against the reference (max
     |q_true - q_ref| and its mean square), and each reply against the true angle one period before
@@ -64,11 +81,12 @@ def truth_error(truth_csv, d: dict, t0: float, t1: float) -> dict[str, list[floa
     }
 
 
-def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, contact_on: bool = False) -> dict:
-    """One daemon and one arm: enable, record, start ``paper``; to HOLD, or to the contact's FAULT.
-    ``second``: first check that a second daemon on this bus is refused. ``contact_on``: the daemon's
-    contact detection is on (always when the plan injects one)."""
-    contact_on = contact_on or plan.contact_at is not None
+def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, then_stop: bool = False) -> dict:
+    """One daemon and one arm: enable, record, start ``paper``; to HOLD, or to the contact's FAULT (the
+    daemon's contact detection is on when the plan injects one). ``second``: first check that a second
+    daemon on this bus is refused. ``then_stop``: after HOLD, start ``paper`` again, `ndoctl stop` it
+    one second into the trajectory (to HOLD through STOPPING), then `ndoctl disable` (to IDLE)."""
+    contact_on = plan.contact_at is not None
     top = f"controller: {{name: {controller}" + (", contact: {enabled: true}}\n" if contact_on else "}\n")
     top += f"trajectories: {{paper_duration_s: {plan.duration}}}\n"
     cfg = hil.config(f"  inject_id: {INJECT_ID}\n", top=top)
@@ -100,6 +118,8 @@ def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, contact_
     else:
         hil.wait_state("HOLD", RUN_TIMEOUT)
     hil.ctl("record", "stop")
+    if then_stop:
+        out["stop"] = _stop_then_disable(hil)
     stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
     out["sim_exit"] = sim.stop()
     nd.stop()

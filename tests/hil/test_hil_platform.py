@@ -1,6 +1,7 @@
 """HIL gate, the platform arm over the bus, each law once: NDO-LSMC tracks a short cut of the paper
-trajectory (4 s of q_d = sin t, then its smooth stop) to HOLD with no fault and no rejected frame; a
-second daemon on the same bus is refused; NDO-BGFTSMC, its contact detection on, tracks the same cut until
+trajectory (4 s of q_d = sin t, then its smooth stop) to HOLD with no fault and no rejected frame, then
+runs it again and is stopped mid-motion (STOPPING, HOLD) and disabled (IDLE, zero torque); a second
+daemon on the same bus is refused; NDO-BGFTSMC, its contact detection on, tracks the same cut until
 a contact injected mid-motion (sim.inject_id, op 5) ends the run in a contact FAULT within 20 cycles, with
 no false contact before it. In both runs the arm's ground truth follows the reference and every reply is
 the true angle one period old.
@@ -27,7 +28,7 @@ def _print(*a: object) -> None:
 def runs(tmp_path_factory) -> dict:
     hil = Hil(tmp_path_factory.mktemp("platform"))
     try:
-        whole = run(hil, "ndo-lsmc", Plan(DURATION, (0.0, DURATION)), second=True)
+        whole = run(hil, "ndo-lsmc", Plan(DURATION, (0.0, DURATION)), second=True, then_stop=True)
         contact = run(hil, "ndo-bgftsmc", Plan(DURATION, (0.0, CONTACT_AT - 0.1), CONTACT_AT))
         return {"whole": whole, "contact": contact}
     finally:
@@ -45,6 +46,14 @@ def test_a_trajectory_runs_to_hold_with_no_fault(runs):
     assert m["tracked_s"] >= DURATION - 2e-3, m["tracked_s"]  # the cut trajectory, its stop, then HOLD
     assert m["faults"] == 0 and m["rejected"] == 0 and m["sim_exit"] == 0, m
     assert m["max_e"] < 0.01, m["max_e"]
+
+
+def test_a_running_trajectory_stops_to_hold_and_disables_to_idle(runs):
+    s = runs["whole"]["stop"]
+    _print(f"HIL ({ACCEL}): stop -> {s['stop_answered']} -> {s['held']}; disable -> {s['disable_answered']}")
+    assert s["stop_answered"] == "STOPPING" and s["held"] == "HOLD", s
+    assert s["disable_answered"] == "IDLE" and all(abs(x) < 1e-9 for x in s["idle_tau"]), s
+    assert runs["whole"]["faults"] == 0, runs["whole"]  # stats read after the stop and the disable
 
 
 def test_the_arm_itself_tracks_the_reference_and_replies_are_one_period_old(runs):
