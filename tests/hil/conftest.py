@@ -4,6 +4,7 @@ is stopped by the fixtures whatever the test did."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -172,6 +173,24 @@ class Hil:
         if check and r.returncode != 0:
             raise AssertionError(f"ndoctl {' '.join(args)} -> {r.returncode}: {r.stdout}{r.stderr}")
         return r
+
+    def stats(self) -> dict:
+        """`ndoctl stats --json`'s result, asked again while the answer times out: the loop answers
+        between its cycles, and under emulation a FAULT cycle that waits out its replies' timeout can
+        keep it past the 2 s bound (as in ``wait_state``)."""
+        got: dict = {}
+
+        def answered() -> bool:
+            r = self.ctl("stats", "--json", check=False)
+            if r.returncode == 0:
+                got.update(json.loads(r.stdout)["result"])
+                return True
+            if '"timeout"' in r.stdout:
+                return False
+            raise AssertionError(f"ndoctl stats -> {r.returncode}: {r.stdout}{r.stderr}")
+
+        self.wait_for(answered, "ndoctl stats to answer", T_START)
+        return got
 
     def status(self, sock: Path | None = None) -> dict:
         """The daemon's status, through the Python client (one connection per call: daemons come and go)."""

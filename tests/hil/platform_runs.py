@@ -120,7 +120,7 @@ def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, then_sto
     hil.ctl("record", "stop")
     if then_stop:
         out["stop"] = _stop_then_disable(hil)
-    stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
+    stats = hil.stats()
     out["sim_exit"] = sim.stop()
     nd.stop()
     d = load_recording(rec)

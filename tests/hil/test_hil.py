@@ -5,7 +5,6 @@ the platform arm, its ground truth, a contact and a second daemon refused are in
 
 from __future__ import annotations
 
-import json
 import signal
 import time
 
@@ -114,6 +113,6 @@ def test_realtime_clock_pacing_at_1khz(hil):
     hil.ctl("start", "paper")
     hil.wait_for(lambda: hil.status()["t"] > 5.0, "5 s of the loop's clock", RUN_TIMEOUT)
     st = hil.status()
-    stats = json.loads(hil.ctl("stats", "--json").stdout)["result"]
+    stats = hil.stats()
     _print(f"real-time HIL: state {st['state']}, {stats['cycles']} cycles, lateness {stats['lateness']}")
     assert st["state"] in ("RUNNING", "HOLD"), st
