@@ -17,7 +17,7 @@ from .conftest import ACCEL, Hil
 from .platform_runs import POSITION_LSB, Plan, run
 
 DURATION = 4.0  # s of the paper trajectory: two reversals of joint 1 (t = pi/2, 3 pi/2) and a stop
-CONTACT_AT = 2.5  # s of the trajectory: qd_d = cos 2.5 = -0.80 rad/s, mid-motion
+CONTACT_AT = 1.2  # s: qd_d = cos 1.2 = 0.36 rad/s, mid-motion, before the first reversal (see below)
 
 
 def _print(*a: object) -> None:
