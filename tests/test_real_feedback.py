@@ -211,6 +211,35 @@ def test_slow_model_error_and_a_stuck_joint_are_not_contacts():
     assert all(det.update((0.3, 0.0, 0.0), stuck, stuck) is None for _ in range(50))
 
 
+def test_the_stuck_friction_of_a_long_hold_is_not_learned_as_model_error():
+    """Found over the bus: in HOLD the residual holds the stuck friction (anywhere in +-F_c); learned as
+    the baseline after FREEZE_S, it came back as a false contact the moment the joint broke away (the
+    residual falls to the model error while the widening is gone within ~0.1 rad/s)."""
+    det = _detector()
+    for _ in range(500):  # moving: the model error is 0
+        assert det.update((0.0, 0.0, 0.0), MOVING, MOVING) is None
+    stuck = (0.0, 0.0, 0.0)
+    for _ in range(1500):  # 1.5 s in HOLD, friction holding 0.15 N m (< F_c = 0.2)
+        assert det.update((0.15, 0.0, 0.0), stuck, stuck) is None
+    got = [det.update((0.0, 0.0, 0.0), MOVING, MOVING) for _ in range(300)]  # away: the model error again
+    assert not any(got), next(c for c in got if c)
+    assert [det.update((0.25, 0.0, 0.0), MOVING, MOVING) for _ in range(3)][2] is not None  # still seen
+
+
+def test_a_baseline_started_at_rest_is_not_trusted_beyond_the_stuck_friction():
+    """Enabled at rest: the first residual holds the stuck friction, not the model error; the threshold
+    carries that doubt (F_c) until the baseline has learned it away while moving, and no longer."""
+    det = _detector(arm_s=0.1)
+    stuck = (0.0, 0.0, 0.0)
+    for _ in range(1000):  # HOLD after the enable, friction holding -0.18 N m
+        assert det.update((-0.18, 0.0, 0.0), stuck, stuck) is None
+    got = [det.update((0.0, 0.0, 0.0), MOVING, MOVING) for _ in range(3000)]  # away
+    assert not any(got), next(c for c in got if c)
+    assert det.unsure[0] == 0.0  # learned away: no doubt left beyond the noise floor (5 rms of r - b)
+    hits = [det.update((0.25, 0.0, 0.0), MOVING, MOVING) for _ in range(3)]
+    assert hits[2] is not None and hits[2].threshold == pytest.approx(0.1, abs=0.1), hits
+
+
 def test_no_contact_is_reported_while_the_baseline_is_learned():
     det = _detector(arm_s=0.1)
     assert all(det.update((5.0 * (k % 2), 0.0, 0.0), MOVING, MOVING) is None for k in range(100))

@@ -121,6 +121,7 @@ def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, then_sto
     if then_stop:
         out["stop"] = _stop_then_disable(hil)
     stats = hil.stats()
+    out["feedback"] = stats["feedback"]  # stale cycles and replies: what a failure report needs first
     out["sim_exit"] = sim.stop()
     nd.stop()
     d = load_recording(rec)
@@ -129,6 +130,10 @@ def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, then_sto
     j0, j1 = plan.judged
     out.update(truth_error(truth, d, t_track + max(j0, 1.0), t_track + j1))
     out["tracked_s"] = float(d["t"][running][-1] - t_track)
+    if "fault_t" in out:  # what the shoulder's estimate did over the 30 ms before the fault, for a report
+        near = (d["t"] >= out["fault_t"] - 0.03) & (d["t"] <= out["fault_t"])
+        cols = ("dhat2", "qd2", "qd_ref2")
+        out["before_fault"] = {c: [round(float(x), 4) for x in d[c][near]] for c in cols}
     tr = trace_from_recording(d, controller, t_track + j0, t_track + j1, 1e-3)
     rev = reversal(tr)
     out.update(

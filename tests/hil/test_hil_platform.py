@@ -72,6 +72,6 @@ def test_a_contact_mid_motion_faults_within_20_cycles(runs):
     _print(f"HIL ({ACCEL}): contact -> {b['fault']}, {b['cycles']} cycles after the arm took it")
     assert b["fault"].startswith("contact: joint 1 (shoulder)"), b["fault"]
     assert b["t_inject"] >= b["t_track"] + CONTACT_AT - 0.005, b  # mid-motion, as meant
-    assert b["fault_t"] >= b["t_inject"], b  # no false contact before it
+    assert b["fault_t"] >= b["t_inject"], b  # no false contact before it (the dict: stale cycles, D_hat)
     assert b["cycles"] <= 20, b
     assert b["max_e"] < 0.01, b["max_e"]  # it tracked until the contact

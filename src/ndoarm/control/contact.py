@@ -9,8 +9,14 @@ Coulomb term is unknown within +-F_c (sticking, and the observer re-converging a
 threshold widens there by 2 F_c (1 - tanh(v / stick_band)), v the smaller of |qd| and |qd_ref|.
 The baseline stops following while the residual is beyond the threshold,
 so a contact is not learned as model error, and while the joint is near sticking (the widening more than
-the configured threshold) for at most FREEZE_S, so a contact made at a reversal is found once the
-joint moves again.
+the configured threshold), where the residual holds the stuck friction, which is not model error: the
+level goes on along its trend for at most FREEZE_S (a reversal's dwell), then stays where it is, so a
+contact made at a reversal is found once the joint moves again, and a joint that has rested in HOLD
+moves off against the model error it had while moving. A baseline started from a joint at rest (an
+enable at rest) holds that stuck friction, anywhere within +-F_c: the threshold widens by F_c times the
+envelope of the baseline's response to a step, (1 - g)^n (1 + n g) after n learned cycles (g = T /
+``baseline_s``: the critically damped smoother's double root is 1 - g), until the baseline has learned
+it away while moving.
 The threshold is also never below ``noise_k`` times the rms of the deviation r - b itself, learned
 (time constant ``noise_s``) where the threshold is not widened, from half-way through the arming time
 (the approach from the start pose is not noise): a residual noisier than the configured threshold
@@ -29,8 +35,8 @@ from typing import NamedTuple
 from ndoarm.control.gains import ContactConfig
 from ndoarm.control.model import Vec3
 
-FREEZE_S = 0.3  # CHOSEN: the baseline is held near sticking at most this long (a reversal's dwell is
-# shorter); a joint at rest for longer (HOLD) learns again
+FREEZE_S = 0.3  # CHOSEN: the baseline follows its trend near sticking at most this long (a reversal's
+# dwell is shorter); a joint at rest for longer (HOLD) keeps the level it reached
 
 
 class Contact(NamedTuple):
@@ -48,6 +54,7 @@ class ContactDetector:
         g = min(1.0, period / cfg.baseline_s)
         self._alpha = 1.0 - (1.0 - g) ** 2  # critically damped double exponential smoothing (Brown)
         self._beta = g * g
+        self._g = g
         self._gv = min(1.0, period / cfg.noise_s)
         self._arm_n = max(1, round(cfg.arm_s / period))
         self._freeze_n = round(FREEZE_S / period)
@@ -56,6 +63,9 @@ class ContactDetector:
     def reset(self) -> None:
         self.level: list[float] | None = None
         self.trend = [0.0, 0.0, 0.0]
+        self.unsure = [0.0, 0.0, 0.0]  # N m: how far a level started at rest may be off (F_c, or 0)
+        self.decay = [1.0, 1.0, 1.0]  # (1 - g)^n after n learned cycles
+        self.learned = [0, 0, 0]  # n
         self.count = [0, 0, 0]
         self.stuck = [0, 0, 0]  # cycles the baseline has been held near sticking
         self.var = [0.0, 0.0, 0.0]  # mean square of r - b where the threshold is not widened
@@ -69,6 +79,10 @@ class ContactDetector:
         its threshold for ``cycles`` cycles (then the detector starts over), else None."""
         if self.level is None:
             self.level = [r[0], r[1], r[2]]
+            for i in range(3):
+                v = min(abs(qd[i]), abs(qd_ref[i]))
+                stuck = 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band)) > self.cfg.threshold[i]
+                self.unsure[i] = self.coulomb[i] if stuck else 0.0
         self.k += 1
         armed = self.k > self._arm_n
         cfg, T = self.cfg, self.T
@@ -82,21 +96,31 @@ class ContactDetector:
             v = min(abs(qd[i]), abs(qd_ref[i]))
             base = cfg.threshold[i]  # as configured; the noise floor below may raise it
             widen = 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band))
-            thr = max(base, cfg.noise_k * math.sqrt(self.var[i])) + widen
+            unsure = (
+                self.unsure[i] * self.decay[i] * (1.0 + self.learned[i] * self._g) if self.unsure[i] else 0.0
+            )
+            thr = max(base, cfg.noise_k * math.sqrt(self.var[i])) + widen + unsure
             if armed and abs(dev) > thr:
                 count[i] += 1
                 level[i] = pred  # frozen: a contact is not model error
                 if count[i] >= cfg.cycles and hit is None:
                     hit = Contact(i, dev, thr)
-            elif widen > base and self.stuck[i] < self._freeze_n:
-                count[i] = 0
-                self.stuck[i] += 1
-                level[i] = pred  # near sticking: not learned either, so a contact then is found after
+            elif widen > base:
+                count[i] = 0  # near sticking: the stuck friction is not learned
+                if self.stuck[i] < self._freeze_n:
+                    self.stuck[i] += 1
+                    level[i] = pred  # along the trend through a reversal's dwell
+                else:
+                    trend[i] = 0.0  # at rest: the level stays
             else:
-                if widen <= base:
-                    self.stuck[i] = 0
+                self.stuck[i] = 0
                 count[i] = 0
                 level[i] = pred + self._alpha * dev
+                if unsure:
+                    self.learned[i] += 1
+                    self.decay[i] *= 1.0 - self._g
+                    if unsure < 1e-3 * base:
+                        self.unsure[i] = 0.0  # learned away
                 if widen < 0.1 * base and 2 * self.k > self._arm_n:
                     self._learn_noise(i, dev)
                 trend[i] += self._beta * dev / T
