@@ -285,8 +285,12 @@ def test_a_steady_velocity_bias_faults_within_the_motion_window(clock_rig, monke
     r.wait(lambda d: d.state == State.FAULT, "fault", timeout=10.0)
     assert hit.is_set()
     assert d.fault_reason.startswith("implausible_feedback: joint 1 velocity replies average"), d.fault_reason
-    # 2 rad/s of bias past the window's tolerance (1.95 rad/s over 50 ms at the defaults): within two windows
-    assert d.k - ks[0] <= 2 * MOTION_WINDOW, (d.k - ks[0], d.fault_reason)
+    # 2 rad/s of bias past the window's tolerance (1.95 rad/s over 50 ms at the defaults): within two
+    # windows, counted as the window is, in joint 1's replies up to the FAULT's cycle (not d.k: the loop
+    # goes on in FAULT while this thread wakes, and a deadline the loaded machine skipped sends no
+    # command, so the lockstep arm gives no reply for it)
+    n = sum(1 for k in ks if k <= d.fault_k)
+    assert n <= 2 * MOTION_WINDOW + 1, (n, d.fault_k - ks[0], d.fault_reason)
 
 
 def test_a_joint_held_at_its_torque_limit_faults(clock_rig):

@@ -32,9 +32,13 @@ else
   # the guest sees this tree read-only: without byte code cached here every process it starts compiles the
   # package again (seconds each under TCG; PYTHONDONTWRITEBYTECODE may have kept the unit run from caching)
   "$PY" -m compileall -q src || exit 2
+  # the guest's view of this tree takes no writes home: results go to the guest's shared out/ and back
+  GOUT="${VMCAN:-${XDG_CACHE_HOME:-$HOME/.cache}/vcan-guest}/out/hil-$SUITE"
+  rm -rf "$GOUT" && mkdir -p "$GOUT"
   VM_TIMEOUT=${VM_TIMEOUT:-$BOUND} bash tools/vcan-guest.sh -- sh -c \
-    "echo \"HIL guest ($SUITE): accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL NDOARM_COMMIT=$NDOARM_COMMIT; exec $PY ${ARGS[*]} -m '$MARK' ${EXTRA[*]}"
+    "echo \"HIL guest ($SUITE): accel=\$VMCAN_ACCEL kernel=\$(uname -r)\"; export VMCAN_ACCEL NDOARM_COMMIT=$NDOARM_COMMIT NDOARM_HIL_OUT=$GOUT; exec $PY ${ARGS[*]} -m '$MARK' ${EXTRA[*]}"
   rc=$?
+  mkdir -p "out/hil-$SUITE" && cp -r "$GOUT"/. "out/hil-$SUITE"/ 2>/dev/null
 fi
 echo "HIL ($SUITE): exit $rc after $(( $(date +%s) - t0 )) s"
 [ "$SUITE" = gate ] && bash tools/hil-full-due.sh

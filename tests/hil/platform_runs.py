@@ -49,7 +49,7 @@ def _stop_then_disable(hil: Hil) -> dict:
     """Start, stop mid-motion, disable: the states each verb answered and the states reached."""
     res = json.loads(hil.ctl("start", "paper", "--json").stdout)["result"]
     t0 = hil.status()["t"] + res["approach_s"]
-    hil.wait_for(lambda: hil.status()["t"] >= t0 + 1.0, "1 s into the trajectory", RUN_TIMEOUT)
+    hil.wait_for(lambda: hil.status()["t"] >= t0 + 0.3, "0.3 s into the trajectory", RUN_TIMEOUT)
     stopped = json.loads(hil.ctl("stop", "--json").stdout)["result"]
     held = hil.wait_state("HOLD", RUN_TIMEOUT)
     disabled = json.loads(hil.ctl("disable", "--json").stdout)["result"]
@@ -85,7 +85,8 @@ def run(hil: Hil, controller: str, plan: Plan, *, second: bool = False, then_sto
     """One daemon and one arm: enable, record, start ``paper``; to HOLD, or to the contact's FAULT (the
     daemon's contact detection is on when the plan injects one). ``second``: first check that a second
     daemon on this bus is refused. ``then_stop``: after HOLD, start ``paper`` again, `ndoctl stop` it
-    one second into the trajectory (to HOLD through STOPPING), then `ndoctl disable` (to IDLE)."""
+    0.3 s into the trajectory, moving at ~1 rad/s (to HOLD through STOPPING), then `ndoctl disable`
+    (to IDLE)."""
     contact_on = plan.contact_at is not None
     top = f"controller: {{name: {controller}" + (", contact: {enabled: true}}\n" if contact_on else "}\n")
     top += f"trajectories: {{paper_duration_s: {plan.duration}}}\n"

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 
@@ -82,7 +83,7 @@ def test_the_platform_experiment_over_the_bus(experiment):
         f"Contact at {CONTACT_AT} s of the trajectory: `{b['fault']}`,"
         f" {b['cycles']} cycles after the arm took it.",
     ]
-    out = ROOT / "out" / "hil-full"
+    out = Path(os.environ.get("NDOARM_HIL_OUT") or ROOT / "out" / "hil-full")  # tools/hil.sh: shared
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.md").write_text("\n".join(lines) + "\n")
     _print("\n".join(lines))

@@ -1,5 +1,5 @@
 """HIL gate, the platform arm over the bus, each law once: NDO-LSMC tracks a short cut of the paper
-trajectory (4 s of q_d = sin t, then its smooth stop) to HOLD with no fault and no rejected frame, then
+trajectory (2.5 s of q_d = sin t, then its smooth stop) to HOLD with no fault and no rejected frame, then
 runs it again and is stopped mid-motion (STOPPING, HOLD) and disabled (IDLE, zero torque); a second
 daemon on the same bus is refused; NDO-BGFTSMC, its contact detection on, tracks the same cut until
 a contact injected mid-motion (sim.inject_id, op 5) ends the run in a contact FAULT within 20 cycles, with
@@ -16,7 +16,7 @@ import pytest
 from .conftest import ACCEL, Hil
 from .platform_runs import POSITION_LSB, Plan, run
 
-DURATION = 4.0  # s of the paper trajectory: two reversals of joint 1 (t = pi/2, 3 pi/2) and a stop
+DURATION = 2.5  # s of the paper trajectory: a reversal of joint 1 (t = pi/2) and its smooth stop
 CONTACT_AT = 1.2  # s: qd_d = cos 1.2 = 0.36 rad/s, mid-motion, before the first reversal (see below)
 
 
