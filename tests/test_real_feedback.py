@@ -211,33 +211,51 @@ def test_slow_model_error_and_a_stuck_joint_are_not_contacts():
     assert all(det.update((0.3, 0.0, 0.0), stuck, stuck) is None for _ in range(50))
 
 
-def test_the_stuck_friction_of_a_long_hold_is_not_learned_as_model_error():
-    """Found over the bus: in HOLD the residual holds the stuck friction (anywhere in +-F_c); learned as
-    the baseline after FREEZE_S, it came back as a false contact the moment the joint broke away (the
-    residual falls to the model error while the widening is gone within ~0.1 rad/s)."""
+def _converging(x: float, n: int):
+    """The residual of an observer started at D_hat = 0 after an enable at rest: it converges to x."""
+    return [(x * (1.0 - math.exp(-k / 5.0)), 0.0, 0.0) for k in range(n)]
+
+
+STUCK = (0.0, 0.0, 0.0)
+
+
+def test_the_stuck_friction_learned_in_a_long_hold_is_doubted_when_the_joint_breaks_away():
+    """Found over the bus: in HOLD the residual holds the stuck friction (anywhere in +-F_c), which the
+    baseline learns after FREEZE_S (as it must: the observer converges after an enable, a payload moves
+    the model error); the moment the joint broke away the residual fell to the model error while the
+    widening was gone within ~0.1 rad/s: a false contact. The threshold now carries that doubt, F_c
+    times the envelope of the baseline's step response, until the level has learned it away."""
     det = _detector()
     for _ in range(500):  # moving: the model error is 0
         assert det.update((0.0, 0.0, 0.0), MOVING, MOVING) is None
-    stuck = (0.0, 0.0, 0.0)
     for _ in range(1500):  # 1.5 s in HOLD, friction holding 0.15 N m (< F_c = 0.2)
-        assert det.update((0.15, 0.0, 0.0), stuck, stuck) is None
-    got = [det.update((0.0, 0.0, 0.0), MOVING, MOVING) for _ in range(300)]  # away: the model error again
+        assert det.update((0.15, 0.0, 0.0), STUCK, STUCK) is None
+    assert det.level[0] == pytest.approx(0.15, abs=0.01)  # learned at rest
+    got = [det.update((0.0, 0.0, 0.0), MOVING, MOVING) for _ in range(1000)]  # away: the model error
     assert not any(got), next(c for c in got if c)
     assert [det.update((0.25, 0.0, 0.0), MOVING, MOVING) for _ in range(3)][2] is not None  # still seen
 
 
-def test_a_baseline_started_at_rest_is_not_trusted_beyond_the_stuck_friction():
-    """Enabled at rest: the first residual holds the stuck friction, not the model error; the threshold
-    carries that doubt (F_c) until the baseline has learned it away while moving, and no longer."""
+def test_an_enable_at_rest_then_moving_off_is_not_a_contact_and_leaves_no_doubt_behind():
     det = _detector(arm_s=0.1)
-    stuck = (0.0, 0.0, 0.0)
-    for _ in range(1000):  # HOLD after the enable, friction holding -0.18 N m
-        assert det.update((-0.18, 0.0, 0.0), stuck, stuck) is None
+    for r in _converging(-0.18, 1000):  # HOLD after the enable, friction holding -0.18 N m
+        assert det.update(r, STUCK, STUCK) is None
     got = [det.update((0.0, 0.0, 0.0), MOVING, MOVING) for _ in range(3000)]  # away
     assert not any(got), next(c for c in got if c)
-    assert det.unsure[0] == 0.0  # learned away: no doubt left beyond the noise floor (5 rms of r - b)
-    hits = [det.update((0.25, 0.0, 0.0), MOVING, MOVING) for _ in range(3)]
-    assert hits[2] is not None and hits[2].threshold == pytest.approx(0.1, abs=0.1), hits
+    assert det.unsure[0] == 0.0  # learned away: no doubt left beyond the noise floor
+    floor = det.cfg.noise_k * math.sqrt(det.var[0])  # (which took in the learning-away, 8j)
+    hits = [det.update((0.3, 0.0, 0.0), MOVING, MOVING) for _ in range(3)]
+    assert hits[2] is not None and hits[2].threshold == pytest.approx(max(0.1, floor), abs=1e-6), hits
+
+
+def test_a_push_in_hold_after_an_enable_at_rest_is_judged_against_the_widening_alone():
+    """At rest the widening (2 F_c) already covers a stuck friction in the level: the doubt must not add
+    to it (0.1 + 2 x 0.2 = 0.5 N m, not 0.7)."""
+    det = _detector()
+    for r in _converging(0.05, 1500):
+        assert det.update(r, STUCK, STUCK) is None
+    hits = [det.update((0.65, 0.0, 0.0), STUCK, STUCK) for _ in range(3)]
+    assert hits[2] is not None and hits[2].threshold == pytest.approx(0.5, abs=1e-6), hits
 
 
 def test_no_contact_is_reported_while_the_baseline_is_learned():

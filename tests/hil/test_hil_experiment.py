@@ -39,6 +39,11 @@ def experiment(tmp_path_factory) -> dict:
         hil.close()
 
 
+def _machine() -> str:
+    node = os.uname().nodename
+    return "the qemu guest of tools/vcan-guest.sh" if node in ("", "(none)") else node
+
+
 def _commit() -> str:
     sha = os.environ.get("NDOARM_COMMIT")
     if sha:
@@ -70,7 +75,7 @@ def test_the_platform_experiment_over_the_bus(experiment):
     lines = [
         f"# HIL experiment: the platform arm over vcan0 ({time.strftime('%Y-%m-%d')}, commit {_commit()})",
         "",
-        f"Machine: {os.uname().nodename}, {os.cpu_count()} CPUs, guest accel {ACCEL}.",
+        f"Machine: {_machine()}, {os.cpu_count()} CPUs, guest accel {ACCEL}.",
         "Command: `make hil-full` (tests/hil/test_hil_experiment.py). ndod in `replies` pacing,",
         "ndo-simarm in lockstep: the figures do not depend on the emulation's speed. Window: [1, 9.3] s",
         "of the 10 s paper trajectory. The replies' MSE includes their rounding (LSB^2/12 = 1.21e-8 "
