@@ -25,7 +25,9 @@ def setup(level: str = "info", json: bool | None = None) -> structlog.stdlib.Bou
             renderer,
         ],
         wrapper_class=structlog.make_filtering_bound_logger(logging.getLevelName(level.upper())),
-        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
+        # one write per line (message and newline together): PrintLogger writes them apart, and a line of
+        # another process sharing the stream (ndod and its service) can land in between
+        logger_factory=structlog.WriteLoggerFactory(file=sys.stderr),
         cache_logger_on_first_use=False,
     )
     return structlog.get_logger()

@@ -68,7 +68,7 @@ class ContactDetector:
     def reset(self) -> None:
         self.level: list[float] | None = None
         self.trend = [0.0, 0.0, 0.0]
-        self.unsure = [0.0, 0.0, 0.0]  # N m: F_c once the level learned at rest, 0 once learned away
+        self.unsure = [0.0, 0.0, 0.0]  # N m: stuck friction the level may hold (<= 1.14 F_c); 0: none
         self.decay = [1.0, 1.0, 1.0]  # (1 - g)^n after n cycles learned while moving since
         self.learned = [0, 0, 0]  # n
         self.rest_decay = [1.0, 1.0, 1.0]  # (1 - g)^m after m cycles learned at rest
