@@ -57,7 +57,6 @@ class ContactDetector:
         g = min(1.0, period / cfg.baseline_s)
         self._alpha = 1.0 - (1.0 - g) ** 2  # critically damped double exponential smoothing (Brown)
         self._beta = g * g
-        self._g = g
         self._gl = g / (1.0 - g) if g < 1.0 else 0.0
         self._lam = 1.0 - g
         self._gv = min(1.0, period / cfg.noise_s)
@@ -83,12 +82,9 @@ class ContactDetector:
         """One cycle: the residual r, the estimated and the reference velocity (the slower of the two
         says how close the joint is to sticking); a Contact once a joint has been beyond
         its threshold for ``cycles`` cycles (then the detector starts over), else None."""
-        if self.level is None:
+        started = self.level is None
+        if started:
             self.level = [r[0], r[1], r[2]]
-            for i in range(3):
-                v = min(abs(qd[i]), abs(qd_ref[i]))
-                stuck = 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band)) > self.cfg.threshold[i]
-                self.unsure[i] = self.coulomb[i] if stuck else 0.0
         self.k += 1
         armed = self.k > self._arm_n
         cfg, T = self.cfg, self.T
@@ -102,6 +98,8 @@ class ContactDetector:
             v = min(abs(qd[i]), abs(qd_ref[i]))
             base = cfg.threshold[i]  # as configured; the noise floor below may raise it
             widen = 2.0 * self.coulomb[i] * (1.0 - math.tanh(v / self.band))
+            if started and widen > base:
+                self.unsure[i] = self.coulomb[i]  # a level started at rest: all of a stuck friction
             doubt = 0.0
             if self.unsure[i]:
                 doubt = self.unsure[i] * self.decay[i] * (1.0 + self.learned[i] * self._gl)
@@ -131,7 +129,7 @@ class ContactDetector:
                 self.rest_decay[i] = 1.0
                 if doubt:
                     self.learned[i] += 1
-                    self.decay[i] *= 1.0 - self._g
+                    self.decay[i] *= self._lam
                     if doubt < 1e-3 * base:
                         self.unsure[i] = 0.0  # learned away
                 if widen < 0.1 * base and 2 * self.k > self._arm_n:
