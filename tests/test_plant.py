@@ -139,6 +139,21 @@ def test_every_platform_metric_of_the_chosen_plant_step_is_within_1pct_of_a_10kh
     assert min(len(o) for o in offs) == 0, offs
 
 
+def test_the_platform_tracking_run_without_reply_quantization_is_within_1pct_of_10khz_every_metric():
+    """The plant step's own error on the platform's tracking run, apart from the quantizer's: with the
+    replies unquantized the closed loop is smooth (10 kHz from q0 and from q0 + 1e-12 rad give the same
+    metrics), and every metric of the run at the chosen step is within 1 % of 10 kHz. The quantized run's
+    spread between such starts (the test above) is the quantized loop's, not the plant step's."""
+    s = load_setup("platform", "sampled")
+    s = replace(s, scenario=replace(s.scenario, quantize=False))
+    q0 = s.scenario.q0
+    ref = _metrics(_at(s, REFERENCE_HZ), ("run",))
+    nudged = _metrics(_at(s, REFERENCE_HZ, (q0[0], q0[1] + 1e-12, q0[2])), ("run",))
+    assert not _off(nudged, ref, 1e-6), _off(nudged, ref, 1e-6)  # smooth: no discrete histories here
+    run = _metrics(s, ("run",))
+    assert len(run) > 30 and not _off(run, ref), _off(run, ref)
+
+
 def _consistent(p: ArmParams, x, tau, mode, acc, r) -> list[str]:
     """What is wrong with a mode at a state where some joints are at rest (eq. 2.3a): a joint that slips
     from rest must accelerate the way it slips (else its friction pushes it), a stuck one must be held
