@@ -12,7 +12,7 @@ import sys
 import time
 
 from ndoarm.daemon.feedback import JointFeedback
-from ndoarm.daemon.safety import SafetyConfig
+from ndoarm.daemon.safety_config import SafetyConfig
 from ndoarm.motor import JointReply
 
 CFG = SafetyConfig(torque_limit=(18.0, 18.0, 7.0), position_limits=((-3.0, 3.0),) * 3)

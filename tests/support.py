@@ -28,7 +28,8 @@ from ndoarm.daemon import Daemon, load_config
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.homing_config import parse_homing
 from ndoarm.daemon.requests import Request
-from ndoarm.daemon.safety import SafetyConfig, State
+from ndoarm.daemon.safety import State
+from ndoarm.daemon.safety_config import SafetyConfig
 from ndoarm.ipc import Client, IpcError
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor import EXIT_MOTOR_MODE, JointReply

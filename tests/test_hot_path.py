@@ -11,7 +11,7 @@ import pytest
 
 from ndoarm.control.base import ArmState, RefSample
 from ndoarm.control.controllers import make_controller
-from ndoarm.control.feedback import in_cell, in_cells, innovate, predict
+from ndoarm.control.feedback import in_cell, in_cells, innovate, predict, predict_pair
 from ndoarm.control.model import (
     Terms,
     consts,
@@ -95,6 +95,23 @@ def test_predict_is_solve_mass_of_the_torque_balance(paper_arm):
             tuple(qd[i] + 1e-3 * a[i] for i in range(3)),
         )
         assert _same(predict(t, cqd, q, qd, u, d, 1e-3), want)
+
+
+def test_predict_pair_is_predict_under_each_estimate(paper_arm):
+    rng = _rng("predict_pair")
+    k = consts(paper_arm)
+    for _ in range(2000):
+        q, qd, u, d, dp = (
+            _vec(rng, 2.0, False),
+            _vec(rng, 2.0),
+            _vec(rng, 20.0),
+            _vec(rng, 5.0),
+            _vec(rng, 5.0),
+        )
+        t = terms(k, q[1], q[2])
+        cqd = coriolis_times(t, qd, qd)
+        want = (*predict(t, cqd, q, qd, u, d, 1e-3), *predict(t, cqd, q, qd, u, dp, 1e-3))
+        assert _same(predict_pair(t, cqd, q, qd, u, d, dp, 1e-3), want)
 
 
 def test_terms_is_a_terms_with_the_named_fields(paper_arm):

@@ -9,7 +9,8 @@ from dataclasses import replace
 import pytest
 
 from ndoarm.daemon.feedback import JointFeedback
-from ndoarm.daemon.safety import Safety, SafetyConfig
+from ndoarm.daemon.safety import Safety
+from ndoarm.daemon.safety_config import SafetyConfig
 
 from .support import SAFETY_CFG as CFG
 from .support import feed_replies as _feed

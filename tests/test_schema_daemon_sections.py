@@ -12,7 +12,7 @@ import pytest
 from ndoarm.config import ConfigError
 from ndoarm.daemon import load_config
 from ndoarm.daemon.homing_config import parse_homing
-from ndoarm.daemon.safety import parse_safety
+from ndoarm.daemon.safety_config import parse_safety
 from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import parse_timing
 

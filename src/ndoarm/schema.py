@@ -20,7 +20,7 @@ from ndoarm.control.gains import ControllerConfig
 from ndoarm.control.params import ArmSection, ModelErrorSection
 from ndoarm.daemon.config import TelemetryConfig, TrajectoriesConfig, load_config, with_defaults
 from ndoarm.daemon.homing_config import HomingSection
-from ndoarm.daemon.safety import SafetyConfig
+from ndoarm.daemon.safety_config import SafetyConfig
 from ndoarm.daemon.streaming import StreamingConfig
 from ndoarm.daemon.timing import TimingConfig
 from ndoarm.ipc.settings import IpcConfig

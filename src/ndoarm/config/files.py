@@ -139,7 +139,7 @@ SECTIONS = (
     "bus",  # sim/config.py
     "sim",  # sim/config.py
     "timing",  # daemon/timing.py
-    "safety",  # daemon/safety.py
+    "safety",  # daemon/safety_config.py
     "telemetry",  # daemon/config.py
     "trajectories",  # daemon/config.py
     "ipc",  # ipc/__init__.py

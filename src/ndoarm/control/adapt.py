@@ -61,8 +61,13 @@ class CoulombAdapter:
     def update(self, qd_ref: Vec3, qd: Vec3, dprime: Vec3) -> list[Adaptation]:
         """One cycle: the reference and estimated velocity and the observer's D'. Returns the
         adaptations made this cycle (none, usually)."""
-        out: list[Adaptation] = []
         v0 = self.speed
+        ph = self._phase
+        if not (ph[0] or ph[1] or ph[2]):  # the usual cycle: no reversal in progress, and none starts
+            a0, a1, a2 = abs(qd_ref[0]), abs(qd_ref[1]), abs(qd_ref[2])
+            if not (0.0 < a0 < v0 or 0.0 < a1 < v0 or 0.0 < a2 < v0):
+                return []
+        out: list[Adaptation] = []
         for i in range(3):
             v = qd_ref[i]
             phase = self._phase[i]

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 from ndoarm.control.adapt import Adaptation, CoulombAdapter
 from ndoarm.control.contact import Contact, ContactDetector
-from ndoarm.control.feedback import friction_model, in_cells, predict
+from ndoarm.control.feedback import friction_model, in_cells, predict, predict_pair
 from ndoarm.control.gains import ControllerConfig
 from ndoarm.control.model import ArmParams, Terms, Vec3, bump, consts, coriolis_times, mass_times, terms
 from ndoarm.control.momentum import MomentumObserver
@@ -191,8 +191,10 @@ class Controller(ABC):
             dp = dhat
         self._dprior = dp
         if self.predicts:  # eq. 8g: the state at the instant this command starts to act
-            qp, qdp = predict(t, cqd, q, qd, tau1, dhat, self.dt)
-            self._qprior, self._prior = (qp, qdp) if dp is dhat else predict(t, cqd, q, qd, tau1, dp, self.dt)
+            if dp is dhat:
+                qp, qdp = self._qprior, self._prior = predict(t, cqd, q, qd, tau1, dhat, self.dt)
+            else:
+                qp, qdp, self._qprior, self._prior = predict_pair(t, cqd, q, qd, tau1, dhat, dp, self.dt)
             t = terms(self.k, qp[1], qp[2])
             cqd = coriolis_times(t, qdp, qdp)
             law_state = ArmState(qp, qdp)

@@ -103,6 +103,37 @@ def predict(t: Terms, cqd: Vec3, q: Vec3, qd: Vec3, u: Vec3, dhat: Vec3, dt: flo
     )
 
 
+def predict_pair(
+    t: Terms, cqd: Vec3, q: Vec3, qd: Vec3, u: Vec3, dhat: Vec3, dp: Vec3, dt: float
+) -> tuple[Vec3, Vec3, Vec3, Vec3]:
+    """:func:`predict` under D_hat = dhat and under dp, in one pass (the controller's every step when
+    the prior takes a filtered D_hat, 5.5): the same expressions as two calls, bit for bit
+    (tests/test_feedback.py), sharing M0's inverse and the terms that do not depend on D_hat."""
+    m11, m22, m23, m33, _, _, _, g2, g3 = t
+    u0, u1, u2 = u
+    c0, c1, c2 = cqd
+    det = m22 * m33 - m23 * m23
+    h = 0.5 * dt * dt
+    q0, q1, q2 = q
+    v0, v1, v2 = qd
+    f1 = u1 + dhat[1] - c1 - g2
+    f2 = u2 + dhat[2] - c2 - g3
+    a0 = (u0 + dhat[0] - c0) / m11
+    a1 = (m33 * f1 - m23 * f2) / det
+    a2 = (m22 * f2 - m23 * f1) / det
+    f1 = u1 + dp[1] - c1 - g2
+    f2 = u2 + dp[2] - c2 - g3
+    b0 = (u0 + dp[0] - c0) / m11
+    b1 = (m33 * f1 - m23 * f2) / det
+    b2 = (m22 * f2 - m23 * f1) / det
+    return (
+        (q0 + dt * v0 + h * a0, q1 + dt * v1 + h * a1, q2 + dt * v2 + h * a2),
+        (v0 + dt * a0, v1 + dt * a1, v2 + dt * a2),
+        (q0 + dt * v0 + h * b0, q1 + dt * v1 + h * b1, q2 + dt * v2 + h * b2),
+        (v0 + dt * b0, v1 + dt * b1, v2 + dt * b2),
+    )
+
+
 def friction_model(coulomb: Vec3, viscous: Vec3, band: float, v: Vec3) -> Vec3:
     """eq. 8i: F_hat(v) = F_c tanh(v / band) + F_v v, the identified joint friction at velocity v."""
     return (

@@ -44,7 +44,8 @@ class HomingDesk:
     def limits_apply(self) -> list[bool]:
         """Which joints' position limits mean something this cycle: the homed ones, but not the one
         seeking its stop (beyond its limits; the guided move's own bounds apply)."""
-        homed = self.cal.homed()
+        js = self.cal.joints
+        homed = [js[0].homed, js[1].homed, js[2].homed]  # Calibration.homed(), written out
         if self.seek is not None:
             homed[self.seek.i] = False
         return homed
@@ -188,10 +189,11 @@ class HomingDesk:
 
     def check_power_cycles(self) -> str | None:
         """After the read: a power-cycle sign unhomes a joint; if the motors are enabled, FAULT."""
-        fb = self.d.feedback
+        fb, cal = self.d.feedback, self.cal
         active = self.d.state in ACTIVE
-        left = [e is False for e in fb.enabled] if active else _NO3
-        out = self.cal.observe(fb.have, fb.ages, fb.jumped, left)
+        en = fb.enabled
+        left = [en[0] is False, en[1] is False, en[2] is False] if active else _NO3
+        out = cal.observe(fb.have, fb.ages, fb.jumped, left)
         if not out:
             return None
         for i in out:

@@ -17,7 +17,7 @@ from ndoarm.control.model import ArmParams
 from ndoarm.control.observer import eigenvalue_range
 from ndoarm.control.params import parse_arm, parse_hbar
 from ndoarm.daemon.homing_config import HomingConfig, parse_homing, with_torque_defaults
-from ndoarm.daemon.safety import SafetyConfig, parse_safety, with_motor_defaults
+from ndoarm.daemon.safety_config import SafetyConfig, parse_safety, with_motor_defaults
 from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints

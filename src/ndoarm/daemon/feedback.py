@@ -23,7 +23,7 @@ from collections import deque
 from dataclasses import dataclass
 from math import isfinite
 
-from ndoarm.daemon.safety import SafetyConfig
+from ndoarm.daemon.safety_config import SafetyConfig
 from ndoarm.motor import JointReply
 
 NEVER = 1 << 30

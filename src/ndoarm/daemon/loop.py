@@ -15,8 +15,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from ndoarm.bus import BUS_FAULT_STATES
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
@@ -46,9 +45,9 @@ from ndoarm.trajectory.envelope import Envelope, Governor
 Frame = tuple[int, bytes, bool, bool, float]  # (arbitration id, data, extended, remote, bus timestamp)
 
 
-@dataclass(frozen=True, slots=True)
-class Decision:
-    """What the core decided this cycle, for the shell to carry out."""
+class Decision(NamedTuple):
+    """What the core decided this cycle, for the shell to carry out (immutable; a NamedTuple is built
+    in half the time of a frozen dataclass, once a cycle)."""
 
     frames: list[tuple[int, bytes]]
     purge: bool  # drop the receive queue before sending (an e-stop: stale replies must not pass as fresh)

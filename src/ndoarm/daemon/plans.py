@@ -10,7 +10,7 @@ import numpy as np
 
 from ndoarm.control.model import ArmParams, Vec3
 from ndoarm.daemon.errors import RequestError
-from ndoarm.daemon.safety import SafetyConfig
+from ndoarm.daemon.safety_config import SafetyConfig
 from ndoarm.ipc import MAX_DURATION_S, MAX_WAYPOINTS  # the protocol's bounds (ipc/schema.py), one copy
 from ndoarm.trajectory import (
     Sampled,

@@ -54,12 +54,9 @@ class RequestDesk:
         self.pending: deque[Request] = deque()
 
     def poll(self) -> list[tuple[int, bytes]] | None:
-        pend = self.pending
-        while len(pend) < MAX_PENDING:
-            try:
-                pend.append(self.queue.get_nowait())
-            except queue.Empty:
-                break
+        pend, q = self.pending, self.queue
+        while len(pend) < MAX_PENDING and not q.empty():  # the loop is the one taker: not empty, an item
+            pend.append(q.get_nowait())
         if not pend:
             return None
         req = next((r for r in pend if r.kind == "estop"), pend[0])

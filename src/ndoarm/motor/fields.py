@@ -5,11 +5,12 @@ part of the codec shares. Pure (a loaded cantools database comes in)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
-from ndoarm.motor.frames import CodecCounters
+from ndoarm.motor.frames import CodecCounters, JointReply
 from ndoarm.motor.joints import JointMap
 from ndoarm.motor.table import Range
 
@@ -150,6 +151,7 @@ class CodecTables:
                 g,
                 zero,
             )
+        self._reply_read = {key: flat_reader(flat) for key, flat in self._reply_flat.items()}
 
     @classmethod
     def from_files(cls, dbc_path: str | Path, joints: tuple[JointMap, JointMap, JointMap], **kw: Any) -> Self:
@@ -160,3 +162,39 @@ class CodecTables:
         except Exception as exc:  # cantools raises several types for a bad file
             raise ValueError(f"{dbc_path}: cannot load DBC ({exc})") from exc
         return cls(db, joints, **kw)
+
+
+_new_reply = tuple.__new__  # JointReply(...) without its generated __new__
+
+
+def flat_reader(flat: tuple[Any, ...]) -> Callable[[int, Any], JointReply]:
+    """The fast path for one (reply id, motor id): its flattened plan (fields.py ``_reply_flat``) bound
+    in a closure, so a reply costs its arithmetic only. The same expressions as the general path below
+    in replies.py's ``decode``, bit for bit (tests/test_codec.py compares the two on random frames)."""
+    joint, ps, pm, psc, po, vs, vm, vsc, vo, ts, tm, tsc, to, variant, fs, fm, es, em, d, g, zero = flat
+    kind = {"cubemars8": 1, "damiao8": 2}.get(variant, 0)
+
+    def read(n: int, c: Any) -> JointReply:
+        pos = ((n >> ps) & pm) * psc + po
+        vel = ((n >> vs) & vm) * vsc + vo
+        tor = ((n >> ts) & tm) * tsc + to
+        enabled = None
+        if kind == 1:
+            fault = (n >> fs) & fm
+            temp = float((n >> es) & em)
+        elif kind == 2:
+            status = (n >> fs) & fm
+            enabled = status == 1
+            fault = status if status >= 8 else 0
+            temp = float((n >> es) & em)
+        else:
+            fault = 0
+            temp = math.nan
+        if fault:
+            c.motor_faults[joint] += 1
+        c.decoded += 1
+        return _new_reply(
+            JointReply, (joint, d * pos / g + zero, d * vel / g, d * tor * g, temp, fault, enabled, pos)
+        )
+
+    return read

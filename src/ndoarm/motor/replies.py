@@ -8,8 +8,6 @@ import math
 from ndoarm.motor.fields import EXTRA_FIELDS, CodecTables
 from ndoarm.motor.frames import JointReply, Rejected
 
-_new_reply = tuple.__new__  # JointReply(...) without its generated __new__
-
 
 class ReplyDecoder(CodecTables):
     def decode(
@@ -40,30 +38,9 @@ class ReplyDecoder(CodecTables):
             return Rejected(
                 "motor_id", arbitration_id, f"motor id {mid} in a reply on id {arbitration_id:#x}"
             )
-        flat = self._reply_flat.get(key) if self.fast else None
-        if flat is not None:  # the fast path on the flattened plan (fields.py ``_reply_flat``)
-            _, ps, pm, psc, po, vs, vm, vsc, vo, ts, tm, tsc, to, variant, fs, fm, es, em, d, g, zero = flat
-            pos = ((n >> ps) & pm) * psc + po
-            vel = ((n >> vs) & vm) * vsc + vo
-            tor = ((n >> ts) & tm) * tsc + to
-            enabled = None
-            if variant == "cubemars8":
-                fault = (n >> fs) & fm
-                temp = float((n >> es) & em)
-            elif variant == "damiao8":
-                status = (n >> fs) & fm
-                enabled = status == 1
-                fault = status if status >= 8 else 0
-                temp = float((n >> es) & em)
-            else:
-                fault = 0
-                temp = math.nan
-            if fault:
-                c.motor_faults[joint] += 1
-            c.decoded += 1
-            return _new_reply(
-                JointReply, (joint, d * pos / g + zero, d * vel / g, d * tor * g, temp, fault, enabled, pos)
-            )
+        read = self._reply_read.get(key) if self.fast else None
+        if read is not None:  # the fast path: the key's flattened plan in a closure (fields.flat_reader)
+            return read(n, c)
         _, pf, vf, tf, extras, variant, d, g, zero = self._reply_plan[key]
         if self.fast:
             pos = ((n >> pf.shift) & pf.mask) * pf.scale + pf.offset

@@ -4,6 +4,7 @@ no allocation), shareable with a process forked after it was made."""
 from __future__ import annotations
 
 import mmap
+import struct
 
 import numpy as np
 
@@ -77,15 +78,23 @@ class Ring:
         else:
             self._count = np.zeros(1, dtype=np.int64)
             self.buf = np.zeros((size, NCOL))
+        # the writer's side, packed straight into the buffers (a numpy row assignment costs the loop
+        # 3x as much): its own count, and the shared one that readers see, written after the row
+        self._n = 0
+        self._count_mv = memoryview(self._count)
+        self._buf_mv = memoryview(self.buf).cast("B")
+        self._pack = struct.Struct(f"={NCOL}d").pack_into
+        self._row_bytes = 8 * NCOL
 
     @property
     def count(self) -> int:
         return int(self._count[0])
 
     def push(self, row: tuple[float, ...]) -> None:
-        c = int(self._count[0])
-        self.buf[c % self.size] = row
-        self._count[0] = c + 1
+        c = self._n
+        self._pack(self._buf_mv, (c % self.size) * self._row_bytes, *row)
+        self._n = c + 1
+        self._count_mv[0] = c + 1
 
     def read(self, start: int) -> tuple[np.ndarray, int, int]:
         """Rows from absolute index ``start`` to now: (rows, next start, rows lost)."""

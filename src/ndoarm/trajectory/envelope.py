@@ -279,7 +279,7 @@ class Governor:
                 any_shaped |= mode == SHAPED
                 any_braked |= mode == BRAKED
             MODE[i] = mode
-            if b:  # a widened range shrinks back as the joint moves in
+            if b and (LO[i] != e.lo or HI[i] != e.hi):  # a widened range shrinks back as the joint moves in
                 x = P[i]  # min(e.lo, max(lo, x)) and max(e.hi, min(hi, x)), as conditionals
                 y = x if x > LO[i] else LO[i]
                 LO[i] = y if y < e.lo else e.lo
