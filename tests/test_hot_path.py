@@ -19,6 +19,7 @@ from ndoarm.control.model import (
     mass_times,
     solve_mass,
     terms,
+    terms_cqd,
 )
 from ndoarm.control.momentum import MomentumObserver, _ctqd_minus_g
 from ndoarm.control.reaching import hybrid
@@ -112,6 +113,17 @@ def test_predict_pair_is_predict_under_each_estimate(paper_arm):
         cqd = coriolis_times(t, qd, qd)
         want = (*predict(t, cqd, q, qd, u, d, 1e-3), *predict(t, cqd, q, qd, u, dp, 1e-3))
         assert _same(predict_pair(t, cqd, q, qd, u, d, dp, 1e-3), want)
+
+
+def test_terms_cqd_is_terms_and_coriolis_times(paper_arm):
+    rng = _rng("terms_cqd")
+    k = consts(paper_arm)
+    for _ in range(2000):
+        q, qd = _vec(rng, 3.0, False), _vec(rng, 5.0)
+        t = terms(k, q[1], q[2])
+        got_t, got_c = terms_cqd(k, q[1], q[2], qd)
+        assert type(got_t) is Terms and _same(tuple(got_t), tuple(t))
+        assert _same(got_c, coriolis_times(t, qd, qd)), (q, qd)
 
 
 def test_terms_is_a_terms_with_the_named_fields(paper_arm):

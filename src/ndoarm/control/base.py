@@ -27,11 +27,22 @@ from ndoarm.control.adapt import Adaptation, CoulombAdapter
 from ndoarm.control.contact import Contact, ContactDetector
 from ndoarm.control.feedback import friction_model, in_cells, predict, predict_pair
 from ndoarm.control.gains import ControllerConfig
-from ndoarm.control.model import ArmParams, Terms, Vec3, bump, consts, coriolis_times, mass_times, terms
+from ndoarm.control.model import (
+    ArmParams,
+    Terms,
+    Vec3,
+    bump,
+    consts,
+    coriolis_times,
+    mass_times,
+    terms,
+    terms_cqd,
+)
 from ndoarm.control.momentum import MomentumObserver
 from ndoarm.control.observer import NDO
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
+_new_state = tuple.__new__  # ArmState(...) without its generated __new__ (twice a step)
 
 
 def _scale(k: float, a: Vec3) -> Vec3:
@@ -163,8 +174,7 @@ class Controller(ABC):
         q, qd = state
         if self._prior is not None:  # eqs. 8h, 8l
             q, qd = in_cells(q, qd, self._qprior, self._prior, self.qcell, self.cell, self._pos_k)
-        t = terms(self.k, q[1], q[2])
-        cqd = coriolis_times(t, qd, qd)
+        t, cqd = terms_cqd(self.k, q[1], q[2], qd)
         obs = self.observer
         tau1 = self._tau1
         if obs is not None:
@@ -195,11 +205,10 @@ class Controller(ABC):
                 qp, qdp = self._qprior, self._prior = predict(t, cqd, q, qd, tau1, dhat, self.dt)
             else:
                 qp, qdp, self._qprior, self._prior = predict_pair(t, cqd, q, qd, tau1, dhat, dp, self.dt)
-            t = terms(self.k, qp[1], qp[2])
-            cqd = coriolis_times(t, qdp, qdp)
-            law_state = ArmState(qp, qdp)
+            t, cqd = terms_cqd(self.k, qp[1], qp[2], qdp)
+            law_state = _new_state(ArmState, (qp, qdp))
         else:
-            law_state = ArmState(q, qd)
+            law_state = _new_state(ArmState, (q, qd))
         f = self.ff
         ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
         ff0, ff1, ff2 = ff

@@ -156,6 +156,42 @@ def terms(k: Consts, q2: float, q3: float) -> Terms:
     )
 
 
+def terms_cqd(k: Consts, q2: float, q3: float, qd: Vec3) -> tuple[Terms, Vec3]:
+    """``terms(k, q2, q3)`` and ``coriolis_times`` of them with qd, qd, in one call (the controller's
+    every step, twice): the same expressions, bit for bit (tests/test_hot_path.py)."""
+    c2 = _cos(q2)
+    s2 = _sin(q2)
+    q23 = q2 + q3
+    c23 = _cos(q23)
+    s23 = _sin(q23)
+    c3 = _cos(q3)
+    I1, a, b, c, r2, r3, g2, g3 = k
+    cs23 = c * c23 * s23
+    d2 = -2.0 * a * c2 * s2 - b * (s2 * c23 + c2 * s23) - 2.0 * cs23
+    d3 = -b * c2 * s23 - 2.0 * cs23
+    hb = 0.5 * b * _sin(q3)
+    t = _new_terms(
+        Terms,
+        (
+            I1 + a * c2 * c2 + b * c2 * c23 + c * c23 * c23,
+            a + c + b * c3 + r2,
+            c + 0.5 * b * c3,
+            c + r3,
+            d2,
+            d3,
+            hb,
+            g2 * c2 + g3 * c23,
+            g3 * c23,
+        ),
+    )
+    v1, v2, v3 = qd
+    return t, (
+        0.5 * (d2 * v2 + d3 * v3) * v1 + 0.5 * v1 * (d2 * v2 + d3 * v3),
+        -0.5 * d2 * v1 * v1 - hb * v3 * v2 - hb * (v2 + v3) * v3,
+        -0.5 * d3 * v1 * v1 + hb * v2 * v2,
+    )
+
+
 def coriolis_times(t: Terms, qd: Vec3, v: Vec3) -> Vec3:
     """C(q, qd) @ v with the Christoffel-form C of section 2.1, on floats."""
     qd1, qd2, qd3 = qd

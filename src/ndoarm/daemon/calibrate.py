@@ -190,7 +190,7 @@ class HomingDesk:
     def check_power_cycles(self) -> str | None:
         """After the read: a power-cycle sign unhomes a joint; if the motors are enabled, FAULT."""
         fb, cal = self.d.feedback, self.cal
-        active = self.d.state in ACTIVE
+        active = self.d.machine.state in ACTIVE
         en = fb.enabled
         left = [en[0] is False, en[1] is False, en[2] is False] if active else _NO3
         out = cal.observe(fb.have, fb.ages, fb.jumped, left)

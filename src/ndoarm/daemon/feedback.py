@@ -65,16 +65,18 @@ class JointFeedback:
         self._acc = cfg.feedback_accel_limit
         self._tol_v = cfg.feedback_velocity_tolerance
         self._tol_q = cfg.feedback_position_tolerance
+        T = period  # per joint, the pair bounds' parts at a one-cycle gap: a, a T + tol_v, a T^2 / 2
+        self._one = [(a, a * T + self._tol_v, 0.5 * a * T * T) for a in self._acc]
 
     # -- per frame ------------------------------------------------------------------------------------
 
     def on_reply(self, r: JointReply, stamp: float, wall: float) -> None:
-        i = r.joint
-        self.q[i] = r.position + self.offset[i]
-        self.qd[i] = r.velocity
-        self.faults[i] = r.fault
-        self.enabled[i] = r.enabled
-        self.temperature[i] = r.temperature
+        i, pos, vel, _, temp, fault, enabled, _ = r  # (one unpacking, not six field reads)
+        self.q[i] = pos + self.offset[i]
+        self.qd[i] = vel
+        self.faults[i] = fault
+        self.enabled[i] = enabled
+        self.temperature[i] = temp
         self.have[i] = True
         if stamp < self.sent_at:
             self.counters.stale_replies += 1  # an answer to an older command, read late: never fresh
@@ -95,7 +97,7 @@ class JointFeedback:
             self.jumped = [False, False, False]
             self._jump = False
         fresh, ages, q, qd, prev = self.fresh, self.ages, self.q, self.qd, self._prev
-        T, acc, tol_v, tol_q = self.T, self._acc, self._tol_v, self._tol_q
+        T, acc, tol_v, tol_q, one = self.T, self._acc, self._tol_v, self._tol_q, self._one
         for i in (0, 1, 2):
             if not fresh[i]:
                 if ages[i] < NEVER:
@@ -106,10 +108,16 @@ class JointFeedback:
             qi, vi = q[i], qd[i]
             finite = isfinite(qi) and isfinite(vi)
             if p is not None and 0 < k - p[0] <= CONSISTENCY_WINDOW and finite:
-                dt = (k - p[0]) * T
-                a = acc[i]
-                v_lim = a * dt + tol_v
-                q_lim = max(abs(vi), abs(p[2])) * dt + 0.5 * a * dt * dt + tol_q
+                if k - p[0] == 1:  # the usual gap: the bounds' constant parts made once (same floats)
+                    dt = T
+                    a, v_lim, half = one[i]
+                else:
+                    dt = (k - p[0]) * T
+                    a = acc[i]
+                    v_lim = a * dt + tol_v
+                    half = 0.5 * a * dt * dt
+                av, ap = abs(vi), abs(p[2])
+                q_lim = (ap if ap > av else av) * dt + half + tol_q  # max(|qd_k|, |qd_p|), NaN as max's
                 if abs(vi - p[2]) > v_lim:
                     self._inconsistent(
                         f"implausible_feedback: joint {i} velocity {p[2]:+.3f} -> {vi:+.3f} rad/s in"

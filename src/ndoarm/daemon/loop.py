@@ -54,6 +54,7 @@ class Decision(NamedTuple):
     row: tuple[float, ...]  # the telemetry row
 
 
+HOMING, STREAMING = State.HOMING, State.STREAMING  # (a module's name is read faster than an Enum's)
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
@@ -158,8 +159,7 @@ class Daemon(RequestApi, Pacing):
         self.receive(self._drain(), wall)
 
     def receive(self, frames: list[Frame], wall: float) -> None:
-        """Core: frames as values -> the feedback (a Rejected frame is counted by the codec, never
-        trusted)."""
+        """Core: frames as values -> the feedback (a Rejected frame is counted by the codec, not used)."""
         decode, on_reply = self.codec.decode, self.feedback.on_reply
         for arb, data, ext, rtr, stamp in frames:
             r = decode(arb, data, is_extended=ext, is_remote=rtr)
@@ -188,15 +188,16 @@ class Daemon(RequestApi, Pacing):
         (trajectory/envelope.py): inside the limits with the stopping distance, within the velocity,
         acceleration and jerk limits, whatever the source proposes."""
         event = ""
-        if self.state == State.HOMING:
+        state = self.machine.state  # (the property's read, on the hot path)
+        if state == HOMING:
             prop = self.homing.reference()
-        elif self.state == State.STREAMING:
+        elif state == STREAMING:
             prop = self.streams.reference()
         else:
             prop, event = self.motion.reference(self.k)
         ref = self.governor.step(prop, bounded)
         self.motion.governed(self.k, ref)
-        if event and self.state in (State.RUNNING, State.STOPPING):
+        if event and state in (State.RUNNING, State.STOPPING):
             self.motion.hold_q = ref.q  # where the reference is (the source's end, unless braked short)
             self.go(Event.FINISHED if self.state == State.RUNNING else Event.STOPPED, event)
         return ref
@@ -204,7 +205,7 @@ class Daemon(RequestApi, Pacing):
     def _control(self, ref: RefSample, homed: list[bool], wall: float) -> list[tuple[int, bytes]]:
         """Torque from feedback the loop can vouch for, limited; else zero torque, or a FAULT."""
         fb = self.feedback
-        q, qd = fb.position(), fb.velocity()
+        q, qd = (fb.q[0], fb.q[1], fb.q[2]), (fb.qd[0], fb.qd[1], fb.qd[2])  # position(), velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
         why = (
@@ -222,11 +223,11 @@ class Daemon(RequestApi, Pacing):
             return self._torque_frames(ZERO3)
         if why is None:
             tau = self.controller.step(ArmState(q, qd), ref)
-            why = on_contact(self) or sf.check_command(q, ref.q, tau, self.state in TRACKING)
+            why = on_contact(self) or sf.check_command(q, ref.q, tau, self.machine.state in TRACKING)
             if why is None:
                 tau = sf.clamp(tau)
                 why = sf.check_saturation()
-            if why is None and self.state == State.HOMING:
+            if why is None and self.machine.state == HOMING:
                 try:
                     tau = self.homing.cap(q, qd, tau)
                 except HomingError as exc:
@@ -303,7 +304,7 @@ class Daemon(RequestApi, Pacing):
         return (
             self.k,
             self.t,
-            int(self.state),
+            int(self.machine.state),
             self.lateness * 1e6,
             self.compute * 1e6,
             *fb.q,
@@ -341,7 +342,7 @@ class Daemon(RequestApi, Pacing):
         self.purge = False
         self._end_read(truncated)
         frames = self.requests_desk.poll()
-        if frames is None and self.state in ACTIVE:
+        if frames is None and self.machine.state in ACTIVE:
             homed = self.homing.limits_apply()  # whose position limits apply this cycle (once)
             frames = self._control(self._reference(homed), homed, wall)
         elif frames is None:

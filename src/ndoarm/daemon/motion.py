@@ -29,6 +29,7 @@ class Motion:
         self.stop_k0 = 0
         self.stop_n = 0
         self.ref: RefSample = RefSample(NAN3, ZERO3, ZERO3)
+        self._held: RefSample | None = None  # the sample of hold_q at rest (reference's, kept)
         # the governed reference of the last REF_HISTORY cycles (cycle number, q), for q_ref_meas
         self._hist_k = [-1] * REF_HISTORY
         self._hist_q: list[Vec3] = [NAN3] * REF_HISTORY
@@ -45,11 +46,13 @@ class Motion:
         """At cycle k's read: each joint's reply of age a measured the arm when cycle k-1-a's command
         arrived, so its reference is cycle k-1-a's (NaN where no reference was in force then, or it is
         older than REF_HISTORY cycles)."""
-        hk, hq, out = self._hist_k, self._hist_q, self.ref_meas_q
-        for j in (0, 1, 2):
-            kk = k - 1 - ages[j]
-            i = kk % REF_HISTORY
-            out[j] = hq[i][j] if hk[i] == kk else math.nan
+        hk, hq, out, n = self._hist_k, self._hist_q, self.ref_meas_q, REF_HISTORY
+        kk = k - 1 - ages[0]  # per joint j: kk = k - 1 - ages[j], its row kk % REF_HISTORY
+        out[0] = hq[kk % n][0] if hk[kk % n] == kk else math.nan
+        kk = k - 1 - ages[1]
+        out[1] = hq[kk % n][1] if hk[kk % n] == kk else math.nan
+        kk = k - 1 - ages[2]
+        out[2] = hq[kk % n][2] if hk[kk % n] == kk else math.nan
 
     def hold(self, q: Vec3, k: int | None = None) -> None:
         """Hold q from here. ``k``: enabled at cycle k, so the hold is the reference in force from this
@@ -108,5 +111,8 @@ class Motion:
                     (float(v[0][2]), float(v[1][2]), float(v[2][2])),
                 )
                 return self.ref, event
-        self.ref = RefSample(self.hold_q, ZERO3, ZERO3)
-        return self.ref, event
+        h = self._held
+        if h is None or h.q is not self.hold_q:  # the held pose's sample, made once per pose
+            h = self._held = RefSample(self.hold_q, ZERO3, ZERO3)
+        self.ref = h
+        return h, event

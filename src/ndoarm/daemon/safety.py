@@ -138,11 +138,25 @@ class Safety:
 
     def check_command(self, q: Vec3, ref_q: Vec3, tau: Vec3, tracking: bool) -> str | None:
         """``tracking``: a state of TRACKING (tracking_error_limit); else HOLD, HOMING (hold_error_limit)."""
+        lim = self.cfg.tracking_error_limit if tracking else self.cfg.hold_error_limit
+        t0, t1, t2 = tau
+        r0, r1, r2 = ref_q
+        if (  # the usual cycle, in one expression (the checks below name the first that fails)
+            isfinite(t0)
+            and isfinite(t1)
+            and isfinite(t2)
+            and isfinite(r0)
+            and isfinite(r1)
+            and isfinite(r2)
+            and abs(q[0] - r0) <= lim
+            and abs(q[1] - r1) <= lim
+            and abs(q[2] - r2) <= lim
+        ):
+            return None
         if not _finite3(tau):
             return f"nonfinite_torque: {tau}"
         if not _finite3(ref_q):
             return f"nonfinite_reference: {ref_q}"
-        lim = self.cfg.tracking_error_limit if tracking else self.cfg.hold_error_limit
         what = "tracking_error" if tracking else "hold_error"
         for i in range(3):
             if abs(q[i] - ref_q[i]) > lim:
@@ -173,7 +187,9 @@ class Safety:
 
     def check_saturation(self) -> str | None:
         """A joint held at its torque limit for longer than ``max_saturated_s``: it cannot follow."""
-        n = self.max_saturated_cycles
+        n, sat = self.max_saturated_cycles, self.saturated
+        if sat[0] <= n and sat[1] <= n and sat[2] <= n:
+            return None
         for i in range(3):
             if self.saturated[i] > n:
                 return (
