@@ -14,7 +14,8 @@ import time
 import numpy as np
 
 from ndoarm.control.controllers import RefSample
-from ndoarm.trajectory.envelope import Envelope, Governor
+from ndoarm.trajectory.envelope import Envelope
+from ndoarm.trajectory.governor import Governor
 
 T = 1e-3
 ENV = Envelope.from_limits([(-3.0, 3.0)] * 3, [10.0] * 3, [50.0] * 3, [5000.0] * 3, 0.02, T)

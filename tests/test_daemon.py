@@ -124,8 +124,8 @@ def test_a_nan_reply_faults(rig, monkeypatch):
     real = d.codec.decode
     hit = threading.Event()
 
-    def poisoned(arb, data, **kw):
-        out = real(arb, data, **kw)
+    def poisoned(arb, data, *a, **kw):  # the loop passes the flags positionally
+        out = real(arb, data, *a, **kw)
         if isinstance(out, JointReply) and out.joint == 0 and d.t > 1.0 and not hit.is_set():
             hit.set()
             return out._replace(velocity=math.nan)

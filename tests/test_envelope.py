@@ -15,18 +15,14 @@ from hypothesis import strategies as st
 
 from ndoarm.control.controllers import RefSample
 from ndoarm.trajectory.envelope import (
-    BRAKED,
-    PASSED,
     Envelope,
-    Governor,
     JointEnvelope,
-    _continuous,
-    _track,
     safe,
     safe_exact,
     stop_extent,
     stop_sample,
 )
+from ndoarm.trajectory.governor import BRAKED, PASSED, Governor, _continuous, _track
 from ndoarm.trajectory.validate import first_outside
 
 T = 1e-3
@@ -316,3 +312,40 @@ def test_the_written_out_step_decides_as_continuous_safe_and_track(seed: int) ->
         got, want = fast.step(prop, bounded), composed.step(prop, bounded)
         assert got == want or repr(got) == repr(want), (seed, k)  # NaN never reaches a reference
         assert fast.mode == composed.mode and fast.lo == composed.lo and fast.hi == composed.hi
+
+
+def test_a_held_proposal_repeated_gives_what_the_full_step_gives() -> None:
+    """HOLD proposes the same sample every cycle, and the governor answers a repeat of a proposal it
+    passed at rest without stepping again. The memo must change nothing: a governor whose memo is
+    cleared every cycle (so it always steps) gives the same references, modes, ranges and counters,
+    also from a reset inside the margin (the widened range), through a bounds change and after a shift."""
+    lims = [(-3.0, 3.0), (-1.0, 1.0), (-2.0, 2.0)]
+    env = Envelope.from_limits(lims, [V] * 3, [A] * 3, [J] * 3, MARGIN, T)
+    memo, full = Governor(env), Governor(env)
+
+    def both(prop: RefSample, bounded: list[bool]) -> None:
+        full._rested = None
+        a, b = memo.step(prop, bounded), full.step(prop, bounded)
+        assert a == b and memo.mode == full.mode and (memo.lo, memo.hi) == (full.lo, full.hi)
+        assert (memo.shaped, memo.braked, memo.was_bounded) == (full.shaped, full.braked, full.was_bounded)
+
+    for g in (memo, full):
+        g.reset((2.99, 0.5, -1.995))  # joints 0 and 2 inside the margin: widened ranges
+    held = RefSample((2.99, 0.5, -1.995), (0.0,) * 3, (0.0,) * 3)  # type: ignore[arg-type]
+    for bounded in ([True] * 3, [True] * 3, [False, True, True], [False, True, True], [True] * 3):
+        both(held, bounded)
+    assert memo._rested is not None  # the memo was in use
+    for g in (memo, full):
+        g.shift(1, 0.1)
+    for _ in range(3):
+        both(held, [True] * 3)  # the shifted joint is pulled back to the held pose: shaped, then held
+    outside = RefSample((3.5, 0.5, -1.995), (0.0,) * 3, (0.0,) * 3)  # type: ignore[arg-type]
+    for _ in range(3):
+        both(outside, [True] * 3)  # a held pose outside the range is shaped every cycle, never memoized
+    assert memo._rested is None
+    for g in (memo, full):
+        g.reset((2.9, 0.5, -1.995))
+        g.shift(0, 0.5)  # a calibration moves joint 0's reference to 3.4, outside its range, at rest
+    there = RefSample((memo.p[0], 0.5, -1.995), (0.0,) * 3, (0.0,) * 3)  # type: ignore[arg-type]
+    for _ in range(3):
+        both(there, [True] * 3)  # held where it is, outside: shaped back in, every cycle

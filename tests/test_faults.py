@@ -202,8 +202,8 @@ def _poison(r: ClockRig, monkeypatch, joint: int, field: str, value_for) -> thre
     real = d.codec.decode
     hit = threading.Event()
 
-    def poisoned(arb, data, **kw):
-        out = real(arb, data, **kw)
+    def poisoned(arb, data, *a, **kw):  # the loop passes the flags positionally
+        out = real(arb, data, *a, **kw)
         if isinstance(out, JointReply) and out.joint == joint and d.state in (State.HOLD, State.RUNNING):
             v = value_for(out)
             if v is not None:

@@ -99,6 +99,8 @@ def test_idle_connections_give_way_to_a_new_one():
 def test_a_client_that_gave_way_connects_again_on_its_next_call():
     with served(_status_handler) as srv, Client(srv.path) as c:
         assert c.call("status")["state"] == "IDLE"
+        # the server ends c's request after the reply it read: until then c is busy, and cannot give way
+        assert _until(lambda: not any(x.busy for x in srv.slots.live))
         held = [_connect(srv.path) for _ in range(MAX_CLIENTS)]  # c, the longest idle, gives way
         try:
             assert _until(lambda: srv.counters["evicted"] == 1)

@@ -43,6 +43,7 @@ from ndoarm.control.observer import NDO
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
 _new_state = tuple.__new__  # ArmState(...) without its generated __new__ (twice a step)
+_tanh = math.tanh
 
 
 def _scale(k: float, a: Vec3) -> Vec3:
@@ -210,11 +211,25 @@ class Controller(ABC):
         else:
             law_state = _new_state(ArmState, (q, qd))
         f = self.ff
-        ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
-        ff0, ff1, ff2 = ff
+        if f is None:
+            ff0 = ff1 = ff2 = 0.0
+        else:  # eq. 8i from the reference velocity: friction_model(...), written out
+            fc, fv, band = f.coulomb, f.viscous, f.band
+            r0, r1, r2 = ref.qd
+            ff0 = fc[0] * _tanh(r0 / band) + fv[0] * r0
+            ff1 = fc[1] * _tanh(r1 / band) + fv[1] * r1
+            ff2 = fc[2] * _tanh(r2 / band) + fv[2] * r2
         law = self._law(t, cqd, law_state, ref, dhat)
-        tau = self.saturate((law[0] + ff0, law[1] + ff1, law[2] + ff2))
-        u = (tau[0] - ff0, tau[1] - ff1, tau[2] - ff2)
+        t0, t1, t2 = law[0] + ff0, law[1] + ff1, law[2] + ff2  # saturate(), written out
+        l0, l1, l2 = self.tau_limit
+        t0 = -l0 if -l0 > t0 else t0
+        t1 = -l1 if -l1 > t1 else t1
+        t2 = -l2 if -l2 > t2 else t2
+        t0 = l0 if l0 < t0 else t0
+        t1 = l1 if l1 < t1 else t1
+        t2 = l2 if l2 < t2 else t2
+        tau = (t0, t1, t2)
+        u = (t0 - ff0, t1 - ff1, t2 - ff2)
         if (self.cell or self.qcell) and not self.predicts:  # the next reply's prior (8h)
             acting = u if self.feedback_delay == 0 else tau1
             self._qprior, self._prior = predict(t, cqd, q, qd, acting, dp, self.dt)

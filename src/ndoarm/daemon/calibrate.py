@@ -190,6 +190,9 @@ class HomingDesk:
     def check_power_cycles(self) -> str | None:
         """After the read: a power-cycle sign unhomes a joint; if the motors are enabled, FAULT."""
         fb, cal = self.d.feedback, self.cal
+        js = cal.joints
+        if cal.all_absolute and js[0].homed and js[1].homed and js[2].homed:
+            return None  # absolute encoders, homed: nothing unhomes them (Calibration.observe's own check)
         active = self.d.machine.state in ACTIVE
         en = fb.enabled
         left = [en[0] is False, en[1] is False, en[2] is False] if active else _NO3

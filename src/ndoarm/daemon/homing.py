@@ -62,7 +62,7 @@ class Calibration:
         self.stored = stored or [{}, {}, {}]
         self.version = 0  # bumped on every change (the service process persists on a new version)
         self.events: list[str] = []  # why joints were unhomed, newest last (status, log)
-        self._all_absolute = all(j.method == "absolute" for j in cfg.joints)
+        self.all_absolute = all(j.method == "absolute" for j in cfg.joints)
         for i, jc in enumerate(self.joints):
             s = self.stored[i]
             if cfg.joints[i].method == "absolute" and s.get("by") in REUSABLE_FROM:
@@ -95,7 +95,7 @@ class Calibration:
         """After a cycle's read: absolute joints are homed once they answer; others lose their homing on
         a power-cycle sign. Returns the joints unhomed now (the caller logs and, if enabled, FAULTs)."""
         js = self.joints
-        if self._all_absolute and js[0].homed and js[1].homed and js[2].homed:
+        if self.all_absolute and js[0].homed and js[1].homed and js[2].homed:
             return []  # the usual cycle of absolute encoders: homed, and a power cycle cannot unhome them
         gap = self.cfg.power_cycle_gap_cycles
         out: list[int] = []

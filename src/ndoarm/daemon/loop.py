@@ -40,14 +40,14 @@ from ndoarm.motor import Codec, JointReply
 from ndoarm.motor.joints import reply_lsb
 from ndoarm.telemetry import Ring
 from ndoarm.trajectory import Sinusoid, sample_sinusoid
-from ndoarm.trajectory.envelope import Envelope, Governor
+from ndoarm.trajectory.envelope import Envelope
+from ndoarm.trajectory.governor import Governor
 
 Frame = tuple[int, bytes, bool, bool, float]  # (arbitration id, data, extended, remote, bus timestamp)
 
 
 class Decision(NamedTuple):
-    """What the core decided this cycle, for the shell to carry out (immutable; a NamedTuple is built
-    in half the time of a frozen dataclass, once a cycle)."""
+    """What the core decided this cycle, for the shell to carry out (a NamedTuple: built in half the time)."""
 
     frames: list[tuple[int, bytes]]
     purge: bool  # drop the receive queue before sending (an e-stop: stale replies must not pass as fresh)
@@ -55,6 +55,7 @@ class Decision(NamedTuple):
 
 
 HOMING, STREAMING = State.HOMING, State.STREAMING  # (a module's name is read faster than an Enum's)
+_new_state = _new_decision = tuple.__new__  # ArmState(...), Decision(...) without their generated __new__
 EXIT_REPEAT_CYCLES = 100  # in IDLE / FAULT, re-send "exit motor mode" this often (a lost frame is retried)
 
 
@@ -142,15 +143,14 @@ class Daemon(RequestApi, Pacing):
         the bus's own health tracking here; every other frame becomes a value with its bus timestamp."""
         out: list[Frame] = []
         bus = self.bus
+        add, stamp = out.append, bus.stamp
         for msg in bus.drain():
             if msg.is_error_frame:
                 changed = bus.on_error_frame(msg)
                 if changed is not None:
                     self.log.warning("bus_state", state=changed, channel=self.cfg.bus.channel, k=self.k)
                 continue
-            out.append(
-                (msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_remote_frame, bus.stamp(msg))
-            )
+            add((msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_remote_frame, stamp(msg)))
         self._truncated = self._truncated or bus.truncated
         return out
 
@@ -162,7 +162,7 @@ class Daemon(RequestApi, Pacing):
         """Core: frames as values -> the feedback (a Rejected frame is counted by the codec, not used)."""
         decode, on_reply = self.codec.decode, self.feedback.on_reply
         for arb, data, ext, rtr, stamp in frames:
-            r = decode(arb, data, is_extended=ext, is_remote=rtr)
+            r = decode(arb, data, ext, rtr)  # (positional: the faster call)
             if isinstance(r, JointReply):
                 on_reply(r, stamp, wall)
 
@@ -208,22 +208,21 @@ class Daemon(RequestApi, Pacing):
         q, qd = (fb.q[0], fb.q[1], fb.q[2]), (fb.qd[0], fb.qd[1], fb.qd[2])  # position(), velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
         sf = self.safety
-        why = (
-            self.homing.power_fault
-            or sf.check_feedback(
-                q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature, homed
-            )
-            or fb.inconsistency
+        why = self.homing.power_fault or sf.check_feedback(
+            q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature, homed
         )
+        why = why or fb.inconsistency
         if why is None and self.bus_state in BUS_FAULT_STATES:
             why = f"bus_error: the bus went {self.bus_state} ({self.cfg.bus.channel})"
-        if why is None and not fb.all_fresh:
+        if why is None and not (fb.fresh[0] and fb.fresh[1] and fb.fresh[2]):  # fb.all_fresh
             sf.counters.stale_cycles += 1  # a reply missing or old: no torque from it, zero this cycle
             self.controller.skip(ref)  # the observer starts a new interval, the zero is remembered
             return self._torque_frames(ZERO3)
         if why is None:
-            tau = self.controller.step(ArmState(q, qd), ref)
-            why = on_contact(self) or sf.check_command(q, ref.q, tau, self.machine.state in TRACKING)
+            c = self.controller
+            tau = c.step(_new_state(ArmState, (q, qd)), ref)
+            reacted = on_contact(self) if c.last_contact or c.last_adaptations else None  # (rare: no call)
+            why = reacted or sf.check_command(q, ref.q, tau, self.machine.state in TRACKING)
             if why is None:
                 tau = sf.clamp(tau)
                 why = sf.check_saturation()
@@ -341,10 +340,11 @@ class Daemon(RequestApi, Pacing):
         self.bus_state = bus_state
         self.purge = False
         self._end_read(truncated)
-        frames = self.requests_desk.poll()
+        rd = self.requests_desk
+        frames = rd.poll() if rd.pending or not rd.queue.empty() else None  # (most cycles: no request)
         if frames is None and self.machine.state in ACTIVE:
             homed = self.homing.limits_apply()  # whose position limits apply this cycle (once)
             frames = self._control(self._reference(homed), homed, wall)
         elif frames is None:
             frames = self._idle_frames()
-        return Decision(frames, self.purge, self._row())
+        return _new_decision(Decision, (frames, self.purge, self._row()))

@@ -11,7 +11,7 @@ from ndoarm.motor.frames import JointReply, Rejected
 
 class ReplyDecoder(CodecTables):
     def decode(
-        self, arbitration_id: int, data: bytes, *, is_extended: bool = False, is_remote: bool = False
+        self, arbitration_id: int, data: bytes, is_extended: bool = False, is_remote: bool = False
     ) -> JointReply | Rejected:
         """A reply frame -> JointReply, or Rejected (counted) when it cannot be trusted."""
         c = self.counters
