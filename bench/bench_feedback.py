@@ -38,7 +38,7 @@ def run(moving: bool, batches: int) -> list[float]:
         for b in range(batches):
             t0 = time.perf_counter()
             for k in range(b * BATCH, (b + 1) * BATCH):
-                fb.commanded(k - 0.5)
+                fb.commanded(k - 0.5, k - 1)
                 for r in reps[k]:
                     fb.on_reply(r, k, k)
                 fb.end_read(k, False)

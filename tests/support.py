@@ -111,8 +111,9 @@ def joint_reply(joint: int, q: float, qd: float) -> JointReply:
 
 
 def feed_replies(fb: JointFeedback, k: int, q: tuple, qd: tuple, stamp: float | None = None) -> str | None:
-    """Cycle ``k`` of the feedback checks with every joint's reply: the inconsistency found, or None."""
-    fb.commanded(float(k) - 0.5)
+    """Cycle ``k`` of the feedback checks with every joint's reply (answering cycle k-1's command): the
+    inconsistency found, or None."""
+    fb.commanded(float(k) - 0.5, k - 1)
     for i in range(3):
         fb.on_reply(joint_reply(i, q[i], qd[i]), float(k) if stamp is None else stamp, float(k))
     fb.end_read(k, False)

@@ -54,7 +54,7 @@ class Shell:
         frames = self.replies() if frames is None else frames
         d.receive([(arb, data, False, False, k * T + 0.0005) for arb, data in frames], k * T)
         dec = d.decide(False, bus_state, k * T)
-        d.feedback.commanded(k * T + 0.0008)  # the shell's write: the commands leave now
+        d.feedback.commanded(k * T + 0.0008, k)  # the shell's write: the commands leave now
         self.k += 1
         assert self.bus.touched == [], self.bus.touched
         return dec

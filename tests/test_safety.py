@@ -93,7 +93,7 @@ def test_a_reply_stamped_before_the_last_command_is_not_fresh():
     assert fb.ages == [0, 0, 0] and fb.all_fresh
     _feed(fb, 1, Z, Z, stamp=0.2)  # received before cycle 1's commands went out (at 0.5)
     assert fb.ages == [1, 1, 1] and not fb.all_fresh and fb.counters.stale_replies == 3
-    fb.commanded(2.0)
+    fb.commanded(2.0, 1)
     fb.on_reply(_reply(0, 0.0, 0.0), 2.1, 2.1)
     fb.end_read(2, True)  # the drain hit its budget: nothing it read is trusted
     assert fb.ages == [2, 2, 2] and fb.counters.truncated_drains == 1

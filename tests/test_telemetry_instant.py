@@ -272,13 +272,14 @@ def test_an_mcap_recording_without_the_column_reads_with_the_previous_rows_refer
 def test_q_ref_meas_follows_each_replys_age_and_is_nan_where_no_reference_was_in_force():
     """Review finding: q_ref_meas was the previous cycle's reference for every joint, also for a joint
     whose reply was missing or stale (its q measured an older instant: an error of qd T per cycle of
-    age). Per joint it is the reference of cycle k-1-age; NaN before any reference, or beyond the kept
+    age). Per joint it is the reference of the cycle its reply answers (k-1-age when no deadline was
+    skipped: daemon/feedback.py's stamp); NaN before any reference, or beyond the kept
     history. And enabling makes the held pose the reference of that cycle (it was the last session's)."""
     from ndoarm.control.controllers import RefSample
     from ndoarm.daemon.motion import REF_HISTORY, Motion
 
     m = Motion(1e-3)
-    m.measured(5, [0, 0, 0])
+    m.measured([4, 4, 4])  # read at cycle 5: the replies answer cycle 4
     assert all(math.isnan(x) for x in m.ref_meas_q)  # no reference yet
     m.hold((0.1, 0.2, 0.3), k=5)  # enabled at cycle 5
     held = (0.1, 0.2, 0.3)
@@ -288,10 +289,10 @@ def test_q_ref_meas_follows_each_replys_age_and_is_nan_where_no_reference_was_in
 
     ages = [0, 1, 2]
     for k in range(6, 20):
-        m.measured(k, ages)
+        m.measured([k - 1 - a for a in ages])  # read at k: a reply of age a answers k - 1 - a
         for j in range(3):
             want, got = ref_at(k - 1 - ages[j], j), m.ref_meas_q[j]
             assert (math.isnan(got) and math.isnan(want)) or got == want, (k, j, got, want)
         m.governed(k, RefSample((0.1 + 0.01 * k,) * 3, (0.0,) * 3, (0.0,) * 3))
-    m.measured(20, [0, REF_HISTORY, 100])  # 19: kept; 11: beyond the history; -81: never
+    m.measured([19, 19 - REF_HISTORY, -81])  # 19: kept; 11: beyond the history; -81: never
     assert m.ref_meas_q[0] == 0.1 + 0.01 * 19 and all(math.isnan(x) for x in m.ref_meas_q[1:])

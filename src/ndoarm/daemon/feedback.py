@@ -6,7 +6,13 @@ were handed to the bus, and the cycle's drain read the receive queue to its end.
 when every joint is fresh (docs/safety.md); otherwise the cycle sends zero torque and the reply ages
 grow until ``max_missed_replies`` faults.
 
-Consistency (checked on each fresh reply against the joint's previous fresh one, dt = cycles * T):
+Each fresh reply is stamped with the cycle whose command it answers (``answered``): the last cycle
+that sent, which after skipped deadlines (clock pacing) is not the one before the reading cycle. Its
+instant is that command's arrival, so the checks below and q_ref_meas use the stamps, not the cycles
+that read the replies.
+
+Consistency (checked on each fresh reply against the joint's previous fresh one, dt = (the cycles their
+commands were sent in, apart) * T):
   |qd_k - qd_p| <= a_max * dt + tol_v
   |q_k - q_p|   <= max(|qd_k|, |qd_p|) * dt + a_max * dt^2 / 2 + tol_q
 and the motion over the last MOTION_WINDOW fresh replies (b..k, intervals dt_j between them): the
@@ -52,6 +58,8 @@ class JointFeedback:
         self.enabled: list[bool | None] = [None, None, None]
         self.temperature = [math.nan, math.nan, math.nan]
         self.sent_at = -math.inf  # bus-clock time just before the last cycle's commands were sent
+        self.sent_k = -1  # and that cycle: the one whose command a fresh reply answers
+        self.answered = [-1, -1, -1]  # per joint: the cycle whose command its newest fresh reply answers
         self.counters = FeedbackCounters()
         self.inconsistency: str | None = None  # this cycle's first failed consistency check
         self.jumped = [False, False, False]  # this cycle: a position step the consistency check refused
@@ -87,8 +95,9 @@ class JointFeedback:
     # -- per cycle ------------------------------------------------------------------------------------
 
     def end_read(self, k: int, truncated: bool) -> None:
-        """Close cycle k's read: ages, and the consistency of each fresh reply with the previous one
-        (the bounds inline, the message built only for a failure: this runs every cycle)."""
+        """Close cycle k's read: ages (in reading cycles), and the consistency of each fresh reply with
+        the previous one by their stamps (the bounds inline, the message built only for a failure: this
+        runs every cycle)."""
         if truncated:
             self.counters.truncated_drains += 1
             self.fresh = [False, False, False]
@@ -96,7 +105,8 @@ class JointFeedback:
         if self._jump:
             self.jumped = [False, False, False]
             self._jump = False
-        fresh, ages, q, qd, prev = self.fresh, self.ages, self.q, self.qd, self._prev
+        fresh, ages, q, qd, prev, answered = self.fresh, self.ages, self.q, self.qd, self._prev, self.answered
+        m = self.sent_k  # each fresh reply's stamp (module docstring)
         T, acc, tol_v, tol_q, one = self.T, self._acc, self._tol_v, self._tol_q, self._one
         for i in (0, 1, 2):
             if not fresh[i]:
@@ -104,15 +114,16 @@ class JointFeedback:
                     ages[i] += 1
                 continue
             ages[i] = 0
+            answered[i] = m
             p = prev[i]
             qi, vi = q[i], qd[i]
             finite = isfinite(qi) and isfinite(vi)
-            if p is not None and 0 < k - p[0] <= CONSISTENCY_WINDOW and finite:
-                if k - p[0] == 1:  # the usual gap: the bounds' constant parts made once (same floats)
+            if p is not None and 0 < m - p[0] <= CONSISTENCY_WINDOW and finite:
+                if m - p[0] == 1:  # the usual gap: the bounds' constant parts made once (same floats)
                     dt = T
                     a, v_lim, half = one[i]
                 else:
-                    dt = (k - p[0]) * T
+                    dt = (m - p[0]) * T
                     a = acc[i]
                     v_lim = a * dt + tol_v
                     half = 0.5 * a * dt * dt
@@ -129,21 +140,21 @@ class JointFeedback:
                         f"implausible_feedback: joint {i} position {p[1]:+.4f} -> {qi:+.4f} rad in"
                         f" {dt * 1e3:g} ms (at most {q_lim:.4f} rad at the replied velocities)"
                     )
-            prev[i] = (k, qi, vi)
+            prev[i] = (m, qi, vi)
             # the motion window (_check_motion), its usual case here: a full window, one more reply
             h = self._motion[i]
             if finite and len(h) == MOTION_WINDOW + 1:
                 kp, _, vp, ip, sp = h[-1]
-                if k > kp:
-                    dt = (k - kp) * T
+                if m > kp:
+                    dt = (m - kp) * T
                     ik, sk = ip + 0.5 * (vp + vi) * dt, sp + dt * dt
-                    h.append((k, qi, vi, ik, sk))  # drops the oldest
+                    h.append((m, qi, vi, ik, sk))  # drops the oldest
                     kb, qb, _, ib, sb = h[0]
-                    lim = tol_q + (k - kb) * T * tol_v + 0.25 * acc[i] * (sk - sb)
+                    lim = tol_q + (m - kb) * T * tol_v + 0.25 * acc[i] * (sk - sb)
                     if abs(qi - qb - (ik - ib)) > lim:
-                        self._motion_failed(i, k, qi, ik, sk, h[0])
+                        self._motion_failed(i, m, qi, ik, sk, h[0])
                     continue
-            self._check_motion(i, k, qi, vi)
+            self._check_motion(i, m, qi, vi)
 
     def _check_motion(self, i: int, k: int, qi: float, vi: float) -> None:
         """The window's integral check (module docstring) for joint i's fresh reply of cycle k."""
@@ -202,9 +213,11 @@ class JointFeedback:
         self._prev[i] = None
         self._motion[i].clear()
 
-    def commanded(self, stamp: float) -> None:
-        """The cycle's commands are about to be sent: replies stamped before this answer older ones."""
+    def commanded(self, stamp: float, k: int) -> None:
+        """Cycle k's commands are about to be sent: replies stamped before this answer older ones, and
+        the fresh replies of the next read answer these."""
         self.sent_at = stamp
+        self.sent_k = k
         self.fresh = [False, False, False]
 
     @property

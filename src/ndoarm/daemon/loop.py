@@ -168,7 +168,7 @@ class Daemon(RequestApi, Pacing):
 
     def _end_read(self, truncated: bool) -> None:
         self.feedback.end_read(self.k, truncated)
-        self.motion.measured(self.k, self.feedback.ages)  # each reply's instant's reference: q_ref_meas
+        self.motion.measured(self.feedback.answered)  # each reply's instant's reference: q_ref_meas
         self.homing.power_fault = self.homing.check_power_cycles()
         temps, w = self.feedback.temperature, self.safety.cfg.temperature_warning_c
         if not (self.warm or temps[0] >= w[0] or temps[1] >= w[1] or temps[2] >= w[2]):
@@ -292,7 +292,7 @@ class Daemon(RequestApi, Pacing):
     # write and record
 
     def _write(self, frames: list[tuple[int, bytes]]) -> None:
-        self.feedback.commanded(self.bus.now())
+        self.feedback.commanded(self.bus.now(), self.k)
         send = self.bus.send
         for arb, data in frames:
             send(arb, data)

@@ -42,17 +42,17 @@ class Motion:
         i = k % REF_HISTORY
         self._hist_k[i], self._hist_q[i] = k, ref.q
 
-    def measured(self, k: int, ages: list[int]) -> None:
-        """At cycle k's read: each joint's reply of age a measured the arm when cycle k-1-a's command
-        arrived, so its reference is cycle k-1-a's (NaN where no reference was in force then, or it is
-        older than REF_HISTORY cycles)."""
+    def measured(self, answered: list[int]) -> None:
+        """After a read: each joint's newest reply measured the arm when the command of cycle
+        ``answered[j]`` arrived (daemon/feedback.py stamps it), so its reference is that cycle's (NaN
+        where no reference was in force then, or it is older than REF_HISTORY cycles)."""
         hk, hq, out, n = self._hist_k, self._hist_q, self.ref_meas_q, REF_HISTORY
-        kk = k - 1 - ages[0]  # per joint j: kk = k - 1 - ages[j], its row kk % REF_HISTORY
-        out[0] = hq[kk % n][0] if hk[kk % n] == kk else math.nan
-        kk = k - 1 - ages[1]
-        out[1] = hq[kk % n][1] if hk[kk % n] == kk else math.nan
-        kk = k - 1 - ages[2]
-        out[2] = hq[kk % n][2] if hk[kk % n] == kk else math.nan
+        m = answered[0]  # per joint j: m = answered[j], its row m % REF_HISTORY
+        out[0] = hq[m % n][0] if hk[m % n] == m else math.nan
+        m = answered[1]
+        out[1] = hq[m % n][1] if hk[m % n] == m else math.nan
+        m = answered[2]
+        out[2] = hq[m % n][2] if hk[m % n] == m else math.nan
 
     def hold(self, q: Vec3, k: int | None = None) -> None:
         """Hold q from here. ``k``: enabled at cycle k, so the hold is the reference in force from this
