@@ -1,13 +1,14 @@
-"""Each reply is stamped with the cycle whose command it answers (issue 26, found in issue 25): after
-skipped deadlines (clock pacing on a busy host) the reply read at cycle k answers the last cycle that
-ran, kp < k - 1, and the next one answers k's. The consistency checks and q_ref_meas take the
-replies' own instants, so a real arm moving fast through a hiccup is not faulted as implausible."""
+"""Each reply is stamped with the instant its command was sent (issue 26, found in issue 25): after
+skipped deadlines or a late cycle (clock pacing on a busy host) the reply read at cycle k answers the
+last command sent, not cycle k-1's. The consistency checks and q_ref_meas take the replies' own
+instants, so a real arm moving fast through a hiccup is not faulted as implausible."""
 
 from __future__ import annotations
 
 from ndoarm.daemon.feedback import JointFeedback
 from ndoarm.daemon.motion import Motion
 from ndoarm.daemon.safety_config import SafetyConfig
+from ndoarm.daemon.timing import PeriodicTimer
 
 from .support import joint_reply
 
@@ -69,3 +70,52 @@ def test_q_ref_meas_is_the_reference_of_the_answered_cycle_after_a_skip():
     m.measured([86, 70, -1])  # 70: older than the history keeps; -1: no command answered yet
     assert m.ref_meas_q[0] == 86.0
     assert m.ref_meas_q[1] != m.ref_meas_q[1] and m.ref_meas_q[2] != m.ref_meas_q[2]  # NaN
+
+
+def _run(fb: JointFeedback, schedule: list[tuple[int, float]]) -> str | None:
+    """Cycles (k, the instant in periods its commands leave); each reply measures the arm (every joint
+    at V) when the command it answers left. The first inconsistency, or None."""
+    sent = None
+    for k, at in schedule:
+        if sent is not None:
+            for i in range(3):
+                fb.on_reply(joint_reply(i, V * sent * T, V), stamp=at * T - 1e-6, wall=at * T)
+        fb.end_read(k, False)
+        if fb.inconsistency:
+            return f"cycle {k}: {fb.inconsistency}"
+        fb.commanded(at * T, at)
+        sent = at
+    return None
+
+
+def test_a_cycle_that_ran_late_is_stamped_when_its_command_left():
+    """Review finding: a stamp of the cycle's index assumed cycle kp's command left at kp T. A cycle that
+    wakes late (the process preempted in its sleep) sends at (kp + n) T, and the timer then skips to
+    kp + n at once: the index stamps gave 1 ms for 8 ms of motion (a false fault), then 6 ms for two
+    commands 20 us apart (a bound 6x too loose)."""
+    on_time = [(k, k + 0.05) for k in range(1, 80)]
+    late = [(80, 86.95), (86, 86.97), (87, 87.05), (88, 88.05)]
+    assert _run(JointFeedback(_cfg(), T), on_time + late) is None
+    # and the bound after the late cycle is the real 20 us: a jump that 6 ms would allow is refused
+    fb = JointFeedback(_cfg(), T)
+    assert _run(fb, on_time + late[:2]) is None  # cycle 86 read the reply to 80's command (at 86.95)
+    for i in range(3):  # cycle 87 reads the reply to 86's command, sent at 86.97: 0.05 rad off
+        fb.on_reply(joint_reply(i, V * 86.97 * T + 0.05, V), stamp=87.05 * T - 1e-6, wall=87.05 * T)
+    fb.end_read(87, False)
+    assert fb.inconsistency is not None and "position" in fb.inconsistency, fb.inconsistency
+    assert fb.answered == [86.97, 86.97, 86.97]
+
+
+def test_q_ref_meas_of_a_command_sent_late_is_nan_and_of_one_sent_in_its_period_is_that_cycles():
+    m = Motion(T)
+    for k in range(1, 81):
+        m.governed(k, m.ref._replace(q=(float(k), float(k), float(k))))
+    m.measured([80.3, 80.97, 86.95])  # cycle 80's command: in its period twice; 7 periods late once
+    assert m.ref_meas_q[:2] == [80.0, 80.0] and m.ref_meas_q[2] != m.ref_meas_q[2]
+
+
+def test_the_timer_gives_the_instant_in_periods_and_k_before_it_starts():
+    t = PeriodicTimer(1e-3)
+    assert t.instant(7) == 7.0
+    t.start(now_ns=1)
+    assert t.instant(0) > 0.0

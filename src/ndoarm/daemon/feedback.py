@@ -6,13 +6,15 @@ were handed to the bus, and the cycle's drain read the receive queue to its end.
 when every joint is fresh (docs/safety.md); otherwise the cycle sends zero torque and the reply ages
 grow until ``max_missed_replies`` faults.
 
-Each fresh reply is stamped with the cycle whose command it answers (``answered``): the last cycle
-that sent, which after skipped deadlines (clock pacing) is not the one before the reading cycle. Its
-instant is that command's arrival, so the checks below and q_ref_meas use the stamps, not the cycles
-that read the replies.
+Each fresh reply is stamped with the instant its command was sent (``answered``, in periods): the
+last command sent, which after skipped deadlines or a late cycle (clock pacing) is not the cycle
+before the one reading it. The reply measured the arm when that command arrived, so the checks below
+and q_ref_meas use the stamps, not the cycles that read the replies. The loop gives the instant:
+cycle k's k in replies pacing (time advances T per cycle), the wall clock's periods since the timer
+started in clock pacing.
 
-Consistency (checked on each fresh reply against the joint's previous fresh one, dt = (the cycles their
-commands were sent in, apart) * T):
+Consistency (checked on each fresh reply against the joint's previous fresh one, dt = the stamps'
+difference * T):
   |qd_k - qd_p| <= a_max * dt + tol_v
   |q_k - q_p|   <= max(|qd_k|, |qd_p|) * dt + a_max * dt^2 / 2 + tol_q
 and the motion over the last MOTION_WINDOW fresh replies (b..k, intervals dt_j between them): the
@@ -58,8 +60,8 @@ class JointFeedback:
         self.enabled: list[bool | None] = [None, None, None]
         self.temperature = [math.nan, math.nan, math.nan]
         self.sent_at = -math.inf  # bus-clock time just before the last cycle's commands were sent
-        self.sent_k = -1  # and that cycle: the one whose command a fresh reply answers
-        self.answered = [-1, -1, -1]  # per joint: the cycle whose command its newest fresh reply answers
+        self.sent_k: float = -1.0  # and their instant in periods: what a fresh reply answers is stamped
+        self.answered: list[float] = [-1.0, -1.0, -1.0]  # per joint: its newest fresh reply's stamp
         self.counters = FeedbackCounters()
         self.inconsistency: str | None = None  # this cycle's first failed consistency check
         self.jumped = [False, False, False]  # this cycle: a position step the consistency check refused
@@ -213,9 +215,9 @@ class JointFeedback:
         self._prev[i] = None
         self._motion[i].clear()
 
-    def commanded(self, stamp: float, k: int) -> None:
-        """Cycle k's commands are about to be sent: replies stamped before this answer older ones, and
-        the fresh replies of the next read answer these."""
+    def commanded(self, stamp: float, k: float) -> None:
+        """Commands are about to be sent, at instant k (in periods; module docstring): replies stamped
+        before ``stamp`` answer older ones, and the fresh replies of the next read answer these."""
         self.sent_at = stamp
         self.sent_k = k
         self.fresh = [False, False, False]

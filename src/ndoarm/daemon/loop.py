@@ -154,8 +154,7 @@ class Daemon(RequestApi, Pacing):
         self._truncated = self._truncated or bus.truncated
         return out
 
-    def _take(self, wall: float) -> None:
-        """The shell: drain the bus and hand the frames to the core (also while replies pacing waits)."""
+    def _take(self, wall: float) -> None:  # the shell's read (also while replies pacing waits)
         self.receive(self._drain(), wall)
 
     def receive(self, frames: list[Frame], wall: float) -> None:
@@ -292,7 +291,8 @@ class Daemon(RequestApi, Pacing):
     # write and record
 
     def _write(self, frames: list[tuple[int, bytes]]) -> None:
-        self.feedback.commanded(self.bus.now(), self.k)
+        at = self.timer.instant(self.k) if self.pacing == "clock" else self.k  # the commands' instant
+        self.feedback.commanded(self.bus.now(), at)
         send = self.bus.send
         for arb, data in frames:
             send(arb, data)

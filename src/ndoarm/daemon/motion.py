@@ -42,16 +42,17 @@ class Motion:
         i = k % REF_HISTORY
         self._hist_k[i], self._hist_q[i] = k, ref.q
 
-    def measured(self, answered: list[int]) -> None:
-        """After a read: each joint's newest reply measured the arm when the command of cycle
-        ``answered[j]`` arrived (daemon/feedback.py stamps it), so its reference is that cycle's (NaN
-        where no reference was in force then, or it is older than REF_HISTORY cycles)."""
+    def measured(self, answered: list[float]) -> None:
+        """After a read: each joint's newest reply measured the arm at instant ``answered[j]`` (in
+        periods; daemon/feedback.py stamps it), so its reference is the one of the cycle of that instant
+        (NaN where that cycle did not run or set none, e.g. a cycle that ran late, or it is older than
+        REF_HISTORY cycles)."""
         hk, hq, out, n = self._hist_k, self._hist_q, self.ref_meas_q, REF_HISTORY
-        m = answered[0]  # per joint j: m = answered[j], its row m % REF_HISTORY
+        m = int(answered[0])  # per joint j: the cycle of answered[j] (-1: none), its row m % REF_HISTORY
         out[0] = hq[m % n][0] if hk[m % n] == m else math.nan
-        m = answered[1]
+        m = int(answered[1])
         out[1] = hq[m % n][1] if hk[m % n] == m else math.nan
-        m = answered[2]
+        m = int(answered[2])
         out[2] = hq[m % n][2] if hk[m % n] == m else math.nan
 
     def hold(self, q: Vec3, k: int | None = None) -> None:

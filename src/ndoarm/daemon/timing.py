@@ -129,6 +129,13 @@ class PeriodicTimer:
     def deadline_ns(self, k: int) -> int:
         return self.t0_ns + k * self.period_ns
 
+    def instant(self, k: int) -> float:
+        """Now, in periods since t_0 (k + how far into or past cycle k's period): the instant a command
+        sent now acts at. ``k`` itself before ``start``."""
+        if not self.t0_ns:
+            return float(k)
+        return (time.monotonic_ns() - self.t0_ns) / self.period_ns
+
     def wait(self) -> tuple[int, float]:
         k = self.k + 1
         target = self.t0_ns + k * self.period_ns

@@ -10,9 +10,9 @@ import numpy as np
 
 # One row per cycle k (docs/client.md "Telemetry columns"). q, qd are the replies read in cycle k: they
 # answer cycle k-1's command, the arm at t_{k-1}. q_ref, qd_ref are cycle k's reference (at t_k, the one
-# its torque tracks); q_ref_meas is the reference of the instant each joint's q measured: the cycle whose
-# command its reply answers (k-1's for a fresh reply, k-1-age's for an older one, when no deadline was
-# skipped; NaN where no reference was in force then): the tracking error is q - q_ref_meas (q - q_ref
+# its torque tracks); q_ref_meas is the reference of the instant each joint's q measured, when the command
+# its reply answers was sent (k-1's for a fresh reply, k-1-age's for an older one, when every cycle ran on
+# time; NaN where no reference was in force then): the tracking error is q - q_ref_meas (q - q_ref
 # is dominated by T qd_ref). Appended last: older indices stay.
 COLUMNS = (
     "k",
@@ -37,8 +37,8 @@ MEANING = {  # the columns whose instant matters (the MCAP schema carries these 
     },
     **{f"q_ref{i}": "rad, this cycle's reference (at t), the one its torque tracks" for i in (1, 2, 3)},
     **{
-        f"q_ref_meas{i}": "rad, the reference of the instant q measured (the cycle whose command the reply"
-        " answers: k-1's for a fresh one; NaN if none was in force): the tracking error is q - q_ref_meas"
+        f"q_ref_meas{i}": "rad, the reference of the instant q measured (when its reply's command was sent:"
+        " cycle k-1's for a fresh one; NaN if none was in force): the tracking error is q - q_ref_meas"
         for i in (1, 2, 3)
     },
 }
