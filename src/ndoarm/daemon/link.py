@@ -157,7 +157,10 @@ class ServiceLink:
         self._one = threading.Lock()  # ordinary requests, one at a time
         self._ids = iter(range(1, 1 << 62))
         self._waiters: dict[int, list[Any]] = {}
-        self._snap: dict[str, tuple[float, Any]] = {}
+        # kind -> (when, value, the request generation its read began in): a request ends a generation,
+        # so a read in flight across one is not served to readers after it (they see its effect)
+        self._snap: dict[str, tuple[float, Any, int]] = {}
+        self._gen = 0
         self._snap_locks = {"status": threading.Lock(), "stats": threading.Lock()}
         self._sp: dict[str, Any] | None = None  # the newest streaming setpoint not yet forwarded
         self._sp_lock = threading.Lock()
@@ -205,17 +208,19 @@ class ServiceLink:
             finally:
                 self._one.release()
         finally:
-            self._snap.pop("status", None)  # a status read after a request sees its effect
+            self._gen += 1  # a status read after a request sees its effect
+            self._snap.pop("status", None)
 
     def snapshot(self, kind: str, max_age: float | None = None) -> Any:
         """``status`` or ``stats`` from the loop, at most ``max_age`` old (0: fresh)."""
         age = (STATUS_MAX_AGE_S if kind == "status" else STATS_MAX_AGE_S) if max_age is None else max_age
         with self._snap_locks[kind]:  # concurrent askers share one round trip
-            t, val = self._snap.get(kind, (-1e9, None))
-            if time.monotonic() - t <= age:
+            t, val, gen = self._snap.get(kind, (-1e9, None, -1))
+            if gen == self._gen and time.monotonic() - t <= age:
                 return val
+            gen = self._gen
             val = self._roundtrip((kind, next(self._ids)), 2.0)
-            self._snap[kind] = (time.monotonic(), val)
+            self._snap[kind] = (time.monotonic(), val, gen)
             return val
 
     def send_setpoint(self, sp: dict[str, Any]) -> None:
