@@ -244,10 +244,10 @@ def _enabled(clock_rig, state: str) -> tuple[ClockRig, Daemon]:
 def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypatch, state):
     r, d = _enabled(clock_rig, state)
     sign = itertools.cycle((9.9, -9.9))
-    ks: list[int] = []  # the loop's cycle at each of joint 1's replies from now on
+    ks: list[float] = []  # the stamp of each of joint 1's replies from now on (the instant its command left)
 
     def reversing(rep):
-        ks.append(d.k)
+        ks.append(d.feedback.sent_k)  # what this read's fresh replies are stamped with
         return next(sign) if len(ks) > 1 else None  # the first as it is: what the second is checked against
 
     saw: list[float] = []  # the poisoned velocities the controller was given
@@ -262,12 +262,12 @@ def test_a_velocity_reversing_on_every_reply_faults_at_once(clock_rig, monkeypat
     r.wait(lambda d: d.state == State.FAULT, "fault")
     assert hit.is_set()
     assert d.fault_reason.startswith("implausible_feedback: joint 1 velocity"), d.fault_reason
-    # the first poisoned reply is 9.9 rad/s from its predecessor: refused when it comes one cycle after it
-    # (5.5 rad/s at most, at the 5000 rad/s^2 bound), but within the bound when the loop skipped a
-    # deadline between the two (2 ms on a loaded machine: 10.5 rad/s; a flake of 3 in 10 runs until the
-    # test said so). Then the controller is given it once, and the first reversal (19.8 rad/s) is the
-    # FAULT. Never more than that one.
-    assert len(saw) <= (0 if ks[1] - ks[0] == 1 else 1), (saw, ks[:4])
+    # the first poisoned reply is 9.9 rad/s from its predecessor: refused when their commands left one
+    # period apart (5.5 rad/s at most, at the 5000 rad/s^2 bound), but within the bound when the loop
+    # skipped a deadline or woke late between the two (2 ms on a loaded machine: 10.5 rad/s; a flake of 3
+    # in 10 runs until the test said so; the stamps say it, not the reading cycles). Then the controller
+    # is given it once, and the first reversal (19.8 rad/s) is the FAULT. Never more than that one.
+    assert len(saw) <= (0 if ks[1] - ks[0] < 1.5 else 1), (saw, ks[:4])
 
 
 @pytest.mark.parametrize("state", ["HOLD", "RUNNING"])
