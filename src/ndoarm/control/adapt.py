@@ -10,7 +10,12 @@ speed the new way:
   D'_a - D'_b = (F_hat_c - F_c) (s_a - s_b) = 2 s_a (F_hat_c - F_c)
   F_hat_c <- F_hat_c - kappa s_a (D'_a - D'_b) / 2                         (8k)
 
-kept within [ADAPT_MIN, ADAPT_MAX] x the configured coefficient. kappa = ``adapt`` (1: the whole
+kept within [ADAPT_MIN, ADAPT_MAX] x the configured coefficient. D'_a is taken once the observer has
+settled after the joint first moved AFTER x that speed the new way: when D' changed by less than
+SETTLE_SHARE of the configured F_c over one of the observer's time constants (1 / w). A joint whose
+static friction is above Coulomb (2.3b) breaks away at F_s, and the observer's
+D' holds that peak for a few of its time constants; read at the break-away it learns the stiction as
+Coulomb friction (F_c taken 18 % high on paper-sim's yaw at F_s = 1.5 F_c). kappa = ``adapt`` (1: the whole
 mismatch at once). The caller moves the observer's estimate with the feed-forward, by the change of
 F_hat at the present velocity, so the sum tau = law - D' + F_hat does not jump (bumpless). The viscous
 coefficient is not adapted: its error is a smooth disturbance the observer follows.
@@ -30,6 +35,8 @@ WINDOW_S = 1.0  # CHOSEN: a reversal whose samples are further apart than this i
 AFTER = 4.0  # CHOSEN: D'_a once the joint moves the new way at AFTER x adapt_speed: past sticking, where
 # the contact detector's threshold is no longer widened (8j), so a contact made at the reversal is
 # reported (and the adaptation dropped) before it could be learned as friction
+SETTLE_SHARE = 0.02  # CHOSEN: D' settled when it moved less than this share of F_c in one time constant
+# 1 / w (a first-order response then has less than about 3 % of F_c left to go)
 
 
 class Adaptation(NamedTuple):
@@ -40,11 +47,14 @@ class Adaptation(NamedTuple):
 
 
 class CoulombAdapter:
-    def __init__(self, cfg: FrictionFfConfig, period: float) -> None:
+    def __init__(self, cfg: FrictionFfConfig, period: float, bandwidth: Vec3 = (1e9, 1e9, 1e9)) -> None:
+        """``bandwidth``: the observer's per joint (rad/s): D'_a waits for it to settle (SETTLE_SHARE)."""
         self.cfg = cfg
         self.kappa = cfg.adapt
         self.speed = cfg.adapt_speed
         self._window_n = round(WINDOW_S / period)
+        self._tc_n = [max(1, round(1.0 / (w * period))) for w in bandwidth]  # one time constant, cycles
+        self._still = [SETTLE_SHARE * c for c in cfg.coulomb]
         self.coulomb = list(cfg.coulomb)
         self.count = 0  # adaptations made
         self.reset()
@@ -52,8 +62,10 @@ class CoulombAdapter:
     def reset(self) -> None:
         """Forget a reversal in progress (enable, a reported contact); keep what was learned."""
         # 0: moving; 1: the reference slowing towards a reversal; 2: the reference reversed (a joint held
-        # or blocked does not follow and tells nothing: the window runs out)
+        # or blocked does not follow and tells nothing: the window runs out); 3: the joint moves the new
+        # way, the observer settling (SETTLE)
         self._phase = [0, 0, 0]
+        self._recent: list[list[float]] = [[], [], []]  # phase 3: D' of the last time constant
         self._before = [0.0, 0.0, 0.0]
         self._sign = [0.0, 0.0, 0.0]
         self._n = [0, 0, 0]  # cycles since D'_b
@@ -83,9 +95,20 @@ class CoulombAdapter:
                     self._phase[i] = 0  # sped up again the same way
                 else:
                     self._phase[i], self._sign[i] = 2, sgn(v)
-            elif phase == 2 and sgn(qd[i]) == self._sign[i] and abs(qd[i]) >= AFTER * v0:
-                self._phase[i] = 0  # the joint moves clearly the new way: D'_a
-                out.append(self._adapt(i, dprime[i]))
+            elif phase == 2 and qd[i] * self._sign[i] >= AFTER * v0:
+                self._phase[i] = 3  # it moves clearly the new way: D'_a once D' has settled
+                self._recent[i] = [dprime[i]]
+            elif phase == 3:
+                if qd[i] * self._sign[i] < v0:
+                    self._phase[i] = 0  # it slowed again before the observer settled: not used
+                    continue
+                h = self._recent[i]
+                h.append(dprime[i])
+                if len(h) > self._tc_n[i]:
+                    if abs(h[-1] - h[0]) <= self._still[i]:
+                        self._phase[i] = 0  # D'_a
+                        out.append(self._adapt(i, dprime[i]))
+                    del h[0]
         return out
 
     def _adapt(self, i: int, d: float) -> Adaptation:

@@ -106,7 +106,7 @@ class Controller(ABC):
         f = cfg.friction_ff
         self.ff = f if f.active else None  # eq. 8i
         adapts = self.ff is not None and f.adapt > 0.0 and self.observer is not None
-        self.adapter = CoulombAdapter(f, cfg.period) if adapts else None  # eq. 8k
+        self.adapter = CoulombAdapter(f, cfg.period, cfg.observer_bandwidth) if adapts else None  # 8k
         self.contact = ContactDetector(cfg.contact, f.coulomb, cfg.period) if cfg.contact.enabled else None
         self.reset()
 

@@ -43,9 +43,22 @@ class ArmParams:
     viscous: Vec3 = (0.0, 0.0, 0.0)  # eta_f, N*m*s/rad (section 2.3)
     coulomb: Vec3 = (0.0, 0.0, 0.0)  # mu_f, N*m (section 2.3)
     payload_mass: float = 0.0  # kg, point mass at the tip of link 3 (CHOSEN model of a payload)
+    # the true plant's imperfections (docs/controller.md 2.3b, 2.3c; none by default); not part of the model
+    static_ratio: Vec3 = (1.0, 1.0, 1.0)  # F_s / F_c: static friction above Coulomb (Stribeck, 2.3b)
+    stribeck_velocity: Vec3 = (0.02, 0.02, 0.02)  # v_s, rad/s: how fast F_s falls to F_c (2.3b)
+    ripple: Vec3 = (0.0, 0.0, 0.0)  # N m, the amplitude of the position-dependent torque ripple (2.3c)
+    ripple_cycles: Vec3 = (0.0, 0.0, 0.0)  # its periods per joint revolution (2.3c)
 
     def __post_init__(self) -> None:
-        for name in ("link_masses", "link_lengths", "rotor_inertia", "viscous", "coulomb"):
+        for name in (
+            "link_masses",
+            "link_lengths",
+            "rotor_inertia",
+            "viscous",
+            "coulomb",
+            "ripple",
+            "ripple_cycles",
+        ):
             v = getattr(self, name)
             if len(v) != 3 or not all(math.isfinite(x) and x >= 0.0 for x in v):
                 raise ValueError(f"ArmParams.{name} must be 3 finite non-negative numbers, got {v!r}")
@@ -59,6 +72,19 @@ class ArmParams:
             raise ValueError(f"ArmParams.payload_mass must be finite and >= 0, got {self.payload_mass!r}")
         if not math.isfinite(self.gravity):
             raise ValueError(f"ArmParams.gravity must be finite, got {self.gravity!r}")
+        if len(self.static_ratio) != 3 or not all(math.isfinite(x) and x >= 1.0 for x in self.static_ratio):
+            raise ValueError(
+                f"ArmParams.static_ratio must be 3 finite numbers >= 1, got {self.static_ratio!r}"
+            )
+        v = self.stribeck_velocity
+        if len(v) != 3 or not all(math.isfinite(x) and x > 0.0 for x in v):
+            raise ValueError(f"ArmParams.stribeck_velocity must be 3 finite numbers > 0, got {v!r}")
+
+    @property
+    def static(self) -> Vec3:
+        """F_s per joint: the static friction level, F_c x static_ratio (eq. 2.3a, 2.3b)."""
+        c, r = self.coulomb, self.static_ratio
+        return (c[0] * r[0], c[1] * r[1], c[2] * r[2])
 
     def scaled(self, hbar: float) -> ArmParams:
         """The nominal model M0 = hbar*M, C0 = hbar*C, G0 = hbar*G (eq. 2): every mass and inertia
@@ -75,6 +101,8 @@ class ArmParams:
             payload_mass=self.payload_mass * hbar,
             viscous=(0.0, 0.0, 0.0),
             coulomb=(0.0, 0.0, 0.0),
+            static_ratio=(1.0, 1.0, 1.0),
+            ripple=(0.0, 0.0, 0.0),
         )
 
 

@@ -33,6 +33,53 @@ class ArmFriction:
         Vec3,
         Key(f"Coulomb friction mu_f per joint (bound {MAX_FRICTION:g}: CHOSEN)", "N m", 0.0, MAX_FRICTION),
     ] = (0.0, 0.0, 0.0)
+    static_ratio: Annotated[
+        Vec3,
+        Key(
+            "static friction F_s / coulomb per joint (eq. 2.3b; 1: none above Coulomb; bound 1..3:"
+            " CHOSEN, twice the 1.5 of the robustness range)",
+            "",
+            1.0,
+            3.0,
+            source="CHOSEN",
+        ),
+    ] = (1.0, 1.0, 1.0)
+    stribeck_velocity: Annotated[
+        Vec3,
+        Key(
+            "v_s: the velocity over which F_s falls to coulomb (eq. 2.3b; CHOSEN 0.02; bound 1e-4..10:"
+            " CHOSEN)",
+            "rad/s",
+            1e-4,
+            10.0,
+            source="CHOSEN",
+        ),
+    ] = (0.02, 0.02, 0.02)
+
+
+MAX_RIPPLE_CYCLES = 10_000.0  # CHOSEN: periods per joint revolution (a 21-pole-pair motor behind 9:1
+# with its 6th harmonic is 1134)
+
+
+@dataclass(frozen=True, slots=True)
+class ArmRipple:
+    """The true plant's position-dependent torque ripple (eq. 2.3c: cogging and the motor's ripple)."""
+
+    amplitude: Annotated[
+        Vec3,
+        Key(f"A_j per joint (0: none; bound {MAX_FRICTION:g}: CHOSEN)", "N m", 0.0, MAX_FRICTION),
+    ] = (0.0, 0.0, 0.0)
+    cycles: Annotated[
+        Vec3,
+        Key(
+            "n_j: its periods per joint revolution (a motor's pole pairs x its gear ratio for the"
+            f" fundamental; bound {MAX_RIPPLE_CYCLES:g}: CHOSEN)",
+            "1/rev",
+            0.0,
+            MAX_RIPPLE_CYCLES,
+            source="CHOSEN",
+        ),
+    ] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +139,7 @@ class ArmSection:
         ),
     ] = (0.0, 0.0, 0.0)
     friction: ArmFriction = field(default_factory=ArmFriction)
+    ripple: ArmRipple = field(default_factory=ArmRipple)
     payload_mass: Annotated[
         float,
         Key(
@@ -117,6 +165,10 @@ class ArmSection:
             viscous=self.friction.viscous,
             coulomb=self.friction.coulomb,
             payload_mass=self.payload_mass,
+            static_ratio=self.friction.static_ratio,
+            stribeck_velocity=self.friction.stribeck_velocity,
+            ripple=self.ripple.amplitude,
+            ripple_cycles=self.ripple.cycles,
         )
 
 
@@ -149,4 +201,12 @@ def load_arm(path: str) -> ArmParams:
     return parse_arm(load_yaml(path).get("arm"), "arm")
 
 
-__all__ = ["ArmFriction", "ArmSection", "ModelErrorSection", "load_arm", "parse_arm", "parse_hbar"]
+__all__ = [
+    "ArmFriction",
+    "ArmRipple",
+    "ArmSection",
+    "ModelErrorSection",
+    "load_arm",
+    "parse_arm",
+    "parse_hbar",
+]

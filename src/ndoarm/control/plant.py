@@ -13,6 +13,7 @@ smooth dynamics alone."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from ndoarm.control.model import ArmParams, Consts, Vec3, _cos, _sin, consts
@@ -21,15 +22,25 @@ State6 = tuple[float, float, float, float, float, float]
 Mode = tuple[int, int, int]  # per joint: +1 / -1 slipping that way, 0 stuck (its velocity exactly 0)
 Extra = Callable[[Vec3, Vec3], Vec3]
 
+_exp = math.exp
 MAX_EVENTS = 8  # CHOSEN: velocity zero crossings located in one step (3 joints; each one again is rare)
 
 
-def slip_friction(eta: float, fc: float, fs: float, v: float, s: int) -> float:
-    """Eq. 2.3a, slipping: the friction torque of a joint slipping in direction s (+1 / -1) at velocity v,
-    eta v + F_c s. ``fs`` is the static level F_s >= F_c; the arm has none of its own yet (F_s = F_c),
-    and a Stribeck term (F_s - F_c) exp(-(v / v_s)^2) s goes here when it has (it is smooth in v, so the
-    mode-wise stepping holds)."""
+def slip_friction(eta: float, fc: float, fs: float, v: float, s: int, vs: float = 1.0) -> float:
+    """Eqs. 2.3a-b, slipping: the friction torque of a joint slipping in direction s (+1 / -1) at
+    velocity v, eta v + (F_c + (F_s - F_c) exp(-(v / v_s)^2)) s: Coulomb and viscous, plus the Stribeck
+    term where the static level F_s is above F_c (it is smooth in v, so the mode-wise stepping holds)."""
+    if fs > fc:
+        x = v / vs
+        return eta * v + (fc + (fs - fc) * _exp(-x * x)) * s
     return eta * v + fc * s
+
+
+def ripple_torque(p: ArmParams, q: Vec3) -> Vec3:
+    """Eq. 2.3c: the position-dependent torque ripple (cogging and the motor's torque ripple) the
+    motors add to their command, A_j sin(n_j q_j), n_j periods per joint revolution."""
+    a, n = p.ripple, p.ripple_cycles
+    return (a[0] * _sin(n[0] * q[0]), a[1] * _sin(n[1] * q[1]), a[2] * _sin(n[2] * q[2]))
 
 
 def stuck(r: float, fs: float) -> bool:
@@ -39,8 +50,9 @@ def stuck(r: float, fs: float) -> bool:
 
 
 def _static(p: ArmParams) -> Vec3:
-    """F_s per joint: F_c until the arm carries a static level of its own (eq. 2.3a)."""
-    return p.coulomb
+    """F_s per joint (eqs. 2.3a-b): F_c where the arm has no static level above it."""
+    r = p.static_ratio
+    return p.coulomb if r[0] == 1.0 and r[1] == 1.0 and r[2] == 1.0 else p.static
 
 
 def accel_mode(p: ArmParams, k: Consts, q: Vec3, v: Vec3, tau: Vec3, mode: Mode) -> tuple[Vec3, Vec3]:
@@ -70,25 +82,30 @@ def accel_mode(p: ArmParams, k: Consts, q: Vec3, v: Vec3, tau: Vec3, mode: Mode)
     f1 = tau[0] - v1 * (d2 * v2 + d3 * v3)
     f2 = tau[1] + 0.5 * d2 * v1 * v1 + hb * (2.0 * v2 + v3) * v3 - k.g2 * c2 - g3
     f3 = tau[2] + 0.5 * d3 * v1 * v1 - hb * v2 * v2 - g3
+    rp = p.ripple
+    if rp[0] or rp[1] or rp[2]:  # eq. 2.3c
+        e = ripple_torque(p, q)
+        f1, f2, f3 = f1 + e[0], f2 + e[1], f3 + e[2]
     eta = p.viscous
     fc = p.coulomb
     fs = _static(p)
+    vs = p.stribeck_velocity
     s1, s2_, s3 = mode
     if s1:
-        a1, r1 = (f1 - slip_friction(eta[0], fc[0], fs[0], v1, s1)) / m11, 0.0
+        a1, r1 = (f1 - slip_friction(eta[0], fc[0], fs[0], v1, s1, vs[0])) / m11, 0.0
     else:
         a1, r1 = 0.0, f1
     r2 = r3 = 0.0
     if s2_ and s3:
-        g2_ = f2 - slip_friction(eta[1], fc[1], fs[1], v2, s2_)
-        g3_ = f3 - slip_friction(eta[2], fc[2], fs[2], v3, s3)
+        g2_ = f2 - slip_friction(eta[1], fc[1], fs[1], v2, s2_, vs[1])
+        g3_ = f3 - slip_friction(eta[2], fc[2], fs[2], v3, s3, vs[2])
         det = m22 * m33 - m23 * m23
         a2, a3 = (m33 * g2_ - m23 * g3_) / det, (m22 * g3_ - m23 * g2_) / det
     elif s3:  # joint 2 stuck: a2 = 0, so m33 a3 = f3 - F3 and r2 = f2 - m23 a3
-        a2, a3 = 0.0, (f3 - slip_friction(eta[2], fc[2], fs[2], v3, s3)) / m33
+        a2, a3 = 0.0, (f3 - slip_friction(eta[2], fc[2], fs[2], v3, s3, vs[2])) / m33
         r2 = f2 - m23 * a3
     elif s2_:  # joint 3 stuck
-        a2, a3 = (f2 - slip_friction(eta[1], fc[1], fs[1], v2, s2_)) / m22, 0.0
+        a2, a3 = (f2 - slip_friction(eta[1], fc[1], fs[1], v2, s2_, vs[1])) / m22, 0.0
         r3 = f3 - m23 * a2
     else:
         a2 = a3 = 0.0

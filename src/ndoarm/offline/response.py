@@ -115,10 +115,12 @@ def _first_held(t: np.ndarray, ok: np.ndarray, start: int) -> float | None:
 def reversal(tr: Trace, after: float = AFTER_S) -> dict[str, list[float | None]]:
     """Per joint: the median response time (ms) at reversals of qd_ref after ``after`` (t_act - t_ref,
     where each first reaches 0.1 rad/s in the new direction of its 50 ms-centred-difference velocity and
-    stays there 50 ms) and the largest |e| (mrad) over [t_r - 0.05, t_r + 0.5] s (the glitch)."""
+    stays there 50 ms) and the largest |e| (mrad) over [t_r - 0.05, t_r + 0.5] s (the glitch), and
+    each reversal's glitch in order (``reversal_glitches_mrad``: whether it grows across reversals)."""
     t = tr.t
     resp: list[float | None] = []
     glitch: list[float | None] = []
+    each: list[list[float]] = []
     for j in range(3):
         vr = _vf(t, tr.q_ref[:, j])
         va = _vf(t, tr.q[:, j])
@@ -135,7 +137,8 @@ def reversal(tr: Trace, after: float = AFTER_S) -> dict[str, list[float | None]]
                 gs.append(float(e[w].max()) * 1e3)
         resp.append(float(np.median(rs)) if rs else None)
         glitch.append(max(gs) if gs else None)
-    return {"reversal_response_ms": resp, "reversal_glitch_mrad": glitch}
+        each.append(gs)
+    return {"reversal_response_ms": resp, "reversal_glitch_mrad": glitch, "reversal_glitches_mrad": each}
 
 
 def _sign_changes(r: np.ndarray, h: float) -> int:
@@ -172,7 +175,7 @@ def summary(
     out: dict[str, Any] = {
         "mse_after_1s": mse_after(tr),
         "dhat_noise_rms": dhat_noise_rms(tr),
-        **reversal(tr),
+        **{k: v for k, v in reversal(tr).items() if k != "reversal_glitches_mrad"},
     }
     out["clean_step"] = None if step is None else clean_step(step, step_spec[0], step_spec[1])
     out["hold_chatter"] = None if hold is None else hold_chatter(hold, torque_lsb)

@@ -1,0 +1,106 @@
+"""A real arm's imperfections in the true plant (docs/controller.md 2.3b-c; issue 26): static friction
+above Coulomb (Stribeck) and a position-dependent torque ripple, in control/plant.py (the offline sampled
+mode and the simulated arm alike), and what the controller makes of them. Pure, no bus."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from ndoarm.config import ConfigError
+from ndoarm.control import adapt
+from ndoarm.control.model import ArmParams, consts
+from ndoarm.control.params import parse_arm
+from ndoarm.control.plant import plant_accel, ripple_torque, rk4_hold, slip_friction
+from ndoarm.offline.scenario import load_setup
+from ndoarm.offline.simulate import simulate
+
+
+def _yaw(arm: ArmParams, **kw) -> ArmParams:
+    """No gravity, pitch joints horizontal: the yaw joint alone moves (test_plant.py's set-up)."""
+    return replace(arm, gravity=0.0, **kw)
+
+
+def _m11(arm: ArmParams) -> float:
+    k = consts(arm)
+    return k.I1 + k.a + k.b + k.c  # M11 at q2 = q3 = 0
+
+
+def test_a_static_level_above_coulomb_holds_a_joint_that_coulomb_alone_would_let_go(platform_arm):
+    arm = _yaw(platform_arm, static_ratio=(1.5, 1.0, 1.0))
+    fc = arm.coulomb[0]
+    x0 = (0.2, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert rk4_hold(arm, x0, (1.4 * fc, 0.0, 0.0), 1e-3, 100) == x0  # within F_s: stuck, no creep
+    assert plant_accel(_yaw(platform_arm), x0, (1.4 * fc, 0.0, 0.0))[0] == (1, 0, 0)  # F_s = F_c: slips
+    mode, acc = plant_accel(arm, x0, (1.6 * fc, 0.0, 0.0))
+    assert mode == (1, 0, 0)
+    assert acc[0] == pytest.approx(0.1 * fc / _m11(arm))  # broken away: F_s itself at v = 0 (2.3b)
+
+
+def test_the_stribeck_friction_falls_from_the_static_level_to_coulomb_with_speed():
+    eta, fc, fs, vs = 0.05, 0.2, 0.3, 0.02
+    assert slip_friction(eta, fc, fs, 0.0, 1, vs) == pytest.approx(fs)
+    assert slip_friction(eta, fc, fs, vs, 1, vs) == pytest.approx(eta * vs + fc + (fs - fc) / math.e)
+    assert slip_friction(eta, fc, fs, -0.5, -1, vs) == pytest.approx(-eta * 0.5 - fc, abs=1e-12)
+    assert slip_friction(eta, fc, fc, 0.01, 1, vs) == eta * 0.01 + fc  # none above Coulomb: 2.3a
+
+
+def test_the_ripple_adds_its_position_dependent_torque_to_the_command(platform_arm):
+    ripple = {"ripple": (0.36, 0.0, 0.0), "ripple_cycles": (189.0, 0.0, 0.0)}
+    arm = _yaw(platform_arm, coulomb=(0.0, 0.2, 0.1), **ripple)
+    q = 0.0123
+    want = 0.36 * math.sin(189.0 * q)
+    assert ripple_torque(arm, (q, 0.0, 0.0)) == pytest.approx((want, 0.0, 0.0))
+    x = (q, 0.0, 0.0, 0.3, 0.0, 0.0)
+    _, acc = plant_accel(arm, x, (0.0, 0.0, 0.0))
+    _, base = plant_accel(replace(arm, ripple=(0.0, 0.0, 0.0)), x, (0.0, 0.0, 0.0))
+    assert acc[0] - base[0] == pytest.approx(want / _m11(arm))
+
+
+def test_the_imperfections_are_config_keys_off_by_default_and_checked():
+    d = {"link_masses": [0.2, 0.52, 0.1], "link_lengths": [0.08, 0.19, 0.14], "yaw_inertia": 1e-4}
+    arm = parse_arm(d)
+    assert arm.static_ratio == (1.0, 1.0, 1.0) and arm.ripple == (0.0, 0.0, 0.0)
+    on = parse_arm(
+        {
+            **d,
+            "friction": {"coulomb": [0.2, 0.2, 0.1], "static_ratio": [1.5, 1.2, 1.0]},
+            "ripple": {"amplitude": [0.36, 0.36, 0.14], "cycles": [189, 189, 140]},
+        }
+    )
+    assert on.static == pytest.approx((0.3, 0.24, 0.1)) and on.ripple_cycles == (189.0, 189.0, 140.0)
+    with pytest.raises(ConfigError, match=r"arm\.friction\.static_ratio"):
+        parse_arm({**d, "friction": {"static_ratio": [0.5, 1.0, 1.0]}})  # below Coulomb: not static
+    with pytest.raises(ConfigError, match=r"arm\.ripple\.amplitude"):
+        parse_arm({**d, "ripple": {"amplitude": [-1.0, 0.0, 0.0]}})
+    assert load_setup("platform").arm.static_ratio == (1.0, 1.0, 1.0)  # the shipped plants have none
+
+
+def _adapted(static_ratio: float) -> list[float]:
+    """The Coulomb coefficients NDO-BGFTSMC's reversal adaptation (8k) ends with on paper-sim, whose
+    joints reverse three times in the 6 s run, with static friction static_ratio x Coulomb."""
+    s = load_setup("paper-sim")
+    plant = replace(s.arm, static_ratio=(static_ratio,) * 3)
+    s = replace(s, plant_override=plant, scenario=replace(s.scenario, duration=6.0))
+    learned: list[list[float]] = [[], [], []]
+    orig = adapt.CoulombAdapter._adapt
+
+    def spy(self, i, d):
+        a = orig(self, i, d)
+        learned[i].append(a.new)
+        return a
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(adapt.CoulombAdapter, "_adapt", spy)
+        simulate(s, "ndo-bgftsmc", "sampled")
+    assert all(learned), learned  # every joint adapted at its reversals
+    return [x[-1] for x in learned]
+
+
+def test_the_reversal_adaptation_learns_coulomb_friction_not_the_stiction_above_it():
+    """Before (D'_a read at the break-away): 35.1 / 22.2 / 17.7 N m against a true 30 / 22 / 15."""
+    true = load_setup("paper-sim").arm.coulomb
+    for learned, fc in zip(_adapted(1.5), true, strict=True):
+        assert learned == pytest.approx(fc, rel=0.03)
