@@ -14,6 +14,7 @@ from ndoarm.control import adapt
 from ndoarm.control.model import ArmParams, consts
 from ndoarm.control.params import parse_arm
 from ndoarm.control.plant import plant_accel, ripple_torque, rk4_hold, slip_friction
+from ndoarm.offline.imperfections import Imperfection, ahead, apply, imperfections, run_one
 from ndoarm.offline.scenario import load_setup
 from ndoarm.offline.simulate import simulate
 
@@ -104,3 +105,33 @@ def test_the_reversal_adaptation_learns_coulomb_friction_not_the_stiction_above_
     true = load_setup("paper-sim").arm.coulomb
     for learned, fc in zip(_adapted(1.5), true, strict=True):
         assert learned == pytest.approx(fc, rel=0.03)
+
+
+@pytest.mark.parametrize("kind", ["static", "ripple", "payload", "late"])
+def test_each_imperfection_of_the_table_changes_the_run_and_keeps_the_model(kind):
+    s = load_setup("platform")
+    imp = next(i for i in imperfections("platform") if i.kind == kind)
+    out = apply(s, imp)
+    assert out.arm == s.arm  # the controller's model does not learn of it
+    nominal = run_one(("platform", Imperfection("nominal", "nominal", 0.0), "ndo-bgftsmc", 0, 2.0))
+    got = run_one(("platform", imp, "ndo-bgftsmc", 0, 2.0))
+    assert got["stable"] and got["mse"] != nominal["mse"]
+    assert max(got["mse"]) > max(nominal["mse"])  # each makes tracking worse, none better
+
+
+def test_the_late_replies_are_the_daemons_stale_cycles_seeded():
+    s = load_setup("platform")
+    sc = replace(s.scenario, duration=1.0, late_replies=0.2, seed=7)
+    a = simulate(replace(s, scenario=sc), "ndo-bgftsmc", "sampled")
+    b = simulate(replace(s, scenario=sc), "ndo-bgftsmc", "sampled")
+    zero = (a.tau == 0.0).all(axis=1)
+    share = zero[1:].mean()  # a cycle is stale when any of the three replies is late: 1 - 0.8^3
+    assert 0.4 < share < 0.6 and (a.tau == b.tau).all()  # the same seed, the same cycles
+
+
+def test_ahead_names_each_joint_where_ndo_bgftsmc_is_not_below_ndo_lsmc():
+    rows = [
+        {"scenario": "p", "case": "c", "controller": "ndo-bgftsmc", "mse": [1.0, 3.0, 1.0]},
+        {"scenario": "p", "case": "c", "controller": "ndo-lsmc", "mse": [2.0, 2.0, 1.0]},
+    ]
+    assert ahead(rows) == [("p", "c", 1), ("p", "c", 2)]

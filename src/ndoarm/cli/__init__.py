@@ -219,6 +219,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--friction", type=_floats, help="sweep: plant friction factors (default 0.7,1,1.3)")
     s.add_argument("--quantize", choices=["both", "on", "off"], default="both", help="sweep: feedback")
     s.add_argument("--duration", type=float, help="sweep: seconds of the trajectory (default: scenario's)")
+    s.add_argument(
+        "--imperfections",
+        action="store_true",
+        help="a real arm's imperfections one at a time (static friction, ripple, payload, late replies)"
+        " against the ablations (--scenario may be both; issue 26)",
+    )
     s.set_defaults(func=_cmd_simulate)
 
     d = sub.add_parser("dbc", help="generate or check the DBC files from the motor table", parents=[common])

@@ -56,6 +56,26 @@ def _cmd_sweep(args: argparse.Namespace, names: list[str]) -> int:
     return EXIT_OK
 
 
+def _cmd_imperfections(args: argparse.Namespace, names: list[str]) -> int:
+    from ndoarm.offline import stderr_progress
+    from ndoarm.offline.imperfections import ahead, format_table, table
+
+    scenarios = ["paper-sim", "platform"] if args.scenario == "both" else [args.scenario]
+    rows = table(scenarios, names, duration=args.duration, jobs=args.jobs, progress=stderr_progress)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    behind = ahead(rows)
+    (out / "imperfections.json").write_text(json.dumps({"rows": rows, "behind_ndo_lsmc": behind}, indent=2))
+    (out / "imperfections.md").write_text(format_table(rows))
+    if args.json:
+        _out(json.dumps({"rows": len(rows), "behind_ndo_lsmc": behind}))
+    else:
+        sys.stdout.write(format_table(rows))
+        _out(f"\nNDO-BGFTSMC not ahead of NDO-LSMC at: {behind or 'none'}")
+        _out(f"wrote {out}/imperfections.json and imperfections.md")
+    return EXIT_OK
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from ndoarm.config import ConfigError
     from ndoarm.offline import MODES, default_controllers, run_comparison, stderr_progress
@@ -67,6 +87,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.sweep:
         return _cmd_sweep(args, names)
+    if args.imperfections:
+        from ndoarm.offline.imperfections import CONTROLLERS
+
+        return _cmd_imperfections(args, names if args.controller != "all" else list(CONTROLLERS))
     if args.scenario == "both":
         _err("ndoctl simulate: --scenario both is for --sweep; name one scenario")
         return EXIT_USAGE

@@ -28,6 +28,7 @@ def bump(a: Vec3, j: int, d: float) -> Vec3:
 
 
 _cos = math.cos
+_IMPERFECT = ("static_ratio", "stribeck_velocity", "ripple", "ripple_cycles")  # ArmParams' (2.3b-c)
 _sin = math.sin
 
 
@@ -50,18 +51,11 @@ class ArmParams:
     ripple_cycles: Vec3 = (0.0, 0.0, 0.0)  # its periods per joint revolution (2.3c)
 
     def __post_init__(self) -> None:
-        for name in (
-            "link_masses",
-            "link_lengths",
-            "rotor_inertia",
-            "viscous",
-            "coulomb",
-            "ripple",
-            "ripple_cycles",
-        ):
-            v = getattr(self, name)
-            if len(v) != 3 or not all(math.isfinite(x) and x >= 0.0 for x in v):
-                raise ValueError(f"ArmParams.{name} must be 3 finite non-negative numbers, got {v!r}")
+        least = {"static_ratio": 1.0, "stribeck_velocity": 1e-12}  # the rest: non-negative
+        for name in ("link_masses", "link_lengths", "rotor_inertia", "viscous", "coulomb", *_IMPERFECT):
+            v, lo = getattr(self, name), least.get(name, 0.0)
+            if len(v) != 3 or not all(math.isfinite(x) and x >= lo for x in v):
+                raise ValueError(f"ArmParams.{name} must be 3 finite numbers >= {lo:g}, got {v!r}")
         if not (math.isfinite(self.yaw_inertia) and self.yaw_inertia >= 0.0):
             raise ValueError(f"ArmParams.yaw_inertia must be finite and >= 0, got {self.yaw_inertia!r}")
         if self.yaw_inertia + self.rotor_inertia[0] <= 0.0:
@@ -72,13 +66,6 @@ class ArmParams:
             raise ValueError(f"ArmParams.payload_mass must be finite and >= 0, got {self.payload_mass!r}")
         if not math.isfinite(self.gravity):
             raise ValueError(f"ArmParams.gravity must be finite, got {self.gravity!r}")
-        if len(self.static_ratio) != 3 or not all(math.isfinite(x) and x >= 1.0 for x in self.static_ratio):
-            raise ValueError(
-                f"ArmParams.static_ratio must be 3 finite numbers >= 1, got {self.static_ratio!r}"
-            )
-        v = self.stribeck_velocity
-        if len(v) != 3 or not all(math.isfinite(x) and x > 0.0 for x in v):
-            raise ValueError(f"ArmParams.stribeck_velocity must be 3 finite numbers > 0, got {v!r}")
 
     @property
     def static(self) -> Vec3:

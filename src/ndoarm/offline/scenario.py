@@ -38,6 +38,8 @@ class Scenario:
     hold_s: float
     quantize: bool
     continuous_coarsen: int
+    late_replies: float = 0.0
+    seed: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +134,17 @@ class ScenarioConfig:
             expect="a whole number 1..8",
         ),
     ] = 2
+    late_replies: Annotated[
+        float,
+        Key(
+            "sampled mode: each joint's reply is a period late with this probability (issue 26); the"
+            " cycle then runs as the daemon runs it (zero torque, daemon/loop.py)",
+            "",
+            0.0,
+            1.0,
+        ),
+    ] = 0.0
+    seed: Annotated[int, Key("the late replies' random seed", "", 0, 2**32 - 1)] = 0
 
     def scenario(self) -> Scenario:
         return Scenario(
@@ -148,6 +161,8 @@ class ScenarioConfig:
             hold_s=self.hold_s,
             quantize=self.quantize,
             continuous_coarsen=self.continuous_coarsen,
+            late_replies=self.late_replies,
+            seed=self.seed,
         )
 
 

@@ -14,6 +14,7 @@ Pure computation (offline/compare.py writes the files).
 from __future__ import annotations
 
 import math
+import random
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -225,10 +226,15 @@ def _sampled(
     y = measure(x)  # the reply to the previous command: one sample old
     ctrl.reset(y)
     log = np.empty((n + 1, 25))
+    late, rng = sc.late_replies, random.Random(sc.seed)
     for i in range(n + 1):
         t = i * T
         ref = traj.at(t)
-        tau = ctrl.step(y, ref)
+        if late and i and (rng.random() < late or rng.random() < late or rng.random() < late):
+            ctrl.skip(ref)  # a joint's reply a period late: the daemon's stale cycle (zero torque)
+            tau = (0.0, 0.0, 0.0)
+        else:
+            tau = ctrl.step(y, ref)
         c = ctrl.last_contact
         if c is not None:
             contacts.append((t, c.joint, c.residual))

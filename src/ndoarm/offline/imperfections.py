@@ -1,0 +1,149 @@
+"""A real arm's imperfections, one at a time, on both scenarios (issue 26): each case changes the true
+plant (or the replies) from the scenario's nominal one, and NDO-BGFTSMC and its ablations run it in
+sampled mode. Every figure is the median over SEEDS runs whose start differs by micro-radians, because a
+quantized closed loop takes one of a few discrete histories (docs/controller.md 3.1: two starts 1e-12
+rad apart differ by tens of percent in one joint's MSE); a single run would compare histories, not
+controllers. ``ndoctl simulate --imperfections`` writes the table."""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Any
+
+from ndoarm.offline.metrics import metrics
+from ndoarm.offline.response import mse_after, reversal
+from ndoarm.offline.scenario import SimSetup, load_setup
+from ndoarm.offline.simulate import simulate
+
+CONTROLLERS = ("ndo-bgftsmc", "ndo-lsmc", "bgftsmc", "ndo-nftsmc")
+SEEDS = 3  # CHOSEN: runs per figure (their median)
+START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint (below a reply LSB of 3.8e-4)
+POLE_PAIRS = {"ak80-9": 21, "ak80-9-katz": 21, "dm-j4310": 14}  # CHOSEN: the motors' published pole pairs
+PAYLOAD_KG = {"paper-sim": (0.5, 1.0), "platform": (0.25, 0.5)}  # CHOSEN: up to link 3's mass, and 0.5 kg
+
+
+@dataclass(frozen=True, slots=True)
+class Imperfection:
+    name: str  # e.g. "static 1.5"
+    kind: str  # nominal, static, ripple, payload, late
+    value: float
+
+
+def imperfections(scenario: str) -> list[Imperfection]:
+    """The cases of the table (CHOSEN ranges: static friction up to 1.5 F_c, ripple 1-5 % of the motor's
+    peak torque at its pole pairs x gear ratio, a payload up to the rating, 5-20 % late replies)."""
+    out = [Imperfection("nominal", "nominal", 0.0)]
+    out += [Imperfection(f"static x{v:g}", "static", v) for v in (1.25, 1.5)]
+    out += [Imperfection(f"ripple {v * 100:g} %", "ripple", v) for v in (0.01, 0.03, 0.05)]
+    out += [Imperfection(f"payload {v:g} kg", "payload", v) for v in PAYLOAD_KG[scenario]]
+    out += [Imperfection(f"late {v * 100:g} %", "late", v) for v in (0.05, 0.2)]
+    return out
+
+
+def apply(setup: SimSetup, imp: Imperfection) -> SimSetup:
+    """The setup with the imperfection in its plant (or its replies); the controller's model unchanged."""
+    arm, sc = setup.plant, setup.scenario
+    v = imp.value
+    if imp.kind == "static":
+        arm = replace(arm, static_ratio=(v, v, v))
+    elif imp.kind == "ripple":
+        m = setup.motors
+        amp = (v * m[0].peak_torque, v * m[1].peak_torque, v * m[2].peak_torque)
+        cyc = tuple(float(POLE_PAIRS[x.name] * x.gear_ratio) for x in m)
+        arm = replace(arm, ripple=amp, ripple_cycles=(cyc[0], cyc[1], cyc[2]))
+    elif imp.kind == "payload":
+        arm = replace(arm, payload_mass=arm.payload_mass + v)
+    elif imp.kind == "late":
+        sc = replace(sc, late_replies=v)
+    elif imp.kind != "nominal":
+        raise ValueError(f"unknown imperfection {imp.kind!r}")
+    return replace(setup, plant_override=arm, scenario=sc)
+
+
+def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str, Any]:
+    """One run: per joint MSE after 1 s, torque TV, the largest reversal glitch and its growth (the last
+    reversal's glitch over the first's), and stability."""
+    scenario, imp, controller, seed, duration = args
+    s = load_setup(scenario)
+    sc = replace(s.scenario, q0=tuple(x + seed * START_STEP for x in s.scenario.q0), seed=seed)
+    if duration is not None:
+        sc = replace(sc, duration=duration)
+    tr = simulate(apply(replace(s, scenario=sc), imp), controller, "sampled")
+    m = metrics(tr)
+    rev = reversal(tr)
+    each = rev["reversal_glitches_mrad"]
+    return {
+        "mse": mse_after(tr),
+        "tv": list(m["torque_tv"]),
+        "glitch": [g if g is not None else float("nan") for g in rev["reversal_glitch_mrad"]],
+        "growth": [e[-1] / e[0] if len(e) > 1 and e[0] > 0 else float("nan") for e in each],
+        "stable": bool(m["stable"]),
+    }
+
+
+def table(
+    scenarios: Sequence[str],
+    controllers: Sequence[str] = CONTROLLERS,
+    seeds: int = SEEDS,
+    duration: float | None = None,
+    jobs: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Every (scenario, imperfection, controller): the medians over the seeds."""
+    keys = [(s, imp, c) for s in scenarios for imp in imperfections(s) for c in controllers]
+    work = [(s, imp, c, k, duration) for s, imp, c in keys for k in range(seeds)]
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        runs = list(ex.map(run_one, work))
+    rows = []
+    for i, (s, imp, c) in enumerate(keys):
+        rs = runs[i * seeds : (i + 1) * seeds]
+
+        def med(name: str, rs: list[dict[str, Any]] = rs) -> list[float]:
+            return [statistics.median(r[name][j] for r in rs) for j in range(3)]
+
+        row = {
+            "scenario": s,
+            "case": imp.name,
+            "controller": c,
+            "mse": med("mse"),
+            "tv": med("tv"),
+            "glitch": med("glitch"),
+            "growth": med("growth"),
+            "stable": all(r["stable"] for r in rs),
+        }
+        rows.append(row)
+        if progress:
+            progress(f"{s} {imp.name} {c}: MSE " + " ".join(f"{x:.2e}" for x in row["mse"]))
+    return rows
+
+
+def ahead(rows: list[dict[str, Any]], other: str = "ndo-lsmc") -> list[tuple[str, str, int]]:
+    """Where NDO-BGFTSMC's MSE is not below ``other``'s: (scenario, case, joint)."""
+    by = {(r["scenario"], r["case"], r["controller"]): r for r in rows}
+    out = []
+    for (s, case, c), r in by.items():
+        o = by.get((s, case, other))
+        if c == "ndo-bgftsmc" and o is not None:
+            out += [(s, case, j) for j in range(3) if not r["mse"][j] < o["mse"][j]]
+    return out
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    def f3(v: list[float], fmt: str) -> str:
+        return " / ".join(format(x, fmt) for x in v)
+
+    lines = [
+        "| scenario | case | controller | MSE after 1 s (rad^2) | torque TV (N m/s) | reversal glitch (mrad)"
+        " | glitch last / first | stable |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scenario']} | {r['case']} | {r['controller']} | {f3(r['mse'], '.2e')}"
+            f" | {f3(r['tv'], '.0f')} | {f3(r['glitch'], '.2f')} | {f3(r['growth'], '.2f')}"
+            f" | {'yes' if r['stable'] else 'NO'} |"
+        )
+    return "\n".join(lines) + "\n"
