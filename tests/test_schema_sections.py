@@ -60,7 +60,12 @@ def test_arm_bounds_name_the_key_and_the_bound(over: dict, where: str, words: st
 
 def test_arm_typos_are_refused_at_every_depth() -> None:
     nested = {**ARM, "friction": {"coulomb_": 1}}
-    _refused(parse_arm, nested, "arm.friction.coulomb_", "unknown key (allowed: coulomb, viscous)")
+    _refused(
+        parse_arm,
+        nested,
+        "arm.friction.coulomb_",
+        "unknown key (allowed: coulomb, static_ratio, stribeck_velocity, viscous)",
+    )
     _refused(
         parse_arm, {**ARM, "mass": 1}, "arm.mass", "unknown key (allowed: friction, gravity, link_lengths"
     )
