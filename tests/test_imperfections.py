@@ -11,10 +11,14 @@ import pytest
 
 from ndoarm.config import ConfigError
 from ndoarm.control import adapt
+from ndoarm.control.controllers import make_controller
+from ndoarm.control.gains import RippleFfConfig
 from ndoarm.control.model import ArmParams, consts
 from ndoarm.control.params import parse_arm
 from ndoarm.control.plant import plant_accel, ripple_torque, rk4_hold, slip_friction
-from ndoarm.offline.imperfections import Imperfection, ahead, apply, imperfections, run_one
+from ndoarm.control.ripple import RippleLearner
+from ndoarm.offline.imperfections import Imperfection, ahead, apply, imperfections, ripple_cycles, run_one
+from ndoarm.offline.response import mse_after
 from ndoarm.offline.scenario import load_setup
 from ndoarm.offline.simulate import simulate
 
@@ -135,3 +139,55 @@ def test_ahead_names_each_joint_where_ndo_bgftsmc_is_not_below_ndo_lsmc():
         {"scenario": "p", "case": "c", "controller": "ndo-lsmc", "mse": [2.0, 2.0, 1.0]},
     ]
     assert ahead(rows) == [("p", "c", 1), ("p", "c", 2)]
+
+
+def _learner(**kw) -> RippleLearner:
+    return RippleLearner(RippleFfConfig(enabled=True, cycles=(189.0, 189.0, 0.0), **kw), 1e-3)
+
+
+def test_the_ripple_lms_learns_amplitude_and_phase_of_a_ripple_it_passes_and_cancels_it():
+    rl = _learner()
+    amp, phase, v = 0.54, 0.7, 0.5  # N m, rad, rad/s: the ripple passes at 189 x 0.5 / 2 pi = 15 Hz
+    q = 0.0
+    for _ in range(round(3.0 / 1e-3)):
+        q_next = q + v * 1e-3
+        mid = 0.5 * (q + q_next)
+        true = amp * math.sin(189.0 * mid + phase)
+        left = true - rl.torque((mid, mid, 0.0))[0]  # what the observer sees: r - r_hat (8m)
+        rl.learn((mid, mid, 0.0), (v, 0.01, 0.0), (left, left, 0.0))
+        q = q_next
+    got = rl.torque((q, q, 0.0))
+    assert got[0] == pytest.approx(amp * math.sin(189.0 * q + phase), abs=0.01 * amp)
+    assert rl.amplitude()[0] == pytest.approx(amp, rel=0.01)
+    assert rl.amplitude()[1] == 0.0  # joint 1 too slow (0.01 rad/s: 0.3 Hz): a steady torque is no ripple
+    assert rl.amplitude()[2] == 0.0  # no cycles configured
+
+
+def test_the_ripple_lms_waits_after_a_reset_and_stays_within_its_bound():
+    rl = _learner(max_amplitude=(0.2, 0.2, 0.2))
+    for k in range(round(0.5 / 1e-3)):  # WARM_S: the observer converging after an enable
+        rl.learn((k * 1e-3, 0.0, 0.0), (1.0, 0.0, 0.0), (50.0, 0.0, 0.0))
+    assert rl.amplitude() == (0.0, 0.0, 0.0)
+    for k in range(2000):
+        q = k * 1e-3
+        rl.learn((q, 0.0, 0.0), (1.0, 0.0, 0.0), (50.0 * math.sin(189.0 * q), 0.0, 0.0))
+    assert rl.amplitude()[0] == pytest.approx(0.2)  # a huge "ripple" learned only up to max_amplitude
+
+
+def test_the_ripple_feed_forward_takes_the_platforms_ripple_out_of_the_tracking():
+    s = load_setup("platform")
+    s = replace(s, scenario=replace(s.scenario, duration=4.0))
+    rippled = apply(s, Imperfection("ripple 3 %", "ripple", 0.03))
+    rff = RippleFfConfig(enabled=True, cycles=ripple_cycles(s), max_amplitude=(1.8, 1.8, 0.7))
+    off = mse_after(simulate(rippled, "ndo-bgftsmc", "sampled"))
+    on = mse_after(
+        simulate(replace(rippled, controller=replace(s.controller, ripple_ff=rff)), "ndo-bgftsmc", "sampled")
+    )
+    assert all(a < 0.05 * b for a, b in zip(on, off, strict=True)), (on, off)
+
+
+def test_the_ripple_feed_forward_needs_the_momentum_observer():
+    s = load_setup("paper-sim", "continuous")
+    cfg = replace(s.controller, ripple_ff=RippleFfConfig(enabled=True, cycles=(189.0, 189.0, 189.0)))
+    with pytest.raises(ValueError, match=r"ripple_ff.*momentum"):
+        make_controller(cfg, s.arm, "ndo-bgftsmc")

@@ -64,14 +64,19 @@ def _cmd_imperfections(args: argparse.Namespace, names: list[str]) -> int:
     rows = table(scenarios, names, duration=args.duration, jobs=args.jobs, progress=stderr_progress)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    behind = ahead(rows)
-    (out / "imperfections.json").write_text(json.dumps({"rows": rows, "behind_ndo_lsmc": behind}, indent=2))
+    behind = {
+        "ndo-bgftsmc vs ndo-lsmc": ahead(rows),
+        "ndo-bgftsmc+rff vs ndo-lsmc": ahead(rows, "ndo-lsmc", "ndo-bgftsmc+rff"),
+        "ndo-bgftsmc+rff vs ndo-lsmc+rff": ahead(rows, "ndo-lsmc+rff", "ndo-bgftsmc+rff"),
+    }
+    (out / "imperfections.json").write_text(json.dumps({"rows": rows, "not_ahead": behind}, indent=2))
     (out / "imperfections.md").write_text(format_table(rows))
     if args.json:
-        _out(json.dumps({"rows": len(rows), "behind_ndo_lsmc": behind}))
+        _out(json.dumps({"rows": len(rows), "not_ahead": behind}))
     else:
         sys.stdout.write(format_table(rows))
-        _out(f"\nNDO-BGFTSMC not ahead of NDO-LSMC at: {behind or 'none'}")
+        for what, where in behind.items():
+            _out(f"\n{what}: not ahead at {where or 'none'}")
         _out(f"wrote {out}/imperfections.json and imperfections.md")
     return EXIT_OK
 

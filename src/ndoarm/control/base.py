@@ -40,6 +40,7 @@ from ndoarm.control.model import (
 )
 from ndoarm.control.momentum import MomentumObserver
 from ndoarm.control.observer import NDO
+from ndoarm.control.ripple import RippleLearner
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
 _new_state = tuple.__new__  # ArmState(...) without its generated __new__ (twice a step)
@@ -108,6 +109,11 @@ class Controller(ABC):
         adapts = self.ff is not None and f.adapt > 0.0 and self.observer is not None
         self.adapter = CoulombAdapter(f, cfg.period, cfg.observer_bandwidth) if adapts else None  # 8k
         self.contact = ContactDetector(cfg.contact, f.coulomb, cfg.period) if cfg.contact.enabled else None
+        self.ripple: RippleLearner | None = None  # eq. 8m
+        if cfg.ripple_ff.enabled and self.observer is not None:
+            if not isinstance(self.observer, MomentumObserver):
+                raise ValueError("controller.ripple_ff learns from the momentum observer (8m): kind momentum")
+            self.ripple = RippleLearner(cfg.ripple_ff, cfg.period)
         self.reset()
 
     def reset(self, state: ArmState | None = None) -> None:
@@ -117,7 +123,10 @@ class Controller(ABC):
             self.contact.reset()
         if self.adapter is not None:
             self.adapter.reset()  # what it learned stays
+        if self.ripple is not None:
+            self.ripple.reset()  # and here too
         self.last_adaptations: list[Adaptation] = []
+        self._qlast: Vec3 | None = None  # the last step's q (the ripple's interval midpoint, 8m)
         # u: the torques the observer and the prediction are fed (what was sent, minus the feed-forward)
         self._tau1 = self._tau2 = _ZERO  # u of the previous step, and of the one before
         self._prior: Vec3 | None = None  # the model's velocity for the next reply (8h)
@@ -140,6 +149,9 @@ class Controller(ABC):
             obs.primed = False
         f = self.ff
         ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
+        if self.ripple is not None and self._qlast is not None:  # 8m: the zero sent carried no r_hat
+            r = self.ripple.torque(self._qlast)
+            ff = (ff[0] - r[0], ff[1] - r[1], ff[2] - r[2])
         u0 = (-ff[0], -ff[1], -ff[2])
         if self._prior is not None and self._qprior is not None:
             # the prior was for the reply skipped; carry it on to the next one (8g) under the torque
@@ -184,6 +196,11 @@ class Controller(ABC):
             # the state at the command's arrival, so feedback is one sample old (8e).
             obs.update(t, cqd, qd, self._tau2 if self.feedback_delay else tau1, self.dt)
             dhat = obs.estimate(qd)
+            rl = self.ripple
+            if rl is not None:  # eq. 8m: the interval's D_bar at its midpoint angle
+                p = self._qlast or q
+                rl.learn((0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1]), 0.5 * (p[2] + q[2])), qd, obs.dbar)
+                self._qlast = q
         else:
             dhat = _ZERO
         self.last_qd = qd
@@ -219,6 +236,9 @@ class Controller(ABC):
             ff0 = fc[0] * _tanh(r0 / band) + fv[0] * r0
             ff1 = fc[1] * _tanh(r1 / band) + fv[1] * r1
             ff2 = fc[2] * _tanh(r2 / band) + fv[2] * r2
+        if self.ripple is not None:  # eq. 8m: minus the ripple the motors will add where the command acts
+            r = self.ripple.torque(law_state.q)
+            ff0, ff1, ff2 = ff0 - r[0], ff1 - r[1], ff2 - r[2]
         law = self._law(t, cqd, law_state, ref, dhat)
         t0, t1, t2 = law[0] + ff0, law[1] + ff1, law[2] + ff2  # saturate(), written out
         l0, l1, l2 = self.tau_limit

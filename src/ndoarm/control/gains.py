@@ -115,6 +115,47 @@ class FrictionFfConfig:  # eq. 8i; coefficients identified (ndoctl identify fric
 
 
 @dataclass(frozen=True, slots=True)
+class RippleFfConfig:  # eq. 8m (docs/controller.md), CHOSEN; off by default
+    enabled: Annotated[bool, Key("learn the motors' torque ripple on line and feed it forward (8m)")] = False
+    cycles: Annotated[
+        Vec3,
+        Key(
+            "the ripple's periods per joint revolution (a motor's pole pairs x gear ratio for the"
+            " fundamental; 0: that joint has none; bound 10000: CHOSEN)",
+            "1/rev",
+            0.0,
+            10_000.0,
+            source="CHOSEN",
+        ),
+    ] = (0.0, 0.0, 0.0)
+    gain: Annotated[
+        float,
+        Key("the LMS rate: the learned amplitude settles in about 2 / gain (CHOSEN 8)", "1/s", 0.0, 100.0),
+    ] = 8.0
+    min_rate_hz: Annotated[
+        float,
+        Key(
+            "learn only while the ripple passes at this rate or faster: slower, a steady disturbance"
+            " would be taken for it (CHOSEN 10)",
+            "Hz",
+            0.1,
+            1000.0,
+            source="CHOSEN",
+        ),
+    ] = 10.0
+    max_amplitude: Annotated[
+        Vec3,
+        Key(
+            "the learned ripple's bound per joint (CHOSEN 1: a motor's ripple is a few % of its peak)",
+            "N m",
+            0.0,
+            1000.0,
+            source="CHOSEN",
+        ),
+    ] = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True, slots=True)
 class ContactConfig:  # eq. 8j, CHOSEN
     enabled: Annotated[bool, Key("detect a contact from the external-torque residual (8j)")] = False
     threshold: Annotated[
@@ -240,6 +281,7 @@ class ControllerConfig:
         bool, Key("predict the one-sample-old reply to the command instant (8g, CHOSEN; feedback_delay = 1)")
     ] = True
     friction_ff: FrictionFfConfig = field(default_factory=FrictionFfConfig)
+    ripple_ff: RippleFfConfig = field(default_factory=RippleFfConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
 
     @property

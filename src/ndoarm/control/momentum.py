@@ -39,7 +39,7 @@ class MomentumObserver:
     """Same interface as :class:`ndoarm.control.observer.NDO` for the discrete controller (``update``,
     ``estimate``, ``reset``); it has no continuous form (the continuous mode runs the paper's observer)."""
 
-    __slots__ = ("a", "d1", "d2", "h", "mom", "primed", "second", "w")
+    __slots__ = ("a", "d1", "d2", "dbar", "h", "mom", "primed", "second", "w")
 
     def __init__(self, bandwidth: Vec3, period: float, second_stage: bool = True) -> None:
         if not all(x > 0.0 for x in bandwidth):
@@ -54,6 +54,7 @@ class MomentumObserver:
         self.d1 = self.d2 = (float(dhat[0]), float(dhat[1]), float(dhat[2]))
         self.mom: Vec3 = (0.0, 0.0, 0.0)
         self.h: Vec3 = (0.0, 0.0, 0.0)
+        self.dbar: Vec3 = (0.0, 0.0, 0.0)  # the last interval's raw D_bar (8f; the ripple's LMS, 8m)
         self.primed = False
 
     def shift(self, joint: int, delta: float) -> None:
@@ -80,9 +81,13 @@ class MomentumObserver:
         if self.primed:
             pm, ph, a = self.mom, self.h, self.a
             d1 = self.d1
-            n0 = d1[0] + a[0] * ((mom[0] - pm[0]) / dt - tau[0] - 0.5 * (h[0] + ph[0]) - d1[0])
-            n1 = d1[1] + a[1] * ((mom[1] - pm[1]) / dt - tau[1] - 0.5 * (h[1] + ph[1]) - d1[1])
-            n2 = d1[2] + a[2] * ((mom[2] - pm[2]) / dt - tau[2] - 0.5 * (h[2] + ph[2]) - d1[2])
+            b0 = (mom[0] - pm[0]) / dt - tau[0] - 0.5 * (h[0] + ph[0])  # D_bar (8f)
+            b1 = (mom[1] - pm[1]) / dt - tau[1] - 0.5 * (h[1] + ph[1])
+            b2 = (mom[2] - pm[2]) / dt - tau[2] - 0.5 * (h[2] + ph[2])
+            self.dbar = (b0, b1, b2)
+            n0 = d1[0] + a[0] * (b0 - d1[0])
+            n1 = d1[1] + a[1] * (b1 - d1[1])
+            n2 = d1[2] + a[2] * (b2 - d1[2])
             self.d1 = (n0, n1, n2)
             if self.second:
                 d2_ = self.d2

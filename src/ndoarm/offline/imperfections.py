@@ -13,12 +13,15 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
+from ndoarm.control.gains import RippleFfConfig
+from ndoarm.control.model import Vec3
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import mse_after, reversal
 from ndoarm.offline.scenario import SimSetup, load_setup
 from ndoarm.offline.simulate import simulate
 
-CONTROLLERS = ("ndo-bgftsmc", "ndo-lsmc", "bgftsmc", "ndo-nftsmc")
+CONTROLLERS = ("ndo-bgftsmc", "ndo-lsmc", "bgftsmc", "ndo-nftsmc", "ndo-bgftsmc+rff", "ndo-lsmc+rff")
+RFF = "+rff"  # a controller name's suffix: with the ripple feed-forward (8m) at the motors' cycles
 SEEDS = 3  # CHOSEN: runs per figure (their median)
 START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint (below a reply LSB of 3.8e-4)
 POLE_PAIRS = {"ak80-9": 21, "ak80-9-katz": 21, "dm-j4310": 14}  # CHOSEN: the motors' published pole pairs
@@ -43,6 +46,17 @@ def imperfections(scenario: str) -> list[Imperfection]:
     return out
 
 
+def ripple_cycles(setup: SimSetup) -> Vec3:
+    """The ripple's fundamental per joint: the motor's pole pairs x its gear ratio (periods per rev)."""
+    c = [float(POLE_PAIRS[m.name] * m.gear_ratio) for m in setup.motors]
+    return (c[0], c[1], c[2])
+
+
+def _share(setup: SimSetup, v: float) -> Vec3:
+    m = setup.motors
+    return (v * m[0].peak_torque, v * m[1].peak_torque, v * m[2].peak_torque)
+
+
 def apply(setup: SimSetup, imp: Imperfection) -> SimSetup:
     """The setup with the imperfection in its plant (or its replies); the controller's model unchanged."""
     arm, sc = setup.plant, setup.scenario
@@ -50,10 +64,7 @@ def apply(setup: SimSetup, imp: Imperfection) -> SimSetup:
     if imp.kind == "static":
         arm = replace(arm, static_ratio=(v, v, v))
     elif imp.kind == "ripple":
-        m = setup.motors
-        amp = (v * m[0].peak_torque, v * m[1].peak_torque, v * m[2].peak_torque)
-        cyc = tuple(float(POLE_PAIRS[x.name] * x.gear_ratio) for x in m)
-        arm = replace(arm, ripple=amp, ripple_cycles=(cyc[0], cyc[1], cyc[2]))
+        arm = replace(arm, ripple=_share(setup, v), ripple_cycles=ripple_cycles(setup))
     elif imp.kind == "payload":
         arm = replace(arm, payload_mass=arm.payload_mass + v)
     elif imp.kind == "late":
@@ -71,7 +82,12 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
     sc = replace(s.scenario, q0=tuple(x + seed * START_STEP for x in s.scenario.q0), seed=seed)
     if duration is not None:
         sc = replace(sc, duration=duration)
-    tr = simulate(apply(replace(s, scenario=sc), imp), controller, "sampled")
+    s = replace(s, scenario=sc)
+    if controller.endswith(RFF):
+        controller = controller.removesuffix(RFF)
+        rff = RippleFfConfig(enabled=True, cycles=ripple_cycles(s), max_amplitude=_share(s, 0.1))
+        s = replace(s, controller=replace(s.controller, ripple_ff=rff))
+    tr = simulate(apply(s, imp), controller, "sampled")
     m = metrics(tr)
     rev = reversal(tr)
     each = rev["reversal_glitches_mrad"]
@@ -120,13 +136,16 @@ def table(
     return rows
 
 
-def ahead(rows: list[dict[str, Any]], other: str = "ndo-lsmc") -> list[tuple[str, str, int]]:
-    """Where NDO-BGFTSMC's MSE is not below ``other``'s: (scenario, case, joint)."""
+def ahead(
+    rows: list[dict[str, Any]], other: str = "ndo-lsmc", mine: str = "ndo-bgftsmc"
+) -> list[tuple[str, str, int]]:
+    """Where NDO-BGFTSMC's MSE is not below ``other``'s: (scenario, case, joint); ``mine`` names the
+    NDO-BGFTSMC row (``ndo-bgftsmc+rff``: with the ripple feed-forward)."""
     by = {(r["scenario"], r["case"], r["controller"]): r for r in rows}
     out = []
     for (s, case, c), r in by.items():
         o = by.get((s, case, other))
-        if c == "ndo-bgftsmc" and o is not None:
+        if c == mine and o is not None:
             out += [(s, case, j) for j in range(3) if not r["mse"][j] < o["mse"][j]]
     return out
 
