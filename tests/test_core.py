@@ -5,6 +5,8 @@ no sleeps, no wall clock."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from ndoarm.daemon import Daemon, load_config
@@ -95,6 +97,29 @@ def test_enable_then_hold_sends_torque_from_fresh_replies_and_zero_from_stale(sh
     assert n == shell.cfg.safety.max_missed_replies  # the cycle the last allowed miss was passed
     assert shell.d.state == State.FAULT and shell.d.fault_reason.startswith("reply_timeout: joint 1")
     assert [c.kind for c in shell.commands(dec)] == ["command"] * 3 + ["exit"] * 3
+
+
+def test_with_predict_missing_a_silent_joint_is_predicted_then_zero_then_a_fault():
+    """8n: within predict_missing a missing reply is the model's prediction and the torque goes on; past
+    it the cycle sends zero torque; past max_missed_replies the loop FAULTs, as without it."""
+    shell = Shell()
+    cfg = shell.cfg
+    shell.cfg = replace(cfg, controller=replace(cfg.controller, predict_missing=1))
+    shell.d = Daemon(shell.cfg, shell.bus, shell.codec, LOG, pacing="replies")
+    shell.bus.touched.clear()  # construction may ask for its state
+    for _ in range(3):
+        shell.step()
+    shell.step(request=Request("enable", {}))
+    full = shell.commands(shell.step())
+    dec = shell.step(frames=shell.replies(joints=(0, 2)))  # joint 1 silent: predicted
+    held = shell.commands(dec)
+    assert all(abs(a.t_ff - b.t_ff) < 0.02 for a, b in zip(held, full, strict=True))  # gravity still held
+    assert abs(held[1].t_ff) > 0.05 and shell.d.safety.counters.predicted_cycles == 1
+    dec = shell.step(frames=shell.replies(joints=(0, 2)))  # two in a row: beyond predict_missing
+    assert all(abs(c.t_ff) < 0.005 for c in shell.commands(dec))
+    assert shell.d.safety.counters.stale_cycles == 1 and shell.d.state == State.HOLD
+    dec = shell.step(frames=shell.replies(joints=(0, 2)))
+    assert shell.d.state == State.FAULT and shell.d.fault_reason.startswith("reply_timeout: joint 1")
 
 
 def test_estop_asks_the_shell_to_purge_and_a_bus_off_faults(shell):

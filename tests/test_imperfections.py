@@ -11,7 +11,7 @@ import pytest
 
 from ndoarm.config import ConfigError
 from ndoarm.control import adapt
-from ndoarm.control.controllers import make_controller
+from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.gains import RippleFfConfig
 from ndoarm.control.model import ArmParams, consts
 from ndoarm.control.params import parse_arm
@@ -20,7 +20,7 @@ from ndoarm.control.ripple import RippleLearner
 from ndoarm.offline.imperfections import Imperfection, ahead, apply, imperfections, ripple_cycles, run_one
 from ndoarm.offline.response import mse_after
 from ndoarm.offline.scenario import load_setup
-from ndoarm.offline.simulate import simulate
+from ndoarm.offline.simulate import late_pattern, simulate
 
 
 def _yaw(arm: ArmParams, **kw) -> ArmParams:
@@ -191,3 +191,35 @@ def test_the_ripple_feed_forward_needs_the_momentum_observer():
     cfg = replace(s.controller, ripple_ff=RippleFfConfig(enabled=True, cycles=(189.0, 189.0, 189.0)))
     with pytest.raises(ValueError, match=r"ripple_ff.*momentum"):
         make_controller(cfg, s.arm, "ndo-bgftsmc")
+
+
+def test_predicted_replaces_only_the_missing_joints_and_only_within_predict_missing():
+    s = load_setup("platform")
+    ctrl = make_controller(replace(s.controller, predict_missing=2), s.arm, "ndo-bgftsmc")
+    y = ArmState((0.1, 0.2, 0.3), (0.0, 0.0, 0.0))
+    ctrl.reset(y)
+    assert ctrl.predicted(y, (True, False, True), 1) is None  # no step yet: no prior
+    ctrl.step(y, RefSample((0.1, 0.2, 0.3), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    got = ctrl.predicted(y, (True, False, True), 1)
+    assert got is not None and got.q[0] == 0.1 and got.q[2] == 0.3
+    assert (got.q[1], got.qd[1]) == (ctrl._qprior[1], ctrl._prior[1]) != (0.2, 0.0)
+    assert ctrl.predicted(y, (True, False, True), 3) is None  # older than predict_missing: zero torque
+
+
+def test_late_replies_predicted_track_as_if_none_were_late():
+    s = load_setup("platform")
+    sc = replace(s.scenario, duration=3.0, late_replies=0.2, seed=3)
+    late = replace(s, scenario=sc)
+    zero = max(mse_after(simulate(late, "ndo-bgftsmc", "sampled")))
+    pred = replace(late, controller=replace(s.controller, predict_missing=3))
+    predicted = max(mse_after(simulate(pred, "ndo-bgftsmc", "sampled")))
+    on_time = replace(s, scenario=replace(sc, late_replies=0.0))
+    nominal = max(mse_after(simulate(on_time, "ndo-bgftsmc", "sampled")))
+    assert predicted < 0.01 * zero and predicted < 30.0 * nominal, (zero, predicted, nominal)
+
+
+def test_the_late_pattern_is_seeded_starts_on_time_and_late_at_its_rate():
+    a, b = late_pattern(0.2, 5, 20_000), late_pattern(0.2, 5, 20_000)
+    assert a == b and a[0] == (True, True, True) and late_pattern(0.0, 5, 3) == [(True, True, True)] * 3
+    share = sum(not f for row in a for f in row) / (3 * len(a))
+    assert 0.19 < share < 0.21

@@ -66,8 +66,8 @@ def _cmd_imperfections(args: argparse.Namespace, names: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     behind = {
         "ndo-bgftsmc vs ndo-lsmc": ahead(rows),
-        "ndo-bgftsmc+rff vs ndo-lsmc": ahead(rows, "ndo-lsmc", "ndo-bgftsmc+rff"),
-        "ndo-bgftsmc+rff vs ndo-lsmc+rff": ahead(rows, "ndo-lsmc+rff", "ndo-bgftsmc+rff"),
+        "ndo-bgftsmc+rff+pred vs ndo-lsmc": ahead(rows, "ndo-lsmc", "ndo-bgftsmc+rff+pred"),
+        "ndo-bgftsmc+rff+pred vs ndo-lsmc+rff+pred": ahead(rows, "ndo-lsmc+rff+pred", "ndo-bgftsmc+rff+pred"),
     }
     (out / "imperfections.json").write_text(json.dumps({"rows": rows, "not_ahead": behind}, indent=2))
     (out / "imperfections.md").write_text(format_table(rows))

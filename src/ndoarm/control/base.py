@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -163,6 +164,20 @@ class Controller(ABC):
             self._qprior, self._prior = predict(t, coriolis_times(t, qd, qd), q, qd, acting, dp, self.dt)
         self._tau2 = self._tau1
         self._tau1 = u0
+
+    def predicted(self, state: ArmState, fresh: Sequence[bool], age: int) -> ArmState | None:
+        """Eq. 8n: the state with each joint whose reply is missing replaced by the model's prediction
+        of that reply (8g's prior: the last step's state carried through its torque and D_hat), or None
+        (the cycle then sends zero torque) where the oldest reply is ``age`` > ``predict_missing`` cycles
+        old, or there is no prior (no prediction or cells configured, or the first step)."""
+        qp, vp = self._qprior, self._prior
+        if qp is None or vp is None or age > self.cfg.predict_missing:
+            return None
+        q, qd = state
+        return ArmState(
+            (q[0] if fresh[0] else qp[0], q[1] if fresh[1] else qp[1], q[2] if fresh[2] else qp[2]),
+            (qd[0] if fresh[0] else vp[0], qd[1] if fresh[1] else vp[1], qd[2] if fresh[2] else vp[2]),
+        )
 
     def carry_from(self, old: Controller) -> None:
         """Take over the sample history of the controller this one replaces (a bumpless gains change)."""

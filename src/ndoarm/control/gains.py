@@ -280,6 +280,19 @@ class ControllerConfig:
     delay_compensation: Annotated[
         bool, Key("predict the one-sample-old reply to the command instant (8g, CHOSEN; feedback_delay = 1)")
     ] = True
+    predict_missing: Annotated[
+        int,
+        Key(
+            "a joint's reply missing (late or lost): its state predicted from its last one by the model"
+            " (8n) for up to this many cycles in a row; 0: a cycle without every reply sends zero torque"
+            " (bound 3: CHOSEN; the safety's max_missed_replies still FAULTs)",
+            "cycles",
+            0,
+            3,
+            expect="a whole number of cycles 0..3",
+            source="CHOSEN",
+        ),
+    ] = 0
     friction_ff: FrictionFfConfig = field(default_factory=FrictionFfConfig)
     ripple_ff: RippleFfConfig = field(default_factory=RippleFfConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)

@@ -191,6 +191,7 @@ class RequestApi:
             "friction_ff": friction_summary(self.controller),
             "feedback": {
                 "stale_cycles": self.safety.counters.stale_cycles,
+                "predicted_cycles": self.safety.counters.predicted_cycles,
                 "stale_replies": fc.stale_replies,
                 "truncated_drains": fc.truncated_drains,
                 "inconsistent": fc.inconsistent,

@@ -99,8 +99,7 @@ class Daemon(RequestApi, Pacing):
         )
         self.machine = Machine(log)  # the state, changed only through its table (daemon/machine.py)
         self.fault_reason, self.fault_k = "", -1  # the last FAULT's reason and cycle
-        self.k = 0
-        self.t = 0.0
+        self.k, self.t = 0, 0.0
         self.tau: Vec3 = ZERO3
         self.requests_desk = RequestDesk(self)
         self.requests = self.requests_desk.queue  # callers put their Request here
@@ -109,8 +108,7 @@ class Daemon(RequestApi, Pacing):
         self.stats = LoopStats()
         self.timer = PeriodicTimer(self.T, cfg.timing.spin_s)
         self.running = False
-        self._stop_loop = threading.Event()
-        self._exit_done = threading.Event()
+        self._stop_loop, self._exit_done = threading.Event(), threading.Event()
         self._truncated = False
         self.lateness = self.compute = self.arm = 0.0  # s; arm: an embedded arm's, apart
         self.loop_span = (math.nan, math.nan)  # monotonic start and end of the clock-paced loop
@@ -120,8 +118,7 @@ class Daemon(RequestApi, Pacing):
         self.granted: dict[str, Any] = {}  # the RT set-up: asked, granted, missing (daemon/realtime.py)
         self.store.add(sample_sinusoid("paper", Sinusoid(), cfg.trajectories.paper_duration_s, self.T))
 
-    state = property(lambda self: self.machine.state)
-    # the desks' state, as status and the tests read it
+    state = property(lambda self: self.machine.state)  # and below, the desks' state (status, tests)
     cal = property(lambda self: self.homing.cal)
     seek = property(lambda self: self.homing.seek)
     seek_queue = property(lambda self: self.homing.seek_queue)
@@ -203,23 +200,25 @@ class Daemon(RequestApi, Pacing):
 
     def _control(self, ref: RefSample, homed: list[bool], wall: float) -> list[tuple[int, bytes]]:
         """Torque from feedback the loop can vouch for, limited; else zero torque, or a FAULT."""
-        fb = self.feedback
+        fb, sf = self.feedback, self.safety
         q, qd = (fb.q[0], fb.q[1], fb.q[2]), (fb.qd[0], fb.qd[1], fb.qd[2])  # position(), velocity()
         wall_ages = [wall - x for x in fb.wall_last] if self.pacing == "clock" else None
-        sf = self.safety
         why = self.homing.power_fault or sf.check_feedback(
             q, qd, fb.ages, wall_ages, fb.faults, fb.enabled, True, fb.temperature, homed
         )
         why = why or fb.inconsistency
         if why is None and self.bus_state in BUS_FAULT_STATES:
             why = f"bus_error: the bus went {self.bus_state} ({self.cfg.bus.channel})"
-        if why is None and not (fb.fresh[0] and fb.fresh[1] and fb.fresh[2]):  # fb.all_fresh
-            sf.counters.stale_cycles += 1  # a reply missing or old: no torque from it, zero this cycle
-            self.controller.skip(ref)  # the observer starts a new interval, the zero is remembered
-            return self._torque_frames(ZERO3)
+        c, state = self.controller, _new_state(ArmState, (q, qd))
+        if why is None and not (fb.fresh[0] and fb.fresh[1] and fb.fresh[2]):  # a reply missing or old:
+            state = c.predicted(state, fb.fresh, max(fb.ages))  # the model's, within predict_missing (8n)
+            if state is None:  # else zero torque
+                sf.counters.stale_cycles += 1
+                c.skip(ref)  # the observer starts a new interval, the zero is remembered
+                return self._torque_frames(ZERO3)
+            sf.counters.predicted_cycles += 1
         if why is None:
-            c = self.controller
-            tau = c.step(_new_state(ArmState, (q, qd)), ref)
+            tau = c.step(state, ref)
             reacted = on_contact(self) if c.last_contact or c.last_adaptations else None  # (rare: no call)
             why = reacted or sf.check_command(q, ref.q, tau, self.machine.state in TRACKING)
             if why is None:
@@ -230,7 +229,6 @@ class Daemon(RequestApi, Pacing):
                     tau = self.homing.cap(q, qd, tau)
                 except HomingError as exc:
                     why = f"homing_failed: {exc}"
-
         if why is not None:
             return self.fault(why)
         return self._torque_frames(tau)

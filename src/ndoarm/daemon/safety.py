@@ -36,6 +36,7 @@ class SafetyCounters:
     clamped: list[int] = field(default_factory=lambda: [0, 0, 0])
     faults: int = 0
     stale_cycles: int = 0  # active cycles sent as zero torque: some joint's reply was not fresh
+    predicted_cycles: int = 0  # active cycles run on a missing reply predicted by the model (8n)
     contacts: int = 0  # contacts the detector reported (docs/controller.md 8j)
 
 

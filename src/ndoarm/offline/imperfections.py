@@ -18,10 +18,21 @@ from ndoarm.control.model import Vec3
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import mse_after, reversal
 from ndoarm.offline.scenario import SimSetup, load_setup
-from ndoarm.offline.simulate import simulate
+from ndoarm.offline.simulate import late_pattern, simulate
 
-CONTROLLERS = ("ndo-bgftsmc", "ndo-lsmc", "bgftsmc", "ndo-nftsmc", "ndo-bgftsmc+rff", "ndo-lsmc+rff")
-RFF = "+rff"  # a controller name's suffix: with the ripple feed-forward (8m) at the motors' cycles
+CONTROLLERS = (
+    "ndo-bgftsmc",
+    "ndo-lsmc",
+    "bgftsmc",
+    "ndo-nftsmc",
+    "ndo-bgftsmc+rff+pred",
+    "ndo-lsmc+rff+pred",
+)
+# a controller name's options: +rff the ripple feed-forward (8m) at the motors' periods, bounded at 10 %
+# of their peak torque; +pred a missing reply predicted (8n) for up to the safety's 3 missed replies
+OPTIONS = ("rff", "pred")
+PREDICT = 3
+MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
 START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint (below a reply LSB of 3.8e-4)
 POLE_PAIRS = {"ak80-9": 21, "ak80-9-katz": 21, "dm-j4310": 14}  # CHOSEN: the motors' published pole pairs
@@ -82,14 +93,23 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
     sc = replace(s.scenario, q0=tuple(x + seed * START_STEP for x in s.scenario.q0), seed=seed)
     if duration is not None:
         sc = replace(sc, duration=duration)
-    s = replace(s, scenario=sc)
-    if controller.endswith(RFF):
-        controller = controller.removesuffix(RFF)
+    controller, *opts = controller.split("+")
+    if not set(opts) <= set(OPTIONS):
+        raise ValueError(f"unknown option in {args[2]!r}: expected +{' +'.join(OPTIONS)}")
+    c = s.controller
+    if "rff" in opts:
         rff = RippleFfConfig(enabled=True, cycles=ripple_cycles(s), max_amplitude=_share(s, 0.1))
-        s = replace(s, controller=replace(s.controller, ripple_ff=rff))
-    tr = simulate(apply(s, imp), controller, "sampled")
+        c = replace(c, ripple_ff=rff)
+    if "pred" in opts:
+        c = replace(c, predict_missing=PREDICT)
+    run_setup = apply(replace(s, scenario=sc, controller=c), imp)
+    tr = simulate(run_setup, controller, "sampled")
     m = metrics(tr)
     rev = reversal(tr)
+    run, longest = [0, 0, 0], 0  # the longest run of one joint's missing replies
+    for fresh in late_pattern(run_setup.scenario.late_replies, sc.seed, len(tr.t)):
+        run = [0 if f else r + 1 for f, r in zip(fresh, run, strict=True)]
+        longest = max(longest, *run)
     each = rev["reversal_glitches_mrad"]
     return {
         "mse": mse_after(tr),
@@ -97,6 +117,7 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
         "glitch": [g if g is not None else float("nan") for g in rev["reversal_glitch_mrad"]],
         "growth": [e[-1] / e[0] if len(e) > 1 and e[0] > 0 else float("nan") for e in each],
         "stable": bool(m["stable"]),
+        "would_fault": longest > MAX_MISSED,  # the daemon FAULTs past max_missed_replies in a row
     }
 
 
@@ -129,6 +150,7 @@ def table(
             "glitch": med("glitch"),
             "growth": med("growth"),
             "stable": all(r["stable"] for r in rs),
+            "would_fault": sum(r["would_fault"] for r in rs),
         }
         rows.append(row)
         if progress:
@@ -140,7 +162,7 @@ def ahead(
     rows: list[dict[str, Any]], other: str = "ndo-lsmc", mine: str = "ndo-bgftsmc"
 ) -> list[tuple[str, str, int]]:
     """Where NDO-BGFTSMC's MSE is not below ``other``'s: (scenario, case, joint); ``mine`` names the
-    NDO-BGFTSMC row (``ndo-bgftsmc+rff``: with the ripple feed-forward)."""
+    NDO-BGFTSMC row (e.g. ``ndo-bgftsmc+rff+pred``: with the options of OPTIONS)."""
     by = {(r["scenario"], r["case"], r["controller"]): r for r in rows}
     out = []
     for (s, case, c), r in by.items():
@@ -156,13 +178,13 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
     lines = [
         "| scenario | case | controller | MSE after 1 s (rad^2) | torque TV (N m/s) | reversal glitch (mrad)"
-        " | glitch last / first | stable |",
-        "|---|---|---|---|---|---|---|---|",
+        " | glitch last / first | stable | runs the daemon would FAULT |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['scenario']} | {r['case']} | {r['controller']} | {f3(r['mse'], '.2e')}"
             f" | {f3(r['tv'], '.0f')} | {f3(r['glitch'], '.2f')} | {f3(r['growth'], '.2f')}"
-            f" | {'yes' if r['stable'] else 'NO'} |"
+            f" | {'yes' if r['stable'] else 'NO'} | {r['would_fault']} |"
         )
     return "\n".join(lines) + "\n"

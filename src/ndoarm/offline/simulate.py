@@ -226,15 +226,22 @@ def _sampled(
     y = measure(x)  # the reply to the previous command: one sample old
     ctrl.reset(y)
     log = np.empty((n + 1, 25))
-    late, rng = sc.late_replies, random.Random(sc.seed)
+    pattern = late_pattern(sc.late_replies, sc.seed, n + 1)
+    missed = [0, 0, 0]
     for i in range(n + 1):
         t = i * T
         ref = traj.at(t)
-        if late and i and (rng.random() < late or rng.random() < late or rng.random() < late):
-            ctrl.skip(ref)  # a joint's reply a period late: the daemon's stale cycle (zero torque)
-            tau = (0.0, 0.0, 0.0)
-        else:
+        fresh = pattern[i]
+        missed = [0 if f else m + 1 for f, m in zip(fresh, missed, strict=True)]
+        if all(fresh):
             tau = ctrl.step(y, ref)
+        else:  # the daemon's cycle without every reply: predicted (8n) within predict_missing, else zero
+            p = ctrl.predicted(y, fresh, max(missed))
+            if p is None:
+                ctrl.skip(ref)
+                tau = (0.0, 0.0, 0.0)
+            else:
+                tau = ctrl.step(p, ref)
         c = ctrl.last_contact
         if c is not None:
             contacts.append((t, c.joint, c.residual))
@@ -250,6 +257,17 @@ def _sampled(
         y = measure(x)
         x = rk4_hold(arm, x, tau_in, h, sub, first=first, k=k_true)  # its first stage: the qdd logged
     return _split(log)
+
+
+def late_pattern(late: float, seed: int, n: int) -> list[tuple[bool, bool, bool]]:
+    """Per cycle, whether each joint's reply is on time: each a period late with probability ``late``
+    (seeded; cycle 0, the reply to the state at rest, always on time)."""
+    if not late:
+        return [(True, True, True)] * n
+    rng = random.Random(seed)
+    return [(True, True, True)] + [
+        (rng.random() >= late, rng.random() >= late, rng.random() >= late) for _ in range(n - 1)
+    ]
 
 
 def _split(log: np.ndarray) -> tuple[np.ndarray, ...]:
