@@ -12,7 +12,7 @@ import pytest
 from ndoarm.config import ConfigError
 from ndoarm.control import adapt
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
-from ndoarm.control.gains import RippleFfConfig
+from ndoarm.control.gains import ContactConfig, RippleFfConfig, parse_controller
 from ndoarm.control.model import ArmParams, consts
 from ndoarm.control.params import parse_arm
 from ndoarm.control.plant import plant_accel, ripple_torque, rk4_hold, slip_friction
@@ -85,7 +85,7 @@ def test_the_imperfections_are_config_keys_off_by_default_and_checked():
 
 def _adapted(static_ratio: float) -> list[float]:
     """The Coulomb coefficients NDO-BGFTSMC's reversal adaptation (8k) ends with on paper-sim, whose
-    joints reverse three times in the 6 s run, with static friction static_ratio x Coulomb."""
+    joints reverse twice in the 6 s run, with static friction static_ratio x Coulomb."""
     s = load_setup("paper-sim")
     plant = replace(s.arm, static_ratio=(static_ratio,) * 3)
     s = replace(s, plant_override=plant, scenario=replace(s.scenario, duration=6.0))
@@ -105,7 +105,7 @@ def _adapted(static_ratio: float) -> list[float]:
 
 
 def test_the_reversal_adaptation_learns_coulomb_friction_not_the_stiction_above_it():
-    """Before (D'_a read at the break-away): 35.1 / 22.2 / 17.7 N m against a true 30 / 22 / 15."""
+    """Before (D'_a read at the break-away): 35.3 / 22.0 / 17.7 N m against a true 30 / 22 / 15."""
     true = load_setup("paper-sim").arm.coulomb
     for learned, fc in zip(_adapted(1.5), true, strict=True):
         assert learned == pytest.approx(fc, rel=0.03)
@@ -223,3 +223,61 @@ def test_the_late_pattern_is_seeded_starts_on_time_and_late_at_its_rate():
     assert a == b and a[0] == (True, True, True) and late_pattern(0.0, 5, 3) == [(True, True, True)] * 3
     share = sum(not f for row in a for f in row) / (3 * len(a))
     assert 0.19 < share < 0.21
+
+
+def _rippled_platform(duration: float, rff: bool = True, **ctrl):
+    s = load_setup("platform")
+    s = apply(replace(s, scenario=replace(s.scenario, duration=duration)), Imperfection("r", "ripple", 0.03))
+    c = s.controller
+    if rff:
+        rff = RippleFfConfig(enabled=True, cycles=ripple_cycles(s), max_amplitude=(1.8, 1.8, 0.7))
+        c = replace(c, ripple_ff=rff)
+    return replace(s, controller=replace(c, **ctrl))
+
+
+def test_a_contact_is_still_found_with_the_ripple_feed_forward_learning():
+    """Review finding: the learned ripple was in the contact residual, whose noise floor then rose
+    above the contact (never found). The residual is D_hat less the friction feed-forward only."""
+    contact = ContactConfig(enabled=True, threshold=(0.03, 0.1, 0.02), cycles=3)
+    s = _rippled_platform(4.0, contact=contact)
+    step = replace(s.scenario, clean_step_torque=(0.0, 1.8, 0.0))  # 10 % of the shoulder's peak at 3 s
+    tr = simulate(replace(s, scenario=step), "ndo-bgftsmc", "sampled", variant="clean_step")
+    hits = [c for c in tr.contacts if c[0] >= step.clean_step_time and c[1] == 1]
+    assert hits and hits[0][0] - step.clean_step_time <= 0.020, tr.contacts[:3]
+    assert not [c for c in tr.contacts if c[0] < step.clean_step_time]  # no false one while learning
+
+
+def test_a_gains_change_keeps_the_learned_ripple_and_the_check_is_the_configs():
+    s = _rippled_platform(3.0)
+    old = make_controller(s.controller, s.arm, "ndo-bgftsmc")
+    old.ripple.a, old.ripple.b = [0.3, 0.2, 0.1], [0.1, -0.2, 0.05]
+    new = make_controller(s.controller, s.arm, "ndo-bgftsmc")
+    new.carry_from(old)
+    assert new.ripple.a == [0.3, 0.2, 0.1] and new.ripple.b == [0.1, -0.2, 0.05]
+    d = {"observer": {"kind": "paper"}, "ripple_ff": {"enabled": True, "cycles": [189, 189, 140]}}
+    with pytest.raises(ConfigError, match=r"^controller\.ripple_ff\.enabled: .*momentum"):
+        parse_controller(d)  # refused as config (a gains request too), never raised in the loop
+
+
+def test_no_ripple_is_learned_from_an_interval_the_observer_did_not_close():
+    """Review finding: after a skipped cycle the LMS took the previous interval's D_bar again."""
+    s = _rippled_platform(1.0)
+    ctrl = make_controller(s.controller, s.arm, "ndo-bgftsmc")
+    y = ArmState((0.1, 0.2, 0.3), (0.5, 0.5, 0.5))
+    ref = RefSample((0.1, 0.2, 0.3), (0.5, 0.5, 0.5), (0.0, 0.0, 0.0))
+    ctrl.reset(y)
+    ctrl.ripple.wait = 0
+    ctrl.step(y, ref)
+    ctrl.step(ArmState((0.1005, 0.2005, 0.3005), (0.5, 0.5, 0.5)), ref)
+    assert ctrl.observer.dbar is not None
+    ctrl.skip(ref)
+    learned = (list(ctrl.ripple.a), list(ctrl.ripple.b))
+    ctrl.step(ArmState((0.1015, 0.2015, 0.3015), (0.5, 0.5, 0.5)), ref)
+    assert ctrl.observer.dbar is None and (ctrl.ripple.a, ctrl.ripple.b) == learned
+
+
+def test_a_non_finite_disturbance_does_not_poison_the_learned_ripple():
+    rl = _learner()
+    rl.wait = 0
+    rl.learn((0.1, 0.1, 0.0), (1.0, 1.0, 0.0), (math.inf, math.nan, 0.0))
+    assert rl.amplitude() == (0.0, 0.0, 0.0)

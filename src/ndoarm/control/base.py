@@ -183,6 +183,9 @@ class Controller(ABC):
         """Take over the sample history of the controller this one replaces (a bumpless gains change)."""
         self._tau1, self._tau2, self._prior, self._qprior = old._tau1, old._tau2, old._prior, old._qprior
         self.last_dhat, self.last_s = old.last_dhat, old.last_s
+        if self.ripple is not None and old.ripple is not None:
+            self.ripple.carry_from(old.ripple)  # 8m
+            self._qlast = old._qlast
         if self.adapter and old.adapter and self.cfg.friction_ff == old.cfg.friction_ff and self.ff:
             self.adapter.coulomb = list(old.adapter.coulomb)  # the same friction, as learned (8k)
             self.ff = replace(self.ff, coulomb=tuple(old.adapter.coulomb))
@@ -209,12 +212,15 @@ class Controller(ABC):
             # The interval the observer closes now (previous sample -> this one) was driven by the
             # torque sent ``feedback_delay`` steps before the previous one: an MIT-mode reply carries
             # the state at the command's arrival, so feedback is one sample old (8e).
+            rl = self.ripple
+            before = obs.estimate(qd) if rl is not None else _ZERO
             obs.update(t, cqd, qd, self._tau2 if self.feedback_delay else tau1, self.dt)
             dhat = obs.estimate(qd)
-            rl = self.ripple
-            if rl is not None:  # eq. 8m: the interval's D_bar at its midpoint angle
-                p = self._qlast or q
-                rl.learn((0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1]), 0.5 * (p[2] + q[2])), qd, obs.dbar)
+            if rl is not None:  # eq. 8m: the interval's D_bar less D_hat, at its midpoint angle
+                p, db = self._qlast, obs.dbar
+                if p is not None and db is not None:  # (none when the interval was not closed: a skip)
+                    mid = (0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1]), 0.5 * (p[2] + q[2]))
+                    rl.learn(mid, qd, (db[0] - before[0], db[1] - before[1], db[2] - before[2]))
                 self._qlast = q
         else:
             dhat = _ZERO
@@ -251,8 +257,11 @@ class Controller(ABC):
             ff0 = fc[0] * _tanh(r0 / band) + fv[0] * r0
             ff1 = fc[1] * _tanh(r1 / band) + fv[1] * r1
             ff2 = fc[2] * _tanh(r2 / band) + fv[2] * r2
-        if self.ripple is not None:  # eq. 8m: minus the ripple the motors will add where the command acts
-            r = self.ripple.torque(law_state.q)
+        fr0, fr1, fr2 = ff0, ff1, ff2  # the friction's part (the contact residual's, 8j)
+        if self.ripple is not None:  # eq. 8m: minus the ripple the motors will add where the command
+            h = 0.5 * self.dt  # acts: at the middle of the period it is held
+            lq, lv = law_state
+            r = self.ripple.torque((lq[0] + h * lv[0], lq[1] + h * lv[1], lq[2] + h * lv[2]))
             ff0, ff1, ff2 = ff0 - r[0], ff1 - r[1], ff2 - r[2]
         law = self._law(t, cqd, law_state, ref, dhat)
         t0, t1, t2 = law[0] + ff0, law[1] + ff1, law[2] + ff2  # saturate(), written out
@@ -270,11 +279,13 @@ class Controller(ABC):
             self._qprior, self._prior = predict(t, cqd, q, qd, acting, dp, self.dt)
         self._tau2 = tau1
         self._tau1 = u
-        d = (dhat[0] - ff0, dhat[1] - ff1, dhat[2] - ff2)
+        d = (dhat[0] - fr0, dhat[1] - fr1, dhat[2] - fr2)  # D_hat less the friction feed-forward only
         self.last_dhat = d
         if self.contact is not None:  # eq. 8j
             fr = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, qd)
             self.last_contact = self.contact.update(_add(d, fr), qd, ref.qd)
+            if self.last_contact is not None and self.ripple is not None:
+                self.ripple.reset()  # a contact is no ripple: learning pauses (8m)
         if self.adapter is not None:  # eq. 8k
             if self.last_contact is not None:
                 self.adapter.reset()  # a contact is not friction

@@ -335,6 +335,12 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
     scale with the rate, then ``TORQUE_BOUNDS`` against the section's own torque limit; ConfigError
     naming the key otherwise."""
     c = load(ControllerConfig, d, path)
+    if c.ripple_ff.enabled and c.observer.kind != "momentum":
+        raise ConfigError(
+            f"{path}.ripple_ff.enabled",
+            f"the ripple feed-forward learns from the momentum observer (8m): needs observer.kind momentum,"
+            f" got {c.observer.kind!r}",
+        )
     check_rates(c, path)
     check_torque(c, c.torque_limit, path)
     return replace(c, hbar=hbar)

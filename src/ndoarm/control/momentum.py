@@ -54,7 +54,7 @@ class MomentumObserver:
         self.d1 = self.d2 = (float(dhat[0]), float(dhat[1]), float(dhat[2]))
         self.mom: Vec3 = (0.0, 0.0, 0.0)
         self.h: Vec3 = (0.0, 0.0, 0.0)
-        self.dbar: Vec3 = (0.0, 0.0, 0.0)  # the last interval's raw D_bar (8f; the ripple's LMS, 8m)
+        self.dbar: Vec3 | None = None  # the interval just closed: its raw D_bar (8f; the ripple's LMS, 8m)
         self.primed = False
 
     def shift(self, joint: int, delta: float) -> None:
@@ -78,6 +78,7 @@ class MomentumObserver:
             m22d * v2 + m23d * v3 - cqd[1] - g2,
             m23d * v2 - cqd[2] - g3,
         )
+        self.dbar = None  # (none closed when not primed: a new interval starts here)
         if self.primed:
             pm, ph, a = self.mom, self.h, self.a
             d1 = self.d1

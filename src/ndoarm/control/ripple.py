@@ -5,15 +5,15 @@ A motor adds a position-dependent ripple r_j(q_j) to its command (cogging and to
 n_j periods per joint revolution (the pole pairs times the gear ratio for the fundamental). Its
 estimate r_hat_j = a_j sin(n_j q_j) + b_j cos(n_j q_j) is subtracted from the command, and the observer
 is fed the command without it, so that the observer's disturbance holds what is left, r - r_hat. The
-momentum observer's raw interval estimate D_bar (8f, before its filter: no lag but a half sample)
-drives an LMS at the interval's midpoint angle:
+momentum observer's raw interval estimate D_bar (8f, before its filter: no lag but a half sample),
+less the D_hat it had before the interval (what the observer has not taken up: a steady disturbance
+drops out, the ripple beyond its bandwidth stays), drives an LMS at the interval's midpoint angle:
 
-  a_j <- a_j + gain T D_bar_j sin(n_j q_mid,j),   b_j <- b_j + gain T D_bar_j cos(n_j q_mid,j)     (8m)
+  a_j <- a_j + gain T (D_bar_j - D_hat_j) sin(n_j q_mid,j),  b_j <- ... cos(n_j q_mid,j)         (8m)
 
-which, averaged over a period, moves (a, b) towards the ripple's at the rate gain / 2. A disturbance
-that changes slowly against the ripple averages out of it; one that is steady while the ripple passes
-slowly does not, so a joint learns only while its ripple passes at ``min_rate_hz`` or faster, and
-not in the first WARM_S after a reset. The learned amplitude is kept within ``max_amplitude``.
+A joint learns only while its ripple passes at ``min_rate_hz`` or faster (slower, a steady disturbance
+would be taken for it), not in the first WARM_S after a reset (an enable, a reported contact), and
+never from a non-finite D_bar. The learned amplitude is kept within ``max_amplitude``.
 """
 
 from __future__ import annotations
@@ -44,8 +44,17 @@ class RippleLearner:
         self.wait = self.warm
 
     def reset(self) -> None:
-        """A new start (enable): what was learned stays; the observer converges again first."""
+        """A new start (enable), or a contact reported: what was learned stays (unless not finite); the
+        observer converges again first."""
         self.wait = self.warm
+        for j in (0, 1, 2):
+            if not (math.isfinite(self.a[j]) and math.isfinite(self.b[j])):
+                self.a[j] = self.b[j] = 0.0
+
+    def carry_from(self, old: RippleLearner) -> None:
+        """A gains change with the same periods: the ripple as learned goes on (bumpless)."""
+        if old.n == self.n:
+            self.a, self.b, self.wait = list(old.a), list(old.b), old.wait
 
     def torque(self, q: Vec3) -> Vec3:
         """r_hat(q): the ripple the motors will add at q (8m)."""
@@ -58,13 +67,14 @@ class RippleLearner:
         )
 
     def learn(self, q_mid: Vec3, qd: Vec3, dbar: Vec3) -> None:
-        """One interval's D_bar at its midpoint angle (8m); a joint slower than v_min learns nothing."""
+        """One interval's D_bar (less the observer's D_hat before it: what the observer has not taken
+        up, 8m) at its midpoint angle; a joint slower than v_min learns nothing."""
         if self.wait:
             self.wait -= 1
             return
         n, g, a, b, v = self.n, self.g, self.a, self.b, self.v_min
         for j in (0, 1, 2):
-            if abs(qd[j]) >= v[j]:
+            if abs(qd[j]) >= v[j] and math.isfinite(dbar[j]):
                 x = n[j] * q_mid[j]
                 e = g * dbar[j]
                 a[j] += e * _sin(x)

@@ -52,14 +52,14 @@ def imperfections(scenario: str) -> list[Imperfection]:
     out = [Imperfection("nominal", "nominal", 0.0)]
     out += [Imperfection(f"static x{v:g}", "static", v) for v in (1.25, 1.5)]
     out += [Imperfection(f"ripple {v * 100:g} %", "ripple", v) for v in (0.01, 0.03, 0.05)]
-    out += [Imperfection(f"payload {v:g} kg", "payload", v) for v in PAYLOAD_KG[scenario]]
+    out += [Imperfection(f"payload {v:g} kg", "payload", v) for v in PAYLOAD_KG.get(scenario, (0.25, 0.5))]
     out += [Imperfection(f"late {v * 100:g} %", "late", v) for v in (0.05, 0.2)]
     return out
 
 
 def ripple_cycles(setup: SimSetup) -> Vec3:
     """The ripple's fundamental per joint: the motor's pole pairs x its gear ratio (periods per rev)."""
-    c = [float(POLE_PAIRS[m.name] * m.gear_ratio) for m in setup.motors]
+    c = [float(POLE_PAIRS.get(m.name, 0) * m.gear_ratio) for m in setup.motors]  # 0: unknown, none
     return (c[0], c[1], c[2])
 
 
