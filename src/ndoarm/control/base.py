@@ -151,8 +151,7 @@ class Controller(ABC):
         f = self.ff
         ff = _ZERO if f is None else friction_model(f.coulomb, f.viscous, f.band, ref.qd)
         if self.ripple is not None and self._qlast is not None:  # 8m: the zero sent carried no r_hat
-            r = self.ripple.torque(self._qlast)
-            ff = (ff[0] - r[0], ff[1] - r[1], ff[2] - r[2])
+            ff = _add(ff, _scale(-1.0, self.ripple.torque(self._qlast)))
         u0 = (-ff[0], -ff[1], -ff[2])
         if self._prior is not None and self._qprior is not None:
             # the prior was for the reply skipped; carry it on to the next one (8g) under the torque
@@ -166,10 +165,8 @@ class Controller(ABC):
         self._tau1 = u0
 
     def predicted(self, state: ArmState, fresh: Sequence[bool], age: int) -> ArmState | None:
-        """Eq. 8n: the state with each joint whose reply is missing replaced by the model's prediction
-        of that reply (8g's prior: the last step's state carried through its torque and D_hat), or None
-        (the cycle then sends zero torque) where the oldest reply is ``age`` > ``predict_missing`` cycles
-        old, or there is no prior (no prediction or cells configured, or the first step)."""
+        """Eq. 8n: each missing joint's reply replaced by the model's prediction of it (8g's prior), or
+        None (zero torque) past ``predict_missing`` cycles of ``age`` or without a prior."""
         qp, vp = self._qprior, self._prior
         if qp is None or vp is None or age > self.cfg.predict_missing:
             return None

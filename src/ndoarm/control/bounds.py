@@ -125,6 +125,13 @@ BOUNDS: dict[str, Bound] = {
     "contact.stick_band": Bound(0.0, 10.0, "CHOSEN", "rad/s, as adapt_speed", lo_open=True),
     "contact.noise_k": Bound(0.0, 100.0, "CHOSEN", "rms of the residual's own noise"),
     "contact.noise_s": Bound(0.0, 600.0, "CHOSEN", "s", lo_open=True),
+    "predict_missing": Bound(0.0, 3.0, "CHOSEN", "cycles: the safety's default max_missed_replies"),
+    "ripple_ff.cycles": Bound(
+        0.0, 10_000.0, "CHOSEN", "1/rev: a 21-pole-pair motor behind 9:1, 6th harmonic: 1134"
+    ),
+    "ripple_ff.gain": Bound(0.0, 100.0, "CHOSEN", "1/s: settles in about 2 / gain"),
+    "ripple_ff.min_rate_hz": Bound(0.1, 1000.0, "CHOSEN", "Hz: up to the loop's rate"),
+    "ripple_ff.max_amplitude": Bound(0.0, 1000.0, "CHOSEN", "N m: as the friction's bound"),
 }
 
 

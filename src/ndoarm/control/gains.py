@@ -119,39 +119,14 @@ class RippleFfConfig:  # eq. 8m (docs/controller.md), CHOSEN; off by default
     enabled: Annotated[bool, Key("learn the motors' torque ripple on line and feed it forward (8m)")] = False
     cycles: Annotated[
         Vec3,
-        Key(
-            "the ripple's periods per joint revolution (a motor's pole pairs x gear ratio for the"
-            " fundamental; 0: that joint has none; bound 10000: CHOSEN)",
-            "1/rev",
-            0.0,
-            10_000.0,
-            source="CHOSEN",
-        ),
+        _b("ripple_ff.cycles", "periods per joint revolution (pole pairs x gear ratio; 0: none)", "1/rev"),
     ] = (0.0, 0.0, 0.0)
-    gain: Annotated[
-        float,
-        Key("the LMS rate: the learned amplitude settles in about 2 / gain (CHOSEN 8)", "1/s", 0.0, 100.0),
-    ] = 8.0
+    gain: Annotated[float, _b("ripple_ff.gain", "the LMS rate (CHOSEN 8)", "1/s")] = 8.0
     min_rate_hz: Annotated[
-        float,
-        Key(
-            "learn only while the ripple passes at this rate or faster: slower, a steady disturbance"
-            " would be taken for it (CHOSEN 10)",
-            "Hz",
-            0.1,
-            1000.0,
-            source="CHOSEN",
-        ),
+        float, _b("ripple_ff.min_rate_hz", "learn only while the ripple passes this fast (CHOSEN 10)", "Hz")
     ] = 10.0
     max_amplitude: Annotated[
-        Vec3,
-        Key(
-            "the learned ripple's bound per joint (CHOSEN 1: a motor's ripple is a few % of its peak)",
-            "N m",
-            0.0,
-            1000.0,
-            source="CHOSEN",
-        ),
+        Vec3, _b("ripple_ff.max_amplitude", "the learned ripple's bound per joint (CHOSEN 1)", "N m")
     ] = (1.0, 1.0, 1.0)
 
 
@@ -282,15 +257,11 @@ class ControllerConfig:
     ] = True
     predict_missing: Annotated[
         int,
-        Key(
-            "a joint's reply missing (late or lost): its state predicted from its last one by the model"
-            " (8n) for up to this many cycles in a row; 0: a cycle without every reply sends zero torque"
-            " (bound 3: CHOSEN; the safety's max_missed_replies still FAULTs)",
+        _b(
+            "predict_missing",
+            "a missing reply predicted by the model (8n) for up to this many cycles in a row; 0: zero torque",
             "cycles",
-            0,
-            3,
             expect="a whole number of cycles 0..3",
-            source="CHOSEN",
         ),
     ] = 0
     friction_ff: FrictionFfConfig = field(default_factory=FrictionFfConfig)
