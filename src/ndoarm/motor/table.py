@@ -55,6 +55,7 @@ class MotorModel:
     # the temperature in the reply: warn at, and FAULT at (before the firmware trips); None = no sensor
     temperature_warning_c: float | None = None
     temperature_fault_c: float | None = None
+    pole_pairs: int = 0  # the rotor's pole pairs (published; 0: unknown): its torque ripple's periods (2.3c)
 
 
 def _mit(p: float, v: float, kp: float, kd: float, t: float) -> dict[str, Range]:
@@ -78,6 +79,7 @@ MOTORS: dict[str, MotorModel] = {
             peak_torque=18.0,
             gear_ratio=9.0,
             rotor_inertia=4.9e-3,
+            pole_pairs=21,
             temperature_warning_c=65.0,  # CHOSEN: winding temperature reported in byte 6
             temperature_fault_c=80.0,  # CHOSEN: below the firmware's own over-temperature trip
         ),
@@ -89,6 +91,7 @@ MOTORS: dict[str, MotorModel] = {
             peak_torque=18.0,
             gear_ratio=9.0,
             rotor_inertia=4.9e-3,
+            pole_pairs=21,
         ),
         MotorModel(
             name="dm-j4310",
@@ -98,6 +101,7 @@ MOTORS: dict[str, MotorModel] = {
             peak_torque=7.0,
             gear_ratio=10.0,
             rotor_inertia=2.5e-3,
+            pole_pairs=14,
             temperature_warning_c=65.0,  # CHOSEN: rotor (coil) temperature, byte 7
             temperature_fault_c=80.0,  # CHOSEN: before the firmware's coil over-temperature (0xC)
         ),

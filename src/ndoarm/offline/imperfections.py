@@ -35,7 +35,6 @@ PREDICT = 3
 MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
 START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint (below a reply LSB of 3.8e-4)
-POLE_PAIRS = {"ak80-9": 21, "ak80-9-katz": 21, "dm-j4310": 14}  # CHOSEN: the motors' published pole pairs
 PAYLOAD_KG = {"paper-sim": (0.5, 1.0), "platform": (0.25, 0.5)}  # CHOSEN: up to link 3's mass, and 0.5 kg
 
 
@@ -59,7 +58,7 @@ def imperfections(scenario: str) -> list[Imperfection]:
 
 def ripple_cycles(setup: SimSetup) -> Vec3:
     """The ripple's fundamental per joint: the motor's pole pairs x its gear ratio (periods per rev)."""
-    c = [float(POLE_PAIRS.get(m.name, 0) * m.gear_ratio) for m in setup.motors]  # 0: unknown, none
+    c = [float(m.pole_pairs * m.gear_ratio) for m in setup.motors]  # the motor table's (0: unknown, none)
     return (c[0], c[1], c[2])
 
 
