@@ -164,7 +164,12 @@ def test_a_junk_frame_before_every_reply_never_makes_torque_from_old_feedback(cl
     rejected0 = d.codec.counters.rejected["unknown_id"]
     r.before_reply = junk
     steps0 = r.steps
-    r.wait(lambda d: r.steps >= steps0 + 300 or d.state != State.RUNNING, "300 torques")
+    # the hook is set and cleared from this thread while the loop may be between two joints' replies, so
+    # the count of junk frames is not 3 per step exactly: wait for both the steps and the junk
+    r.wait(
+        lambda d: (r.steps >= steps0 + 300 and junk_sent[0] >= 900) or d.state != State.RUNNING,
+        "300 torques and 900 junk frames",
+    )
     r.before_reply = None
     assert d.state == State.RUNNING, d.fault_reason
     assert r.steps >= steps0 + 300
