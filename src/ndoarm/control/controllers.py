@@ -33,61 +33,81 @@ class _Gftsmc(Controller):
 
     def _law(self, t: Terms, cqd: Vec3, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3:
         """eqs. 18, 21, 22 (``surfaces.gftsm``), 28 (``switching.ImpFal``), 29 (``reaching.hybrid``), 25
-        and 30, written out per joint on locals (the daemon's 1 kHz call)."""
-        q, qd = state
-        qdes, qd_des, qdd_des = ref
-        alpha, beta, r, eps, br = self._alpha, self._beta, self._r, self._eps, self._br
+        and 30, written out per joint on locals (the daemon's 1 kHz call; each joint's block is the same
+        text with its own index: e error, ed its rate, s the surface, w = qd_r, a = qdd_r, sw tau_sw*)."""
+        (q0, q1, q2), (v0, v1, v2) = state
+        (qdes0, qdes1, qdes2), (qv0, qv1, qv2), (qa0, qa1, qa2) = ref
+        al0, al1, al2 = self._alpha
+        be0, be1, be2 = self._beta
+        br0, br1, br2 = self._br
+        r, eps = self._r, self._eps
         rm1 = r - 1.0
-        mu1, mu2, k1, k2, z = self._mu1, self._mu2, self._k1, self._k2, self._z
+        mu1, mu2, z = self._mu1, self._mu2, self._z
+        k1_0, k1_1, k1_2 = self._k1
+        k2_0, k2_1, k2_2 = self._k2
         fc, fd, f1, fcp, fb, f1db, f2 = self._fal
         m11, m22, m23, m33, d2, d3, hb, g2, g3 = t
-        e_ = [0.0, 0.0, 0.0]
-        s = [0.0, 0.0, 0.0]
-        qd_r = [0.0, 0.0, 0.0]
-        qdd_r = [0.0, 0.0, 0.0]
-        sw = [0.0, 0.0, 0.0]
-        for i in (0, 1, 2):
-            e = q[i] - qdes[i]
-            ed = qd[i] - qd_des[i]
-            ae = abs(e)  # eqs. 18, 21, 22 (surfaces.gftsm)
-            sig = copysign(ae**r, e) if ae > 0.0 else 0.0
-            qd_r[i] = qd_des[i] - alpha[i] * e - beta[i] * sig
-            si = ed + alpha[i] * e + beta[i] * sig
-            aef = ae if ae > eps else eps
-            qdd_r[i] = qdd_des[i] - alpha[i] * ed - br[i] * aef**rm1 * ed
-            a = abs(si)  # eq. 28 (switching.ImpFal)
-            if a <= fc:
-                phi = f1 * si / fcp
-            elif a <= fd:
-                phi = copysign(f1 * a**fb, si)
-            else:
-                phi = copysign(f1db + f2 * (a - fd), si)
-            sw[i] = -mu1 * k1[i] * si - k2[i] * (mu1 + mu2 * a**z) * phi  # eq. 29 (reaching.hybrid)
-            s[i] = si
-            e_[i] = e
-        self.last_s = (s[0], s[1], s[2])
-        v1, v2, v3 = qd
-        w1, w2, w3 = qd_r
+        e0 = q0 - qdes0
+        ed0 = v0 - qv0
+        ae = e0 if e0 >= 0.0 else -e0
+        sig = copysign(ae**r, e0) if ae > 0.0 else 0.0
+        w0 = qv0 - al0 * e0 - be0 * sig
+        s0 = ed0 + al0 * e0 + be0 * sig
+        aef = ae if ae > eps else eps
+        a0 = qa0 - al0 * ed0 - br0 * aef**rm1 * ed0
+        a = s0 if s0 >= 0.0 else -s0
+        if a <= fc:
+            phi = f1 * s0 / fcp
+        elif a <= fd:
+            phi = copysign(f1 * a**fb, s0)
+        else:
+            phi = copysign(f1db + f2 * (a - fd), s0)
+        sw0 = -mu1 * k1_0 * s0 - k2_0 * (mu1 + mu2 * a**z) * phi
+        e1 = q1 - qdes1
+        ed1 = v1 - qv1
+        ae = e1 if e1 >= 0.0 else -e1
+        sig = copysign(ae**r, e1) if ae > 0.0 else 0.0
+        w1 = qv1 - al1 * e1 - be1 * sig
+        s1 = ed1 + al1 * e1 + be1 * sig
+        aef = ae if ae > eps else eps
+        a1 = qa1 - al1 * ed1 - br1 * aef**rm1 * ed1
+        a = s1 if s1 >= 0.0 else -s1
+        if a <= fc:
+            phi = f1 * s1 / fcp
+        elif a <= fd:
+            phi = copysign(f1 * a**fb, s1)
+        else:
+            phi = copysign(f1db + f2 * (a - fd), s1)
+        sw1 = -mu1 * k1_1 * s1 - k2_1 * (mu1 + mu2 * a**z) * phi
+        e2 = q2 - qdes2
+        ed2 = v2 - qv2
+        ae = e2 if e2 >= 0.0 else -e2
+        sig = copysign(ae**r, e2) if ae > 0.0 else 0.0
+        w2 = qv2 - al2 * e2 - be2 * sig
+        s2 = ed2 + al2 * e2 + be2 * sig
+        aef = ae if ae > eps else eps
+        a2 = qa2 - al2 * ed2 - br2 * aef**rm1 * ed2
+        a = s2 if s2 >= 0.0 else -s2
+        if a <= fc:
+            phi = f1 * s2 / fcp
+        elif a <= fd:
+            phi = copysign(f1 * a**fb, s2)
+        else:
+            phi = copysign(f1db + f2 * (a - fd), s2)
+        sw2 = -mu1 * k1_2 * s2 - k2_2 * (mu1 + mu2 * a**z) * phi
+
+        self.last_s = (s0, s1, s2)
         # eq. 25: tau_eq = M0 qdd_r + C0 qd_r + G0 - e - D_hat ; eq. 30: tau = tau_eq + tau_sw*
         # (model.mass_times and model.coriolis_times written out)
         return (
-            m11 * qdd_r[0]
-            + (0.5 * (d2 * v2 + d3 * v3) * w1 + 0.5 * v1 * (d2 * w2 + d3 * w3))
-            - e_[0]
-            - dhat[0]
-            + sw[0],
-            (m22 * qdd_r[1] + m23 * qdd_r[2])
-            + (-0.5 * d2 * v1 * w1 - hb * v3 * w2 - hb * (v2 + v3) * w3)
+            m11 * a0 + (0.5 * (d2 * v1 + d3 * v2) * w0 + 0.5 * v0 * (d2 * w1 + d3 * w2)) - e0 - dhat[0] + sw0,
+            (m22 * a1 + m23 * a2)
+            + (-0.5 * d2 * v0 * w0 - hb * v2 * w1 - hb * (v1 + v2) * w2)
             + g2
-            - e_[1]
+            - e1
             - dhat[1]
-            + sw[1],
-            (m23 * qdd_r[1] + m33 * qdd_r[2])
-            + (-0.5 * d3 * v1 * w1 + hb * v2 * w2)
-            + g3
-            - e_[2]
-            - dhat[2]
-            + sw[2],
+            + sw1,
+            (m23 * a1 + m33 * a2) + (-0.5 * d3 * v0 * w0 + hb * v1 * w1) + g3 - e2 - dhat[2] + sw2,
         )
 
 
