@@ -67,7 +67,10 @@ def test_arm_typos_are_refused_at_every_depth() -> None:
         "unknown key (allowed: coulomb, static_ratio, stribeck_velocity, viscous)",
     )
     _refused(
-        parse_arm, {**ARM, "mass": 1}, "arm.mass", "unknown key (allowed: friction, gravity, link_lengths"
+        parse_arm,
+        {**ARM, "mass": 1},
+        "arm.mass",
+        "unknown key (allowed: compliance, friction, gravity, link_lengths",
     )
     _refused(parse_arm, {"link_masses": 1}, "arm.link_lengths", "missing (expected 3 numbers >= 0 <= 10")
     _refused(parse_hbar, {"hbar": 0}, "model_error.hbar", "expected a number >= 0.1 <= 2, got 0")

@@ -81,3 +81,23 @@ def test_the_cli_sweep_and_its_errors(tmp_path, capsys):
     assert "executor must be" in capsys.readouterr().err
     assert ndoctl(["simulate", "--scenario", "both", "--out", str(out)]) == 2
     assert "--scenario both is for --sweep" in capsys.readouterr().err
+
+
+def test_the_sweep_crosses_the_imperfections_each_at_the_worst_of_its_range(capsys, tmp_path):
+    grid = {
+        **SMALL,
+        "hbar": (0.98,),
+        "payload_kg": (0.0,),
+        "imperfection": ("nominal", "ripple", "compliance"),
+    }
+    got = cases(["platform"], ["ndo-bgftsmc"], grid)
+    assert [c.imperfection for c in got] == ["nominal", "ripple", "compliance"]
+    runs = {c.imperfection: run_case(c) for c in got}
+    assert runs["ripple"]["mse_after_1s"] > 10 * runs["nominal"]["mse_after_1s"]  # the 5 % ripple
+    assert runs["compliance"]["mse_after_1s"] != runs["nominal"]["mse_after_1s"]
+    with pytest.raises(ValueError, match="unknown imperfection 'backlash': expected one of"):
+        cases(["platform"], ["ndo-bgftsmc"], {**grid, "imperfection": ("backlash",)})
+    argv = ["simulate", "--sweep", "--scenario", "platform", "--controller", "ndo-bgftsmc"]
+    small = ["--hbar", "1.0", "--friction", "1.0", "--quantize", "on", "--duration", "1.5", "--no-figures"]
+    assert ndoctl([*argv, *small, "--out", str(tmp_path), "--imperfection", "nominal,wobble"]) == 2
+    assert "unknown imperfection 'wobble'" in capsys.readouterr().err

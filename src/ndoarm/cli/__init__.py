@@ -220,9 +220,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quantize", choices=["both", "on", "off"], default="both", help="sweep: feedback")
     s.add_argument("--duration", type=float, help="sweep: seconds of the trajectory (default: scenario's)")
     s.add_argument(
+        "--imperfection",
+        type=lambda v: [x.strip() for x in v.split(",") if x.strip()],
+        help="sweep: also on imperfections, each at the worst of its range: nominal,static,ripple,payload,"
+        "late,compliance (default nominal)",
+    )
+    s.add_argument(
         "--imperfections",
         action="store_true",
-        help="a real arm's imperfections one at a time (static friction, ripple, payload, late replies)"
+        help="a real arm's imperfections one at a time (static friction, ripple, payload, late replies,"
+        " compliant joints)"
         " against the ablations (--scenario may be both; issue 26)",
     )
     s.set_defaults(func=_cmd_simulate)

@@ -39,6 +39,7 @@ def _cmd_sweep(args: argparse.Namespace, names: list[str]) -> int:
         "friction": args.friction or GRID["friction"],
         "quantize": q,
         "duration": args.duration,
+        "imperfection": tuple(args.imperfection) if args.imperfection else GRID["imperfection"],
     }
     try:
         todo = cases(scenarios, names, grid)

@@ -3,17 +3,13 @@ its ablations (controllers.py, ablations.py).
 
 Every controller has
 - ``law(state, ref, dhat) -> tau``: the pure torque law, used inside the offline simulator's ODE;
-- ``step(state, ref) -> tau``: one sample of the discrete controller the daemon runs at ``rate_hz``:
-  keep the velocity in the reply's quantization cell (8h), estimate D_hat, predict the one-sample-old
-  reply to the command instant (8g), compute the law, add the friction feed-forward (8i), saturate to
-  ``torque_limit``, feed the saturated torque to the observer (so the estimate stays consistent with
-  what the motors were asked to do) and the contact detector (8j);
+- ``step(state, ref) -> tau``: one sample at ``rate_hz``: the reply kept in its quantization cell (8h),
+  D_hat, the one-sample-old reply predicted to the command instant (8g), the law, the feed-forwards (8i,
+  8m), the notch (8o), ``torque_limit``; the torque sent feeds the observer and the contact detector (8j);
 - ``reset(state)``: forget the observer state (D_hat = 0 at the given state);
 - ``observer``: the paper's NDO or the momentum observer (8f), or None (BGFTSMC, CTPD);
 - ``last_s`` / ``last_dhat``: the sliding variable and the estimate of the last step (telemetry).
-
-All of it is float arithmetic on 3-tuples: the daemon calls ``step`` 1000 times a second and a numpy
-call costs about as much as a whole step here (bench/bench_controller.py).
+All of it is float arithmetic on 3-tuples (1000 calls a second; a numpy call costs about a step).
 """
 
 from __future__ import annotations
@@ -40,6 +36,7 @@ from ndoarm.control.model import (
     terms_cqd,
 )
 from ndoarm.control.momentum import MomentumObserver
+from ndoarm.control.notch import Notch
 from ndoarm.control.observer import NDO
 from ndoarm.control.ripple import RippleLearner
 
@@ -115,6 +112,8 @@ class Controller(ABC):
             if not isinstance(self.observer, MomentumObserver):
                 raise ValueError("controller.ripple_ff learns from the momentum observer (8m): kind momentum")
             self.ripple = RippleLearner(cfg.ripple_ff, cfg.period)
+        n = cfg.notch  # eq. 8o
+        self.notch = Notch(n.frequency_hz, n.q, cfg.period) if any(n.frequency_hz) else None
         self.reset()
 
     def reset(self, state: ArmState | None = None) -> None:
@@ -137,6 +136,8 @@ class Controller(ABC):
         self.last_dhat = _ZERO  # the estimate of D (eq. 3), feed-forward included
         self.last_qd: Vec3 = _ZERO  # the velocity estimate (8h)
         self.last_contact: Contact | None = None
+        if self.notch is not None:
+            self.notch.reset(_ZERO)
 
     def skip(self, ref: RefSample) -> None:
         """A cycle without a step: its replies were not all fresh and zero torque was sent. The next reply
@@ -163,6 +164,8 @@ class Controller(ABC):
             self._qprior, self._prior = predict(t, coriolis_times(t, qd, qd), q, qd, acting, dp, self.dt)
         self._tau2 = self._tau1
         self._tau1 = u0
+        if self.notch is not None:
+            self.notch.reset(_ZERO)  # the zero was sent: the filter starts again from it (8o)
 
     def predicted(self, state: ArmState, fresh: Sequence[bool], age: int) -> ArmState | None:
         """Eq. 8n: each missing joint's reply replaced by the model's prediction of it (8g's prior), or
@@ -180,6 +183,8 @@ class Controller(ABC):
         """Take over the sample history of the controller this one replaces (a bumpless gains change)."""
         self._tau1, self._tau2, self._prior, self._qprior = old._tau1, old._tau2, old._prior, old._qprior
         self.last_dhat, self.last_s = old.last_dhat, old.last_s
+        if self.notch is not None and old.notch is not None and self.notch.c == old.notch.c:
+            self.notch.s1, self.notch.s2 = list(old.notch.s1), list(old.notch.s2)  # 8o: the same filter
         if self.ripple is not None and old.ripple is not None:
             self.ripple.carry_from(old.ripple)  # 8m
             self._qlast = old._qlast
@@ -261,7 +266,9 @@ class Controller(ABC):
             r = self.ripple.torque((lq[0] + h * lv[0], lq[1] + h * lv[1], lq[2] + h * lv[2]))
             ff0, ff1, ff2 = ff0 - r[0], ff1 - r[1], ff2 - r[2]
         law = self._law(t, cqd, law_state, ref, dhat)
-        t0, t1, t2 = law[0] + ff0, law[1] + ff1, law[2] + ff2  # saturate(), written out
+        t0, t1, t2 = law[0] + ff0, law[1] + ff1, law[2] + ff2
+        if self.notch is not None:  # eq. 8o; then saturate(), written out
+            t0, t1, t2 = self.notch((t0, t1, t2))
         l0, l1, l2 = self.tau_limit
         t0 = -l0 if -l0 > t0 else t0
         t1 = -l1 if -l1 > t1 else t1
@@ -290,22 +297,6 @@ class Controller(ABC):
             for ad in self.last_adaptations:
                 take_adaptation(self, ad, ref.qd[ad.joint])
         return tau
-
-    def continuous(self, state: ArmState, ref: RefSample, z: Vec3) -> tuple[Vec3, Vec3, Vec3]:
-        """The continuous-time controller for an ODE right-hand side (offline ``continuous`` mode):
-        given the observer state z, return (saturated tau, dZ/dt, D_hat). Same law as ``step``."""
-        t = terms(self.k, state.q[1], state.q[2])
-        qd = state.qd
-        cqd = coriolis_times(t, qd, qd)
-        obs = self.observer
-        if obs is None:
-            return self.saturate(self._law(t, cqd, state, ref, _ZERO)), _ZERO, _ZERO
-        if not isinstance(obs, NDO):
-            raise ValueError("observer.kind momentum is discrete: the continuous mode runs 'paper'")
-        p = obs.p(qd)
-        dhat = (z[0] + p[0], z[1] + p[1], z[2] + p[2])
-        tau = self.saturate(self._law(t, cqd, state, ref, dhat))
-        return tau, obs.derivative(t, cqd, qd, tau, z), dhat
 
     def law(self, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3:
         """The unsaturated torque law, pure apart from recording ``last_s``. Controllers without an

@@ -132,6 +132,10 @@ BOUNDS: dict[str, Bound] = {
     "ripple_ff.gain": Bound(0.0, 100.0, "CHOSEN", "1/s: settles in about 2 / gain"),
     "ripple_ff.min_rate_hz": Bound(0.1, 1000.0, "CHOSEN", "Hz: up to the loop's rate"),
     "ripple_ff.max_amplitude": Bound(0.0, 1000.0, "CHOSEN", "N m: as the friction's bound"),
+    "notch.frequency_hz": Bound(
+        0.0, 0.49, "CHOSEN", "Hz, f T <= 0.49: below the loop's Nyquist rate 1 / (2 T)", per_period=True
+    ),
+    "notch.q": Bound(0.1, 10.0, "CHOSEN", "the notch's width f / q: 10 f to f / 10", lo_open=False),
 }
 
 

@@ -131,6 +131,14 @@ class RippleFfConfig:  # eq. 8m (docs/controller.md), CHOSEN; off by default
 
 
 @dataclass(frozen=True, slots=True)
+class NotchConfig:  # eq. 8o (docs/controller.md), CHOSEN; off by default
+    frequency_hz: Annotated[
+        Vec3, _b("notch.frequency_hz", "the torque's notch per joint at its gear mode (0: none)", "Hz")
+    ] = (0.0, 0.0, 0.0)
+    q: Annotated[Vec3, _b("notch.q", "its quality: the width is frequency / q (CHOSEN 1)")] = (1.0,) * 3
+
+
+@dataclass(frozen=True, slots=True)
 class ContactConfig:  # eq. 8j, CHOSEN
     enabled: Annotated[bool, Key("detect a contact from the external-torque residual (8j)")] = False
     threshold: Annotated[
@@ -266,6 +274,7 @@ class ControllerConfig:
     ] = 0
     friction_ff: FrictionFfConfig = field(default_factory=FrictionFfConfig)
     ripple_ff: RippleFfConfig = field(default_factory=RippleFfConfig)
+    notch: NotchConfig = field(default_factory=NotchConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
 
     @property

@@ -28,7 +28,7 @@ def bump(a: Vec3, j: int, d: float) -> Vec3:
 
 
 _cos = math.cos
-_IMPERFECT = ("static_ratio", "stribeck_velocity", "ripple", "ripple_cycles")  # ArmParams' (2.3b-c)
+_IMPERFECT = ("static_ratio", "stribeck_velocity", "ripple", "ripple_cycles", "stiffness", "gear_damping")
 _sin = math.sin
 
 
@@ -49,6 +49,8 @@ class ArmParams:
     stribeck_velocity: Vec3 = (0.02, 0.02, 0.02)  # v_s, rad/s: how fast F_s falls to F_c (2.3b)
     ripple: Vec3 = (0.0, 0.0, 0.0)  # N m, the amplitude of the position-dependent torque ripple (2.3c)
     ripple_cycles: Vec3 = (0.0, 0.0, 0.0)  # its periods per joint revolution (2.3c)
+    stiffness: Vec3 = (0.0, 0.0, 0.0)  # N m/rad, a compliant joint's gear between rotor and link (2.3d)
+    gear_damping: Vec3 = (0.0, 0.0, 0.0)  # N m s/rad, that gear's damping (2.3d; 0 stiffness: rigid)
 
     def __post_init__(self) -> None:
         least = {"static_ratio": 1.0, "stribeck_velocity": 1e-12}  # the rest: non-negative
@@ -60,6 +62,10 @@ class ArmParams:
             raise ValueError(f"ArmParams.yaw_inertia must be finite and >= 0, got {self.yaw_inertia!r}")
         if self.yaw_inertia + self.rotor_inertia[0] <= 0.0:
             raise ValueError("ArmParams: yaw_inertia + rotor_inertia[0] must be > 0 (M11 would be singular)")
+        if any(k > 0.0 and r <= 0.0 for k, r in zip(self.stiffness, self.rotor_inertia, strict=True)):
+            raise ValueError(
+                "ArmParams: a compliant joint (stiffness > 0) needs its rotor_inertia > 0 (2.3d)"
+            )
         if self.link_masses[2] <= 0.0 or self.link_lengths[2] <= 0.0:
             raise ValueError("ArmParams: link 3 needs a positive mass and length (M33 would be singular)")
         if not (math.isfinite(self.payload_mass) and self.payload_mass >= 0.0):
@@ -90,6 +96,7 @@ class ArmParams:
             coulomb=(0.0, 0.0, 0.0),
             static_ratio=(1.0, 1.0, 1.0),
             ripple=(0.0, 0.0, 0.0),
+            stiffness=(0.0, 0.0, 0.0),
         )
 
 
@@ -272,15 +279,8 @@ def forward_dynamics(p: ArmParams, k: Consts, q: Vec3, qd: Vec3, tau: Vec3) -> V
     g3 = k.g3 * c23
     # f = tau - C qd - G - F_d
     f1 = tau[0] - v1 * (d2 * v2 + d3 * v3) - eta[0] * v1 - _coul(mu[0], v1)
-    f2 = (
-        tau[1]
-        + 0.5 * d2 * v1 * v1
-        + hb * (2.0 * v2 + v3) * v3
-        - k.g2 * c2
-        - g3
-        - eta[1] * v2
-        - _coul(mu[1], v2)
-    )
+    f2 = tau[1] + 0.5 * d2 * v1 * v1 + hb * (2.0 * v2 + v3) * v3 - k.g2 * c2 - g3
+    f2 = f2 - eta[1] * v2 - _coul(mu[1], v2)  # (the same order of operations as one expression)
     f3 = tau[2] + 0.5 * d3 * v1 * v1 - hb * v2 * v2 - g3 - eta[2] * v3 - _coul(mu[2], v3)
     det = m22 * m33 - m23 * m23
     return (f1 / m11, (m33 * f2 - m23 * f3) / det, (m22 * f3 - m23 * f2) / det)

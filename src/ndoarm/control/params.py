@@ -4,10 +4,11 @@ and the plant use."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Annotated, Any
 
-from ndoarm.config import Key, Vec3, load, load_yaml
+from ndoarm.config import ConfigError, Key, Vec3, load, load_yaml
+from ndoarm.control.compliant import from_mode
 from ndoarm.control.model import ArmParams
 
 MAX_MASS_KG = 1000.0  # CHOSEN: far above any tabletop arm; a larger number is a typo (grams, a unit slip)
@@ -83,6 +84,27 @@ class ArmRipple:
 
 
 @dataclass(frozen=True, slots=True)
+class ArmCompliance:
+    """The true plant's compliant joints (eq. 2.3d: a two-mass joint, the gear between rotor and link)."""
+
+    frequency_hz: Annotated[
+        Vec3,
+        Key(
+            "the gear's mode per joint (0: rigid; its stiffness from the two-mass resonance at q = 0 with"
+            " the joint's rotor_inertia, which must then be > 0; bound 5000: CHOSEN)",
+            "Hz",
+            0.0,
+            5000.0,
+            source="CHOSEN",
+        ),
+    ] = (0.0, 0.0, 0.0)
+    damping_ratio: Annotated[
+        Vec3,
+        Key("the mode's damping ratio per joint (bound 0..2: CHOSEN)", "", 0.0, 2.0, source="CHOSEN"),
+    ] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
 class ArmSection:
     """The ``arm`` section: the true plant's physical parameters (control/model.py ArmParams)."""
 
@@ -140,6 +162,7 @@ class ArmSection:
     ] = (0.0, 0.0, 0.0)
     friction: ArmFriction = field(default_factory=ArmFriction)
     ripple: ArmRipple = field(default_factory=ArmRipple)
+    compliance: ArmCompliance = field(default_factory=ArmCompliance)
     payload_mass: Annotated[
         float,
         Key(
@@ -156,6 +179,20 @@ class ArmSection:
         self.params()  # ArmParams' own checks across keys (M11, M33 not singular): ConfigError at the section
 
     def params(self) -> ArmParams:
+        p = self._rigid()
+        c = self.compliance
+        if not any(c.frequency_hz):
+            return p
+        for j in (0, 1, 2):
+            if c.frequency_hz[j] > 0.0 and self.rotor_inertia[j] <= 0.0:
+                raise ConfigError(
+                    f"arm.compliance.frequency_hz[{j}]",
+                    "a compliant joint needs its rotor on the motor side: arm.rotor_inertia > 0 (eq. 2.3d)",
+                )
+        k, b = from_mode(p, c.frequency_hz, c.damping_ratio)
+        return replace(p, stiffness=k, gear_damping=b)
+
+    def _rigid(self) -> ArmParams:
         return ArmParams(
             link_masses=self.link_masses,
             link_lengths=self.link_lengths,
@@ -202,6 +239,7 @@ def load_arm(path: str) -> ArmParams:
 
 
 __all__ = [
+    "ArmCompliance",
     "ArmFriction",
     "ArmRipple",
     "ArmSection",

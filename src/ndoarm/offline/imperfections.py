@@ -13,6 +13,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
 
+from ndoarm.control.bounds import BOUNDS
+from ndoarm.control.compliant import from_mode, link_inertia
 from ndoarm.control.gains import RippleFfConfig
 from ndoarm.control.model import Vec3
 from ndoarm.offline.metrics import metrics
@@ -27,22 +29,31 @@ CONTROLLERS = (
     "ndo-nftsmc",
     "ndo-bgftsmc+rff+pred",
     "ndo-lsmc+rff+pred",
+    "ndo-bgftsmc+notch",
+    "ndo-lsmc+notch",
 )
 # a controller name's options: +rff the ripple feed-forward (8m) at the motors' periods, bounded at 10 %
 # of their peak torque; +pred a missing reply predicted (8n) for up to the safety's 3 missed replies
-OPTIONS = ("rff", "pred")
+OPTIONS = ("rff", "pred", "notch")  # +notch: the torque notch (8o) at a compliant gear's mode, as identified
 PREDICT = 3
 MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
 START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint (below a reply LSB of 3.8e-4)
+# CHOSEN: a compliant joint's rotor, where the arm has none (paper-sim: the paper's model has no armature),
+# at a tenth of its link's inertia: the usual servo sizing rule's limit, a load-to-rotor ratio of 10 (an
+# AK80-9's 4.9e-3 kg m^2 on paper-sim's 1.66 kg m^2 links is 340: no motor that size drives them)
+INERTIA_RATIO = 10.0
+NOTCH_BOUND = BOUNDS["notch.frequency_hz"].hi or 0.0  # f T
+COMPLIANCE = ((100.0, 0.05), (100.0, 0.3), (300.0, 0.05), (500.0, 0.05), (500.0, 0.3))  # CHOSEN: Hz, zeta
 PAYLOAD_KG = {"paper-sim": (0.5, 1.0), "platform": (0.25, 0.5)}  # CHOSEN: up to link 3's mass, and 0.5 kg
 
 
 @dataclass(frozen=True, slots=True)
 class Imperfection:
     name: str  # e.g. "static 1.5"
-    kind: str  # nominal, static, ripple, payload, late
-    value: float
+    kind: str  # nominal, static, ripple, payload, late, compliance
+    value: float  # the ratio, share, kg, share of late replies, or the gear mode's frequency in Hz
+    damping: float = 0.0  # compliance: the mode's damping ratio
 
 
 def imperfections(scenario: str) -> list[Imperfection]:
@@ -53,6 +64,7 @@ def imperfections(scenario: str) -> list[Imperfection]:
     out += [Imperfection(f"ripple {v * 100:g} %", "ripple", v) for v in (0.01, 0.03, 0.05)]
     out += [Imperfection(f"payload {v:g} kg", "payload", v) for v in PAYLOAD_KG.get(scenario, (0.25, 0.5))]
     out += [Imperfection(f"late {v * 100:g} %", "late", v) for v in (0.05, 0.2)]
+    out += [Imperfection(f"gear {f:g} Hz z {z:g}", "compliance", f, z) for f, z in COMPLIANCE]
     return out
 
 
@@ -79,6 +91,12 @@ def apply(setup: SimSetup, imp: Imperfection) -> SimSetup:
         arm = replace(arm, payload_mass=arm.payload_mass + v)
     elif imp.kind == "late":
         sc = replace(sc, late_replies=v)
+    elif imp.kind == "compliance":  # eq. 2.3d on every joint; a rotor of 1 / INERTIA_RATIO where none
+        r, jl = arm.rotor_inertia, link_inertia(arm)
+        rotor = tuple(r[j] if r[j] > 0.0 else jl[j] / INERTIA_RATIO for j in (0, 1, 2))
+        arm = replace(arm, rotor_inertia=rotor)
+        k, b = from_mode(arm, (v, v, v), (imp.damping,) * 3)
+        arm = replace(arm, stiffness=k, gear_damping=b)
     elif imp.kind != "nominal":
         raise ValueError(f"unknown imperfection {imp.kind!r}")
     return replace(setup, plant_override=arm, scenario=sc)
@@ -101,6 +119,11 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
         c = replace(c, ripple_ff=rff)
     if "pred" in opts:
         c = replace(c, predict_missing=PREDICT)
+    if (
+        "notch" in opts and imp.kind == "compliance"
+    ):  # (none for a mode at the loop's Nyquist rate or past it)
+        f = imp.value if imp.value <= NOTCH_BOUND * c.rate_hz else 0.0
+        c = replace(c, notch=replace(c.notch, frequency_hz=(f, f, f)))
     run_setup = apply(replace(s, scenario=sc, controller=c), imp)
     tr = simulate(run_setup, controller, "sampled")
     m = metrics(tr)

@@ -22,8 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from ndoarm.control import compliant
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.model import Vec3, consts, coriolis_times, forward_dynamics, mass_times, terms
+from ndoarm.control.observer import NDO
 from ndoarm.control.plant import plant_accel, rk4_hold
 from ndoarm.offline.scenario import MODES, SimSetup
 from ndoarm.offline.trace import Trace
@@ -95,6 +97,8 @@ def simulate(
 ) -> Trace:
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "continuous" and compliant.compliant(setup.plant):
+        raise ValueError("the continuous mode has a rigid plant: a compliant arm (eq. 2.3d) runs 'sampled'")
     setup = variant_setup(setup, variant)
     with_step = with_step or variant == "clean_step"
     cfg = replace(setup.controller, torque_limit=_torque_limit(setup))
@@ -135,7 +139,7 @@ def _continuous(
         else:
             ref = last[1] = traj.at(t)
             last[0] = t
-        tau, zd, dhat = ctrl.continuous(ArmState(q, qd), ref, (x[6], x[7], x[8]))
+        tau, zd, dhat = _continuous_law(ctrl, ArmState(q, qd), ref, (x[6], x[7], x[8]))
         d = tau_d(t)
         qdd = forward_dynamics(arm, k_true, q, qd, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]))
         return (*qd, *qdd, *zd), (tau, dhat, ref, qdd)
@@ -198,6 +202,24 @@ def _continuous(
     return _split(log[:rows])
 
 
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+def _continuous_law(ctrl: Any, state: ArmState, ref: RefSample, z: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+    """The continuous-time controller for the ODE's right-hand side: given the observer state z, (the
+    saturated tau, dZ/dt, D_hat). The same law as the controller's ``step``."""
+    obs = ctrl.observer
+    if obs is None:
+        return ctrl.saturate(ctrl.law(state, ref, _ZERO)), _ZERO, _ZERO
+    if not isinstance(obs, NDO):
+        raise ValueError("observer.kind momentum is discrete: the continuous mode runs 'paper'")
+    p = obs.p(state.qd)
+    dhat = (z[0] + p[0], z[1] + p[1], z[2] + p[2])
+    tau = ctrl.saturate(ctrl.law(state, ref, dhat))
+    t = terms(ctrl.k, state.q[1], state.q[2])
+    return tau, obs.derivative(t, coriolis_times(t, state.qd, state.qd), state.qd, tau, z), dhat
+
+
 def _sampled(
     setup: SimSetup, ctrl: Any, tau_d: Callable[[float], Vec3], contacts: list[Any]
 ) -> tuple[np.ndarray, ...]:
@@ -222,41 +244,62 @@ def _sampled(
             (vel[0].quantize(x[3]), vel[1].quantize(x[4]), vel[2].quantize(x[5])),
         )
 
-    x = (*sc.q0, 0.0, 0.0, 0.0)
-    y = measure(x)  # the reply to the previous command: one sample old
+    gear = compliant.gear(arm) if compliant.compliant(arm) else None  # eq. 2.3d: the encoders on the rotors
+    x = (*sc.q0, 0.0, 0.0, 0.0) if gear is None else compliant.initial(sc.q0)
+    y = measure(x if gear is None else _rotor(x))  # the reply to the previous command: one sample old
     ctrl.reset(y)
     log = np.empty((n + 1, 25))
     pattern = late_pattern(sc.late_replies, sc.seed, n + 1)
     missed = [0, 0, 0]
     for i in range(n + 1):
         t = i * T
-        ref = traj.at(t)
-        fresh = pattern[i]
-        missed = [0 if f else m + 1 for f, m in zip(fresh, missed, strict=True)]
-        if all(fresh):
-            tau = ctrl.step(y, ref)
-        else:  # the daemon's cycle without every reply: predicted (8n) within predict_missing, else zero
-            p = ctrl.predicted(y, fresh, max(missed))
-            if p is None:
-                ctrl.skip(ref)
-                tau = (0.0, 0.0, 0.0)
+        try:
+            ref = traj.at(t)
+            fresh = pattern[i]
+            missed = [0 if f else m + 1 for f, m in zip(fresh, missed, strict=True)]
+            if all(fresh):
+                tau = ctrl.step(y, ref)
+            else:  # the daemon's cycle without every reply: predicted (8n) within predict_missing, else zero
+                p = ctrl.predicted(y, fresh, max(missed))
+                if p is None:
+                    ctrl.skip(ref)
+                    tau = (0.0, 0.0, 0.0)
+                else:
+                    tau = ctrl.step(p, ref)
+            c = ctrl.last_contact
+            if c is not None:
+                contacts.append((t, c.joint, c.residual))
+            d = tau_d(t)
+            tau_in = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
+            q, qd = x[0:3], x[3:6]  # the links' true state (logged: what the tracking figures judge)
+            if gear is None:
+                first = plant_accel(arm, x, tau_in, k_true)  # eq. 2.3a: the mode too (a joint may be stuck)
+                qdd = first[1]
             else:
-                tau = ctrl.step(p, ref)
-        c = ctrl.last_contact
-        if c is not None:
-            contacts.append((t, c.joint, c.residual))
-        d = tau_d(t)
-        tau_in = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
-        q, qd = x[0:3], x[3:6]
-        first = plant_accel(arm, x, tau_in, k_true)  # eq. 2.3a: the mode too (a joint may be stuck)
-        qdd = first[1]
-        D = _true_disturbance(k_nom, q, qd, qdd, tau)
-        log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *ctrl.last_dhat, *D, *ctrl.last_s)
-        if i == n:
+                qdd = compliant.decide_modes(gear, x, tau_in, None)[1]
+            D = _true_disturbance(k_nom, q, qd, qdd, tau)
+            log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *ctrl.last_dhat, *D, *ctrl.last_s)
+            if i == n:
+                break
+            if gear is None:
+                y = measure(x)
+                x = rk4_hold(arm, x, tau_in, h, sub, first=first, k=k_true)  # its first stage: the qdd logged
+            else:
+                y = measure(_rotor(x))
+                x = compliant.hold(gear, x, tau_in, h, sub)
+        except (ArithmeticError, ValueError) as exc:
+            if isinstance(exc, ValueError) and "math domain" not in str(exc):
+                raise
+            log[i:] = math.nan  # the run diverged past floating point: the rest of it is NaN (unstable)
+            log[i:, 0] = np.arange(i, n + 1) * T
             break
-        y = measure(x)
-        x = rk4_hold(arm, x, tau_in, h, sub, first=first, k=k_true)  # its first stage: the qdd logged
+
     return _split(log)
+
+
+def _rotor(x: Sequence[float]) -> tuple[float, ...]:
+    """A compliant arm's state as its encoders see it: (theta, theta_d) (control/compliant.py)."""
+    return (*x[6:9], *x[9:12])
 
 
 def late_pattern(late: float, seed: int, n: int) -> list[tuple[bool, bool, bool]]:

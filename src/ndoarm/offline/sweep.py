@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from ndoarm.offline.imperfections import Imperfection, apply, imperfections
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import dhat_noise_rms, mse_after
 from ndoarm.offline.scenario import load_setup
@@ -25,6 +26,7 @@ GRID: dict[str, tuple[Any, ...]] = {  # CHOSEN: the issue's ranges, 3-5 points e
     "payload_kg": (0.0, 0.25, 0.5),  # the platform only (the paper arm's links weigh 1-2 kg)
     "friction": (0.7, 1.0, 1.3),  # the plant's friction / the identified one
     "quantize": (True, False),
+    "imperfection": ("nominal",),  # or kinds of offline/imperfections.py, each at the worst of its range
 }
 METRICS = ("mse_after_1s", "max_abs_error_after_1s", "torque_tv", "dhat_noise_rms")
 
@@ -38,21 +40,40 @@ class Case:
     friction: float
     quantize: bool
     duration: float | None = None
+    imperfection: str = "nominal"  # a kind of offline/imperfections.py, at the worst of its range
 
 
 def cases(scenarios: Sequence[str], controllers: Sequence[str], grid: dict[str, Sequence[Any]]) -> list[Case]:
     out = []
     for s in scenarios:
+        for kind in grid.get("imperfection", ("nominal",)):
+            worst_of(s, kind)  # an unknown kind: refused before any run
         payloads = grid["payload_kg"] if load_setup(s).name == "platform" else (0.0,)
         for c in controllers:
             for h in grid["hbar"]:
                 for p in payloads:
                     for f in grid["friction"]:
                         for q in grid["quantize"]:
-                            out.append(
-                                Case(s, c, float(h), float(p), float(f), bool(q), grid.get("duration"))
-                            )
+                            for imp in grid.get("imperfection", ("nominal",)):
+                                out.append(
+                                    Case(
+                                        s, c, float(h), float(p), float(f), bool(q), grid.get("duration"), imp
+                                    )
+                                )
     return out
+
+
+def worst_of(scenario: str, kind: str) -> Imperfection:
+    """The imperfection of that kind at the far end of its range in the table (the last listed)."""
+    if kind == "nominal":
+        return Imperfection("nominal", "nominal", 0.0)
+    found = [i for i in imperfections(scenario) if i.kind == kind]
+    if not found:
+        kinds = sorted({i.kind for i in imperfections(scenario)})
+        raise ValueError(f"unknown imperfection {kind!r}: expected one of {', '.join(kinds)}")
+    if kind == "compliance":  # the mode the plain law rings up (docs/controller.md 8o)
+        return next(i for i in found if i.value == 300.0 and i.damping == 0.05)
+    return found[-1]
 
 
 def run_case(case: Case) -> dict[str, Any]:
@@ -69,6 +90,7 @@ def run_case(case: Case) -> dict[str, Any]:
     if case.duration is not None:
         sc = replace(sc, duration=case.duration)
     setup = replace(s, controller=replace(s.controller, hbar=case.hbar), plant_override=plant, scenario=sc)
+    setup = apply(setup, worst_of(case.scenario, case.imperfection))
     tr = simulate(setup, case.controller, "sampled")
     m = metrics(tr)
     noise = dhat_noise_rms(tr)
@@ -132,7 +154,8 @@ def run_sweep(
             if progress:
                 progress(
                     f"[{i}/{len(todo)}] {r['scenario']} {r['controller']} hbar {r['hbar']:g} payload "
-                    f"{r['payload_kg']:g} kg friction x{r['friction']:g} quantized {r['quantize']}: "
+                    f"{r['payload_kg']:g} kg friction x{r['friction']:g} quantized {r['quantize']}"
+                    f" {r['imperfection']}: "
                     f"MSE after 1 s {r['mse_after_1s']:.2e}" + ("" if r["stable"] else " UNSTABLE")
                 )
     finally:
@@ -170,7 +193,8 @@ def format_sweep(result: dict[str, Any]) -> str:
         f"# Robustness sweep: {result['cases']} runs ({result['executor']}, {result['wall_s']:.0f} s)",
         "",
         "Worst case over hbar 0.8..1.2, payload 0..0.5 kg (platform), plant friction x0.7..1.3 and "
-        "quantization on/off; the worst joint of each run (docs/controller.md 5.7).",
+        "quantization on/off (and the imperfections asked for, each at the worst of its range); the worst"
+        " joint of each run (docs/controller.md 5.7).",
         "",
         "| scenario / controller | MSE after 1 s (rad^2) | max abs e after 1 s (rad) | torque TV (N m/s) "
         "| D_hat noise (N m) | unstable runs | worst MSE at |",
@@ -185,6 +209,7 @@ def format_sweep(result: dict[str, Any]) -> str:
         where = (
             f"hbar {at['hbar']:g}, {at['payload_kg']:g} kg, friction x{at['friction']:g}, "
             f"{'quantized' if at['quantize'] else 'exact'}"
+            + ("" if at.get("imperfection", "nominal") == "nominal" else f", {at['imperfection']}")
         )
         lines.append(
             f"| {key} | {v('mse_after_1s', '.2e')} | {v('max_abs_error_after_1s', '.2e')} "

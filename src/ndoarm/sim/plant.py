@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import math
 
+from ndoarm.control import compliant
 from ndoarm.control.model import ArmParams, Vec3, consts
-from ndoarm.control.plant import rk4_hold
+from ndoarm.control.plant import Extra, rk4_hold
 from ndoarm.sim.config import Disturbance
 
 
@@ -63,7 +64,10 @@ class SimPlant:
         self.k = consts(arm)
         self.stops = hard_stops
         self.extra = None if hard_stops is None else (lambda q, qd: stop_torque(hard_stops, q, qd))
-        self.x = (*q0, 0.0, 0.0, 0.0)
+        # eq. 2.3d: a compliant arm's state has its rotors' too, and the motors measure the rotors
+        self.gear = compliant.gear(arm) if compliant.compliant(arm) else None
+        self.x: tuple[float, ...] = (*q0, 0.0, 0.0, 0.0) if self.gear is None else compliant.initial(q0)
+        self._m = 0 if self.gear is None else 6  # where the motors' (q, qd) start in x
         self.t = 0.0
         self.disturbances = disturbances
         self.h = 1.0 / rate_hz
@@ -72,10 +76,22 @@ class SimPlant:
 
     @property
     def q(self) -> Vec3:
-        return (self.x[0], self.x[1], self.x[2])
+        """The joint angles as the motors' encoders measure them (a compliant joint's rotor, 2.3d)."""
+        m = self._m
+        return (self.x[m], self.x[m + 1], self.x[m + 2])
 
     @property
     def qd(self) -> Vec3:
+        m = self._m + 3
+        return (self.x[m], self.x[m + 1], self.x[m + 2])
+
+    @property
+    def link_q(self) -> Vec3:
+        """The links' true angles (the ground truth; q itself on a rigid arm)."""
+        return (self.x[0], self.x[1], self.x[2])
+
+    @property
+    def link_qd(self) -> Vec3:
         return (self.x[3], self.x[4], self.x[5])
 
     def near_stop(self, duration: float) -> bool:
@@ -99,6 +115,9 @@ class SimPlant:
         n = max(1, math.ceil(duration / (self.h_stiff if fine else self.h) - 1e-9))
         h = duration / n
         extra = self.extra if fine else None
+        if self.gear is not None:
+            self._advance_compliant(tau, n, h, extra)
+            return
         if not self.disturbances:
             self.x = rk4_hold(self.arm, self.x, tau, h, n, extra, k=self.k)
             self.t += duration
@@ -107,5 +126,14 @@ class SimPlant:
             d = disturbance_at(self.disturbances, self.t)
             tau_d = (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2])
             self.x = rk4_hold(self.arm, self.x, tau_d, h, 1, extra, k=self.k)
+            self.t += h
+        self.last_disturbance = disturbance_at(self.disturbances, self.t)
+
+    def _advance_compliant(self, tau: Vec3, n: int, h: float, extra: Extra | None) -> None:
+        g = self.gear
+        assert g is not None
+        for _ in range(n):
+            d = disturbance_at(self.disturbances, self.t)
+            self.x = compliant.hold(g, self.x, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]), h, 1, extra)  # type: ignore[arg-type]
             self.t += h
         self.last_disturbance = disturbance_at(self.disturbances, self.t)

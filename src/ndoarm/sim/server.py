@@ -154,8 +154,8 @@ class SimArm(ReplyFaults, Injections):
         self.truth.append(
             (
                 p.t,
-                *p.q,
-                *p.qd,
+                *p.link_q,  # the links' true state (a compliant joint's motor measures its rotor: 2.3d)
+                *p.link_qd,
                 *self.applied,
                 *p.last_disturbance,
                 *(float(x.enabled) for x in m),
