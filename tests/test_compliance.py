@@ -182,3 +182,63 @@ def test_a_run_that_diverges_past_floating_point_is_reported_unstable_not_raised
     assert metrics(tr)["stable"] is False
     r = run_one(("platform", Imperfection("nominal", "nominal", 0.0), "ndo-nftsmc", 0, 2.0))
     assert r["stable"] is False
+
+
+# --- backlash (2.3e) and its compensation (8p) ----------------------------------------------------------
+
+
+def _played(arm, play: float):
+    k, b = compliant.from_mode(arm, (500.0, 500.0, 500.0), (0.3, 0.3, 0.3))
+    return compliant.gear(replace(arm, stiffness=k, gear_damping=b, backlash=(play, play, play)))
+
+
+def test_a_gear_with_play_transmits_nothing_inside_it_and_pushes_beyond(platform_arm):
+    arm = _free_yaw(platform_arm)
+    g = _played(arm, 4e-3)
+    x = compliant.initial((0.0, 0.0, 0.0))
+    x = compliant.hold(g, x, (0.01, 0.0, 0.0), 1e-3, 5)  # the rotor turns inside the play
+    assert 0.0 < x[6] < 2e-3 and x[0] == 0.0 and x[3] == 0.0  # the link has not moved
+    x = compliant.hold(g, x, (0.01, 0.0, 0.0), 1e-3, 200)
+    assert x[6] - x[0] >= 2e-3 - 1e-5 and x[3] > 0.0  # across it, the teeth touch and push the link
+    ts = compliant._gear_torque(g, (0.0,) * 6 + (1.9e-3, 0.0, 0.0) + (0.0, 0.0, 0.0))
+    assert ts == [0.0, 0.0, 0.0]
+    pull = compliant._gear_torque(g, (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.1e-3, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert pull[0] == 0.0  # parting teeth (the damper would pull): they only push
+
+
+def test_backlash_is_an_arm_config_key_that_needs_the_gears_stiffness():
+    base = {"link_masses": [1, 1, 1], "link_lengths": [0.3, 0.3, 0.3], "yaw_inertia": 0.1}
+    base["rotor_inertia"] = [0.01] * 3
+    with pytest.raises(ConfigError, match=r"arm\.compliance\.backlash\[2\].*frequency_hz"):
+        parse_arm({**base, "compliance": {"backlash": [0, 0, 0.002]}})
+    with pytest.raises(ConfigError, match=r"arm\.compliance\.backlash"):
+        parse_arm({**base, "compliance": {"frequency_hz": [500] * 3, "backlash": [0, 0, 0.5]}})
+    a = parse_arm({**base, "compliance": {"frequency_hz": [500] * 3, "backlash": [0, 0, 0.002]}})
+    assert a.backlash == (0.0, 0.0, 0.002) and a.stiffness[2] > 0.0
+    assert a.scaled(0.98).backlash == (0.0, 0.0, 0.0)  # the controller's model is rigid
+
+
+def test_the_compensation_puts_the_link_on_the_flank_the_models_torque_loads():
+    from ndoarm.control.backlash import BacklashComp
+    from ndoarm.control.model import Terms
+
+    t = Terms(1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, -1.0)  # G2 > 0 loads joint 2 up, G3 < 0 joint 3 down
+    c = BacklashComp((2e-3, 2e-3, 2e-3), (0.01, 0.01, 0.01))
+    q = c.link((0.5, 0.5, 0.5), t, (0.0, 0.0, 0.0), (3.0, 0.0, 0.0))
+    assert q == pytest.approx((0.499, 0.499, 0.501), abs=1e-12)  # joint 1 by its acceleration
+    assert parse_controller({}).backlash.play == (0.0, 0.0, 0.0)
+    with pytest.raises(ConfigError, match=r"controller\.backlash\.torque_band"):
+        parse_controller({"backlash": {"torque_band": [0, 1, 1]}})
+
+
+def test_backlash_compensated_takes_the_flanks_offset_out_of_the_tracking():
+    """The platform with 3 mrad of play on every joint: the gravity-loaded shoulder's link sits 1.5 mrad
+    below its rotor, (1.5e-3)^2 = 2.3e-6 rad^2 of MSE the law cannot see; with 8p it is gone, and
+    NDO-BGFTSMC is ahead of NDO-LSMC (with 8p too) on every joint."""
+    imp = Imperfection("backlash 3 mrad", "backlash", 3e-3)
+    plain = run_one(("platform", imp, "ndo-bgftsmc", 0, 2.0))
+    comp = run_one(("platform", imp, "ndo-bgftsmc+blc", 0, 2.0))
+    lsmc = run_one(("platform", imp, "ndo-lsmc+blc", 0, 2.0))
+    print("MSE plain", plain["mse"], "compensated", comp["mse"], "NDO-LSMC", lsmc["mse"])
+    assert plain["mse"][1] > 1e-6 and comp["mse"][1] < plain["mse"][1] / 100.0
+    assert comp["stable"] and all(a < b for a, b in zip(comp["mse"], lsmc["mse"], strict=True))

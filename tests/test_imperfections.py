@@ -111,7 +111,7 @@ def test_the_reversal_adaptation_learns_coulomb_friction_not_the_stiction_above_
         assert learned == pytest.approx(fc, rel=0.03)
 
 
-@pytest.mark.parametrize("kind", ["static", "ripple", "payload", "late", "compliance"])
+@pytest.mark.parametrize("kind", ["static", "ripple", "payload", "late", "compliance", "backlash"])
 def test_each_imperfection_of_the_table_changes_the_run_and_keeps_the_model(kind):
     s = load_setup("platform")
     imp = next(i for i in imperfections("platform") if i.kind == kind)

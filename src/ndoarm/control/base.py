@@ -21,6 +21,7 @@ from dataclasses import replace
 from typing import NamedTuple
 
 from ndoarm.control.adapt import Adaptation, CoulombAdapter
+from ndoarm.control.backlash import BacklashComp
 from ndoarm.control.contact import Contact, ContactDetector
 from ndoarm.control.feedback import friction_model, in_cells, predict, predict_pair
 from ndoarm.control.gains import ControllerConfig
@@ -112,6 +113,8 @@ class Controller(ABC):
             if not isinstance(self.observer, MomentumObserver):
                 raise ValueError("controller.ripple_ff learns from the momentum observer (8m): kind momentum")
             self.ripple = RippleLearner(cfg.ripple_ff, cfg.period)
+        bl = cfg.backlash  # eq. 8p
+        self.backlash = BacklashComp(bl.play, bl.torque_band) if any(bl.play) else None
         n = cfg.notch  # eq. 8o
         self.notch = Notch(n.frequency_hz, n.q, cfg.period) if any(n.frequency_hz) else None
         self.reset()
@@ -265,6 +268,10 @@ class Controller(ABC):
             lq, lv = law_state
             r = self.ripple.torque((lq[0] + h * lv[0], lq[1] + h * lv[1], lq[2] + h * lv[2]))
             ff0, ff1, ff2 = ff0 - r[0], ff1 - r[1], ff2 - r[2]
+        if self.backlash is not None:  # eq. 8p: the law is given the links' angles behind the rotors'
+            law_state = _new_state(
+                ArmState, (self.backlash.link(law_state[0], t, cqd, ref.qdd), law_state[1])
+            )
         law = self._law(t, cqd, law_state, ref, dhat)
         t0, t1, t2 = law[0] + ff0, law[1] + ff1, law[2] + ff2
         if self.notch is not None:  # eq. 8o; then saturate(), written out

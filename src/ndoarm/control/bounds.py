@@ -135,6 +135,8 @@ BOUNDS: dict[str, Bound] = {
     "notch.frequency_hz": Bound(
         0.0, 0.49, "CHOSEN", "Hz, f T <= 0.49: below the loop's Nyquist rate 1 / (2 T)", per_period=True
     ),
+    "backlash.play": Bound(0.0, 0.1, "CHOSEN", "rad, as arm.compliance.backlash: 6 degrees"),
+    "backlash.torque_band": Bound(0.0, 1000.0, "CHOSEN", "N m: as the friction's bound", lo_open=True),
     "notch.q": Bound(0.1, 10.0, "CHOSEN", "the notch's width f / q: 10 f to f / 10", lo_open=False),
 }
 

@@ -13,7 +13,10 @@ carry (theta, theta_d): :func:`measured`. The true link angle is q.
 
 The state is 12 numbers: (q, q_d, theta, theta_d). Steps are RK4 in fixed friction modes, cut at each
 velocity zero crossing of a side with friction (as control/plant.py does for the rigid arm), on substeps
-short enough for the gear's mode (MODE_STEP). Pure."""
+short enough for the gear's mode (MODE_STEP).
+
+Eq. 2.3e, backlash: a gear with play b_j (``backlash``, rad) transmits nothing while |theta_j - q_j| <=
+b_j / 2; beyond it the spring and damper act on the excess, and the teeth can only push. Pure."""
 
 from __future__ import annotations
 
@@ -53,7 +56,8 @@ def from_mode(p: ArmParams, frequency_hz: Vec3, damping_ratio: Vec3) -> tuple[Ve
 
 def link_inertia(p: ArmParams) -> Vec3:
     """M_l's diagonal at q = 0: each link's own inertia, no rotor (from_mode's definition)."""
-    t = terms(consts(replace(p, rotor_inertia=(0.0, 0.0, 0.0), stiffness=(0.0, 0.0, 0.0))), 0.0, 0.0)
+    rigid = replace(p, rotor_inertia=(0.0, 0.0, 0.0), stiffness=(0.0, 0.0, 0.0), backlash=(0.0, 0.0, 0.0))
+    t = terms(consts(rigid), 0.0, 0.0)
     return (t.m11, t.m22, t.m33)
 
 
@@ -94,6 +98,7 @@ def gear(p: ArmParams) -> Gear:
         ripple=off(p.ripple),
         stiffness=(0.0, 0.0, 0.0),
         gear_damping=(0.0, 0.0, 0.0),
+        backlash=(0.0, 0.0, 0.0),
     )
     return Gear(p, link, consts(link), c, mode_frequency(p))
 
@@ -109,10 +114,17 @@ def measured(x: State12) -> tuple[Vec3, Vec3]:
 
 
 def _gear_torque(g: Gear, x: State12) -> list[float]:
+    """tau_s per joint (eq. 2.3d); with play (2.3e) the teeth touch beyond +-half of it and only push."""
     p = g.arm
     ts = [0.0, 0.0, 0.0]
     for j in g.joints:
-        ts[j] = p.stiffness[j] * (x[6 + j] - x[j]) + p.gear_damping[j] * (x[9 + j] - x[3 + j])
+        d, dv, h = x[6 + j] - x[j], x[9 + j] - x[3 + j], 0.5 * p.backlash[j]
+        if h == 0.0:
+            ts[j] = p.stiffness[j] * d + p.gear_damping[j] * dv
+        elif d > h:
+            ts[j] = max(0.0, p.stiffness[j] * (d - h) + p.gear_damping[j] * dv)
+        elif d < -h:
+            ts[j] = min(0.0, p.stiffness[j] * (d + h) + p.gear_damping[j] * dv)
     return ts
 
 

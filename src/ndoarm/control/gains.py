@@ -139,6 +139,16 @@ class NotchConfig:  # eq. 8o (docs/controller.md), CHOSEN; off by default
 
 
 @dataclass(frozen=True, slots=True)
+class BacklashConfig:  # eq. 8p (docs/controller.md), CHOSEN; off by default
+    play: Annotated[
+        Vec3, _b("backlash.play", "the gear's play per joint the law compensates (0: none)", "rad")
+    ] = (0.0, 0.0, 0.0)
+    torque_band: Annotated[
+        Vec3, _b("backlash.torque_band", "the model torque over which the flank switches (CHOSEN 0.2)", "N m")
+    ] = (0.2, 0.2, 0.2)
+
+
+@dataclass(frozen=True, slots=True)
 class ContactConfig:  # eq. 8j, CHOSEN
     enabled: Annotated[bool, Key("detect a contact from the external-torque residual (8j)")] = False
     threshold: Annotated[
@@ -275,6 +285,7 @@ class ControllerConfig:
     friction_ff: FrictionFfConfig = field(default_factory=FrictionFfConfig)
     ripple_ff: RippleFfConfig = field(default_factory=RippleFfConfig)
     notch: NotchConfig = field(default_factory=NotchConfig)
+    backlash: BacklashConfig = field(default_factory=BacklashConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
 
     @property

@@ -1,9 +1,8 @@
 """Rigid-body model of the yaw-pitch-pitch 3-DOF arm (docs/controller.md section 2.1).
 
-Pure functions, no IO. The closed forms are written once, on Python floats, in :func:`terms`; the
-numpy-returning public functions (:func:`mass_matrix`, :func:`coriolis_matrix`, :func:`gravity`,
-:func:`friction`) are built from them, and the 1 kHz controller and the plant integrator call the float
-forms directly (numpy costs ~1 us per call on 3x3 data, the whole float form ~1 us).
+Pure, no IO. The closed forms are written once, on floats, in :func:`terms`; the numpy public functions
+(:func:`mass_matrix`, ...) are built from them; the 1 kHz controller calls the float forms (numpy: ~1 us
+a call on 3x3 data, as much as the whole float form).
 
 Conventions: q1 base yaw about the vertical axis, q2 shoulder pitch from the horizontal, q3 elbow pitch
 relative to link 2. Links 2 and 3 are uniform slender rods. Per-joint rotor (armature) inertia, already
@@ -29,6 +28,7 @@ def bump(a: Vec3, j: int, d: float) -> Vec3:
 
 _cos = math.cos
 _IMPERFECT = ("static_ratio", "stribeck_velocity", "ripple", "ripple_cycles", "stiffness", "gear_damping")
+_IMPERFECT += ("backlash",)
 _sin = math.sin
 
 
@@ -51,6 +51,7 @@ class ArmParams:
     ripple_cycles: Vec3 = (0.0, 0.0, 0.0)  # its periods per joint revolution (2.3c)
     stiffness: Vec3 = (0.0, 0.0, 0.0)  # N m/rad, a compliant joint's gear between rotor and link (2.3d)
     gear_damping: Vec3 = (0.0, 0.0, 0.0)  # N m s/rad, that gear's damping (2.3d; 0 stiffness: rigid)
+    backlash: Vec3 = (0.0, 0.0, 0.0)  # rad, the gear's play (2.3e): its spring acts beyond +-half of it
 
     def __post_init__(self) -> None:
         least = {"static_ratio": 1.0, "stribeck_velocity": 1e-12}  # the rest: non-negative
@@ -62,16 +63,16 @@ class ArmParams:
             raise ValueError(f"ArmParams.yaw_inertia must be finite and >= 0, got {self.yaw_inertia!r}")
         if self.yaw_inertia + self.rotor_inertia[0] <= 0.0:
             raise ValueError("ArmParams: yaw_inertia + rotor_inertia[0] must be > 0 (M11 would be singular)")
-        if any(k > 0.0 and r <= 0.0 for k, r in zip(self.stiffness, self.rotor_inertia, strict=True)):
-            raise ValueError(
-                "ArmParams: a compliant joint (stiffness > 0) needs its rotor_inertia > 0 (2.3d)"
-            )
+        if any((k <= 0.0 < b) or (k > 0.0 and r <= 0.0) for k, b, r in zip(*self._gear, strict=True)):
+            raise ValueError("ArmParams: play needs a gear stiffness, a stiffness a rotor_inertia (2.3d-e)")
         if self.link_masses[2] <= 0.0 or self.link_lengths[2] <= 0.0:
             raise ValueError("ArmParams: link 3 needs a positive mass and length (M33 would be singular)")
         if not (math.isfinite(self.payload_mass) and self.payload_mass >= 0.0):
             raise ValueError(f"ArmParams.payload_mass must be finite and >= 0, got {self.payload_mass!r}")
         if not math.isfinite(self.gravity):
             raise ValueError(f"ArmParams.gravity must be finite, got {self.gravity!r}")
+
+    _gear = property(lambda self: (self.stiffness, self.backlash, self.rotor_inertia))
 
     @property
     def static(self) -> Vec3:
@@ -92,11 +93,10 @@ class ArmParams:
             yaw_inertia=self.yaw_inertia * hbar,
             rotor_inertia=(r[0] * hbar, r[1] * hbar, r[2] * hbar),
             payload_mass=self.payload_mass * hbar,
-            viscous=(0.0, 0.0, 0.0),
-            coulomb=(0.0, 0.0, 0.0),
             static_ratio=(1.0, 1.0, 1.0),
-            ripple=(0.0, 0.0, 0.0),
-            stiffness=(0.0, 0.0, 0.0),
+            **dict.fromkeys(
+                ("viscous", "coulomb", "ripple", "stiffness", "gear_damping", "backlash"), (0.0,) * 3
+            ),
         )
 
 

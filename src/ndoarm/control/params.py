@@ -102,6 +102,17 @@ class ArmCompliance:
         Vec3,
         Key("the mode's damping ratio per joint (bound 0..2: CHOSEN)", "", 0.0, 2.0, source="CHOSEN"),
     ] = (0.0, 0.0, 0.0)
+    backlash: Annotated[
+        Vec3,
+        Key(
+            "the gear's play per joint (eq. 2.3e; its teeth touch beyond +-half of it, with the mode's"
+            " stiffness: frequency_hz must then be > 0; bound 0.1: CHOSEN, 6 degrees)",
+            "rad",
+            0.0,
+            0.1,
+            source="CHOSEN",
+        ),
+    ] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,6 +192,12 @@ class ArmSection:
     def params(self) -> ArmParams:
         p = self._rigid()
         c = self.compliance
+        for j in (0, 1, 2):
+            if c.backlash[j] > 0.0 and c.frequency_hz[j] <= 0.0:
+                raise ConfigError(
+                    f"arm.compliance.backlash[{j}]",
+                    "play needs the gear's stiffness: arm.compliance.frequency_hz > 0 for it (eq. 2.3e)",
+                )
         if not any(c.frequency_hz):
             return p
         for j in (0, 1, 2):
@@ -190,7 +207,7 @@ class ArmSection:
                     "a compliant joint needs its rotor on the motor side: arm.rotor_inertia > 0 (eq. 2.3d)",
                 )
         k, b = from_mode(p, c.frequency_hz, c.damping_ratio)
-        return replace(p, stiffness=k, gear_damping=b)
+        return replace(p, stiffness=k, gear_damping=b, backlash=c.backlash)
 
     def _rigid(self) -> ArmParams:
         return ArmParams(

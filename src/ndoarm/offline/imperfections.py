@@ -15,7 +15,7 @@ from typing import Any
 
 from ndoarm.control.bounds import BOUNDS
 from ndoarm.control.compliant import from_mode, link_inertia
-from ndoarm.control.gains import RippleFfConfig
+from ndoarm.control.gains import BacklashConfig, RippleFfConfig
 from ndoarm.control.model import Vec3
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import mse_after, reversal
@@ -31,10 +31,13 @@ CONTROLLERS = (
     "ndo-lsmc+rff+pred",
     "ndo-bgftsmc+notch",
     "ndo-lsmc+notch",
+    "ndo-bgftsmc+blc",
+    "ndo-lsmc+blc",
 )
 # a controller name's options: +rff the ripple feed-forward (8m) at the motors' periods, bounded at 10 %
 # of their peak torque; +pred a missing reply predicted (8n) for up to the safety's 3 missed replies
-OPTIONS = ("rff", "pred", "notch")  # +notch: the torque notch (8o) at a compliant gear's mode, as identified
+# +notch: the torque notch (8o) at a compliant gear's mode; +blc: the backlash compensated (8p); as identified
+OPTIONS = ("rff", "pred", "notch", "blc")
 PREDICT = 3
 MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
@@ -45,13 +48,15 @@ START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint
 INERTIA_RATIO = 10.0
 NOTCH_BOUND = BOUNDS["notch.frequency_hz"].hi or 0.0  # f T
 COMPLIANCE = ((100.0, 0.05), (100.0, 0.3), (300.0, 0.05), (500.0, 0.05), (500.0, 0.3))  # CHOSEN: Hz, zeta
+BACKLASH = (1e-3, 3e-3)  # rad of play, CHOSEN: a harmonic drive's 0.3 mrad to a planetary stage's 3
+CONTACT_MODE = (500.0, 0.3)  # Hz, zeta, CHOSEN: the teeth in contact, a stiff gear
 PAYLOAD_KG = {"paper-sim": (0.5, 1.0), "platform": (0.25, 0.5)}  # CHOSEN: up to link 3's mass, and 0.5 kg
 
 
 @dataclass(frozen=True, slots=True)
 class Imperfection:
     name: str  # e.g. "static 1.5"
-    kind: str  # nominal, static, ripple, payload, late, compliance
+    kind: str  # nominal, static, ripple, payload, late, compliance, backlash
     value: float  # the ratio, share, kg, share of late replies, or the gear mode's frequency in Hz
     damping: float = 0.0  # compliance: the mode's damping ratio
 
@@ -65,6 +70,7 @@ def imperfections(scenario: str) -> list[Imperfection]:
     out += [Imperfection(f"payload {v:g} kg", "payload", v) for v in PAYLOAD_KG.get(scenario, (0.25, 0.5))]
     out += [Imperfection(f"late {v * 100:g} %", "late", v) for v in (0.05, 0.2)]
     out += [Imperfection(f"gear {f:g} Hz z {z:g}", "compliance", f, z) for f, z in COMPLIANCE]
+    out += [Imperfection(f"backlash {v * 1e3:g} mrad", "backlash", v) for v in BACKLASH]
     return out
 
 
@@ -97,6 +103,13 @@ def apply(setup: SimSetup, imp: Imperfection) -> SimSetup:
         arm = replace(arm, rotor_inertia=rotor)
         k, b = from_mode(arm, (v, v, v), (imp.damping,) * 3)
         arm = replace(arm, stiffness=k, gear_damping=b)
+    elif imp.kind == "backlash":  # eq. 2.3e on every joint, its teeth a stiff gear (CONTACT_MODE)
+        r, jl = arm.rotor_inertia, link_inertia(arm)
+        arm = replace(
+            arm, rotor_inertia=tuple(r[j] if r[j] > 0.0 else jl[j] / INERTIA_RATIO for j in (0, 1, 2))
+        )
+        k, b = from_mode(arm, (CONTACT_MODE[0],) * 3, (CONTACT_MODE[1],) * 3)
+        arm = replace(arm, stiffness=k, gear_damping=b, backlash=(v, v, v))
     elif imp.kind != "nominal":
         raise ValueError(f"unknown imperfection {imp.kind!r}")
     return replace(setup, plant_override=arm, scenario=sc)
@@ -119,9 +132,9 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
         c = replace(c, ripple_ff=rff)
     if "pred" in opts:
         c = replace(c, predict_missing=PREDICT)
-    if (
-        "notch" in opts and imp.kind == "compliance"
-    ):  # (none for a mode at the loop's Nyquist rate or past it)
+    if "blc" in opts and imp.kind == "backlash":  # the play compensated (8p), as identified; band 0.1 % of peak
+        c = replace(c, backlash=BacklashConfig(play=(imp.value,) * 3, torque_band=_share(s, 0.001)))
+    if "notch" in opts and imp.kind == "compliance":  # none for a mode at the Nyquist rate or past it
         f = imp.value if imp.value <= NOTCH_BOUND * c.rate_hz else 0.0
         c = replace(c, notch=replace(c.notch, frequency_hz=(f, f, f)))
     run_setup = apply(replace(s, scenario=sc, controller=c), imp)
