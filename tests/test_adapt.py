@@ -9,8 +9,7 @@ from dataclasses import replace
 import pytest
 
 from ndoarm.config import ConfigError, load_yaml
-from ndoarm.control.adapt import ADAPT_MAX, Adaptation, CoulombAdapter
-from ndoarm.control.base import take_adaptation
+from ndoarm.control.adapt import ADAPT_MAX, Adaptation, CoulombAdapter, take_adaptation
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
 from ndoarm.control.gains import FrictionFfConfig, parse_controller
 from ndoarm.control.params import parse_arm

@@ -109,3 +109,63 @@ def test_a_fault_during_a_sweep_ends_the_identification_at_once(tmp_path, capsys
         assert "ended in FAULT: estop" in capsys.readouterr().err
     finally:
         d.stop()
+
+
+# --- identify ripple (issue 26) ---------------------------------------------------------------
+
+
+def test_the_ripple_fit_recovers_amplitude_and_phase_and_needs_periods():
+    from ndoarm.identify.ripple import fit_ripple
+
+    rng = np.random.default_rng(7)
+    print("seed 7")
+    q = np.linspace(0.0, 0.3, 3000)
+    v = np.where(np.arange(q.size) % 2 == 0, 0.1, -0.1)
+    n, a, b = 189.0, 0.04, -0.03  # the ripple r = a sin + b cos; the loop's torque pushes against it
+    y = 0.5 + 0.2 * np.sign(v) - (a * np.sin(n * q) + b * np.cos(n * q)) + rng.normal(0.0, 0.01, q.size)
+    fa, fb, rms = fit_ripple(q, v, y, n)
+    assert fa == pytest.approx(a, abs=2e-3) and fb == pytest.approx(b, abs=2e-3) and rms < 0.012
+    with pytest.raises(ValueError, match="of the ripple's periods; at least 3 are needed"):
+        fit_ripple(q[:30], v[:30], y[:30], n)
+
+
+def test_identify_ripple_on_the_embedded_arm(tmp_path):
+    """The shoulder's motor (AK80-9: 21 pole pairs behind 9:1, 189 periods a revolution) with a 0.1 N m
+    ripple; the fragment starts the feed-forward from it."""
+    extra = "arm: {ripple: {amplitude: [0.0, 0.1, 0.0], cycles: [0.0, 189.0, 0.0]}}\n"
+    d = Ndod(tmp_path, yaml=extra)
+    try:
+        assert ndoctl(d.ctl("enable")) == 0
+        out = tmp_path / "ripple.yaml"
+        code = ndoctl(
+            d.ctl(
+                "identify", "ripple", "--config", str(d.cfg), "--joint", "1",
+                "--speeds", "0.1", "--band", "0.3", "--out", str(out),
+            )
+        )  # fmt: skip
+        assert code == 0
+        frag = yaml.safe_load(out.read_text())["controller"]
+        rf = frag["ripple_ff"]
+        amp = float(np.hypot(rf["start_sin"][1], rf["start_cos"][1]))
+        print("identified", rf, "amplitude", amp)
+        assert amp == pytest.approx(0.1, rel=0.1)
+        assert rf["cycles"][1] == pytest.approx(189.0) and rf["enabled"] is True
+        assert frag["observer"]["kind"] == "momentum"
+        assert rf["start_sin"][0] == 0.0 and rf["start_cos"][2] == 0.0  # joints not identified: as configured
+        from ndoarm.daemon.config import load_config
+
+        merged = tmp_path / "merged.yaml"
+        merged.write_text(f"extends: {d.cfg}\n" + out.read_text())
+        assert load_config(merged).controller.ripple_ff.start_sin[1] == rf["start_sin"][1]  # it loads
+    finally:
+        d.stop()
+
+
+def test_identify_ripple_refuses_a_bad_cycles_list(tmp_path, capsys):
+    d = Ndod(tmp_path)
+    try:
+        assert ndoctl(d.ctl("enable")) == 0
+        assert ndoctl(d.ctl("identify", "ripple", "--config", str(d.cfg), "--cycles", "1,2")) == 2
+        assert "--cycles takes 3 numbers" in capsys.readouterr().err
+    finally:
+        d.stop()

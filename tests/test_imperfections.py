@@ -12,8 +12,9 @@ import pytest
 from ndoarm.config import ConfigError
 from ndoarm.control import adapt
 from ndoarm.control.controllers import ArmState, RefSample, make_controller
-from ndoarm.control.gains import ContactConfig, RippleFfConfig, parse_controller
+from ndoarm.control.gains import ContactConfig, parse_controller
 from ndoarm.control.model import ArmParams, consts
+from ndoarm.control.options import RippleFfConfig
 from ndoarm.control.params import parse_arm
 from ndoarm.control.plant import plant_accel, ripple_torque, rk4_hold, slip_friction
 from ndoarm.control.ripple import RippleLearner

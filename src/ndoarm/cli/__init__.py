@@ -2,7 +2,7 @@
 
 Daemon verbs (over the control socket): status, enable, disable, start [TRAJECTORY], stop, estop, reset,
 home [--joint J], zero --joint J [--pose Q] [--frame], clear-faults, watch [--rate HZ],
-identify friction [--joint J] [--speeds V,V] [--band RAD] [--out FILE],
+identify friction|ripple [--joint J] [--speeds V,V] [--band RAD] [--cycles N,N,N] [--out FILE],
 gains show | set KEY=VALUE... [--save],
 load FILE [--name N] [--replace], unload NAME, list, stats, record start FILE | stop | run FILE
 [--duration S]. Local verbs: plot FILE, simulate, dbc, config check FILE | show [FILE] | schema
@@ -161,10 +161,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser(
         "identify",
-        help="constant-velocity sweeps on the arm (enabled, HOLD): fit Coulomb and viscous friction",
+        help="constant-velocity sweeps on the arm (enabled, HOLD): fit Coulomb and viscous friction,"
+        " or the motors' torque ripple",
         parents=[common, daemon],
     )
-    s.add_argument("what", choices=["friction"])
+    s.add_argument("what", choices=["friction", "ripple"])
+    s.add_argument(
+        "--cycles",
+        type=_floats,
+        help="ripple: its periods per joint revolution, 3 numbers (default: pole pairs x gear ratios)",
+    )
     s.add_argument("--joint", type=int, action="append", choices=[0, 1, 2], help="only this joint")
     s.add_argument(
         "--speeds",
@@ -174,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--band", type=float, default=1.2, help="rad swept around the current pose (default 1.2)")
     s.add_argument("--sweep-timeout", type=float, default=120.0, help="seconds one sweep may take")
-    s.add_argument("--out", help="where the config fragment is saved (default friction-CONFIG.yaml)")
+    s.add_argument("--out", help="where the config fragment is saved (default WHAT-CONFIG.yaml)")
     s.set_defaults(func=_cmd_daemon)
 
     s = sub.add_parser("plot", help="PNG plots of a telemetry recording", parents=[common])

@@ -1,6 +1,7 @@
-"""``ndoctl identify friction``: constant-velocity sweeps of each joint on the arm the daemon drives (the
-embedded simulated arm, ndo-simarm over vcan or a real arm), within the safety limits; a least-squares
-fit of Coulomb and viscous friction; the config fragment printed and saved (docs/controller.md 5.6)."""
+"""``ndoctl identify friction|ripple``: constant-velocity sweeps of each joint on the arm the daemon
+drives (the embedded simulated arm, ndo-simarm over vcan or a real arm), within the safety limits; a
+least-squares fit of Coulomb and viscous friction (friction) or of the motors' torque ripple (ripple:
+the start of the feed-forward 8m); the config fragment printed and saved (docs/controller.md 5.6)."""
 
 from __future__ import annotations
 
@@ -66,44 +67,61 @@ def _until_done(arm: Any, timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
-def identify_friction(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str, Any]:
-    from ndoarm.identify.friction import cruise_torque, fit, sweep
-    from ndoarm.telemetry import COLUMNS
-
-    col = {c: i for i, c in enumerate(COLUMNS)}
+def _held(arm: Any) -> tuple[float, float, float]:
     st = arm.status()
     if st["state"] != "HOLD":
         raise RuntimeError(f"the daemon is {st['state']}: enable it (HOLD) before identifying")
-    hold = tuple(float(j["q"]) for j in st["joints"])
-    nominal = cfg.arm.scaled(cfg.controller.hbar)
+    q = [float(j["q"]) for j in st["joints"]]
+    return (q[0], q[1], q[2])
+
+
+def _speeds(args: argparse.Namespace, cfg: Any, j: int) -> list[float]:
     vlim = cfg.safety.velocity_limit
+    speeds = [v for v in args.speeds if v <= SPEED_FRACTION * vlim[j]]
+    if not speeds:
+        raise ValueError(f"joint {j}: every speed is above {SPEED_FRACTION:g} x its velocity limit")
+    return speeds
+
+
+def _run_sweep(arm: Any, sw: Any, timeout: float) -> tuple[dict[str, np.ndarray], int]:
+    """Load and run one sweep plan in the daemon; its telemetry as columns, and the rows lost."""
+    from ndoarm.telemetry import COLUMNS
+
+    name = f"identify-j{sw.joint}"
+    arm.load(name, sw.t, sw.q, sw.qd, sw.qdd, replace=True)
+    rows = _Rows(arm)
+    arm.start(name)
+    try:
+        _until_done(arm, timeout, f"joint {sw.joint} at {sw.speed:g} rad/s")
+    finally:
+        data = rows.done()
+    arm.unload(name)
+    cols = {c: data[:, i] for i, c in enumerate(COLUMNS)} if data.shape[1] == len(COLUMNS) else {}
+    if not cols:
+        raise RuntimeError(f"no telemetry from the sweep of joint {sw.joint}")
+    three = {k: np.stack([cols[f"{k}{i}"] for i in (1, 2, 3)], axis=1) for k in ("q", "qd_ref", "tau")}
+    return {"t": cols["t"], **three}, rows.lost
+
+
+def identify_friction(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str, Any]:
+    from ndoarm.identify.friction import cruise_torque, fit, sweep
+
+    hold = _held(arm)
+    nominal = cfg.arm.scaled(cfg.controller.hbar)
     ff = cfg.controller.friction_ff
     coulomb, viscous = list(ff.coulomb), list(ff.viscous)
     report: dict[str, Any] = {"joints": {}}
     for j in args.joint or (0, 1, 2):
         lo, hi = _band(hold[j], args.band / 2.0, cfg.safety.position_limits[j])
-        speeds = [v for v in args.speeds if v <= SPEED_FRACTION * vlim[j]]
-        if not speeds:
-            raise ValueError(f"joint {j}: every speed is above {SPEED_FRACTION:g} x its velocity limit")
+        speeds = _speeds(args, cfg, j)
         h = []
         for v in speeds:
-            sw = sweep(j, v, hold, lo, hi)
-            name = f"identify-j{j}"
-            arm.load(name, sw.t, sw.q, sw.qd, sw.qdd, replace=True)
-            rows = _Rows(arm)
-            arm.start(name)
-            _until_done(arm, args.sweep_timeout, f"joint {j} at {v:g} rad/s")
-            data = rows.done()
-            arm.unload(name)
-            q = data[:, [col["q1"], col["q2"], col["q3"]]]
-            qd_ref = data[:, [col["qd_ref1"], col["qd_ref2"], col["qd_ref3"]]]
-            tau = data[:, [col["tau1"], col["tau2"], col["tau3"]]]
-            t = data[:, col["t"]]
-            up = cruise_torque(t, q, qd_ref, tau, j, v, nominal)
-            down = cruise_torque(t, q, qd_ref, tau, j, -v, nominal)
+            d, lost = _run_sweep(arm, sweep(j, v, hold, lo, hi), args.sweep_timeout)
+            up = cruise_torque(d["t"], d["q"], d["qd_ref"], d["tau"], j, v, nominal)
+            down = cruise_torque(d["t"], d["q"], d["qd_ref"], d["tau"], j, -v, nominal)
             h.append((up - down) / 2.0)
             if not args.json:
-                _out(f"joint {j} at {v:5.2f} rad/s: friction {h[-1]:8.4f} N m ({rows.lost} rows lost)")
+                _out(f"joint {j} at {v:5.2f} rad/s: friction {h[-1]:8.4f} N m ({lost} rows lost)")
         fc, fv, rms = fit(speeds, h)
         coulomb[j], viscous[j] = max(0.0, fc), max(0.0, fv)
         report["joints"][str(j)] = {
@@ -125,6 +143,60 @@ def identify_friction(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str,
     return report
 
 
+def identify_ripple(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """Slow sweeps of each joint; the ripple at its periods per revolution (identify/ripple.py)."""
+    from ndoarm.identify.friction import SETTLE_S, sweep
+    from ndoarm.identify.ripple import cruise_rows, fit_ripple, gravity_less
+
+    hold = _held(arm)
+    nominal = cfg.arm.scaled(cfg.controller.hbar)
+    rf = cfg.controller.ripple_ff
+    if args.cycles is not None and len(args.cycles) != 3:
+        raise ValueError(f"--cycles takes 3 numbers, one per joint, got {len(args.cycles)}")
+    cycles = list(args.cycles or [j.motor.pole_pairs * j.motor.gear_ratio * j.gear_ratio for j in cfg.joints])
+    a, b, top = list(rf.start_sin), list(rf.start_cos), list(rf.max_amplitude)
+    report: dict[str, Any] = {"joints": {}}
+    for j in args.joint or (0, 1, 2):
+        if cycles[j] <= 0.0:
+            raise ValueError(f"joint {j}: its motor has no pole pairs in the motor table: give --cycles")
+        lo, hi = _band(hold[j], args.band / 2.0, cfg.safety.position_limits[j])
+        qs, vs, ys = [], [], []
+        for v in _speeds(args, cfg, j):
+            d, lost = _run_sweep(arm, sweep(j, v, hold, lo, hi), args.sweep_timeout)
+            y = gravity_less(d["tau"], d["q"], j, nominal)
+            for sv in (v, -v):
+                m = cruise_rows(d["t"], d["qd_ref"], j, sv, SETTLE_S)
+                qs.append(d["q"][m, j])
+                vs.append(d["qd_ref"][m, j])
+                ys.append(y[m])
+            if not args.json:
+                _out(f"joint {j} at {v:5.2f} rad/s: {sum(x.size for x in qs)} rows ({lost} lost)")
+        aj, bj, rms = fit_ripple(np.concatenate(qs), np.concatenate(vs), np.concatenate(ys), cycles[j])
+        a[j], b[j] = aj, bj
+        top[j] = max(top[j], RIPPLE_BOUND_FACTOR * float(np.hypot(aj, bj)))
+        amp = float(np.hypot(aj, bj))
+        report["joints"][str(j)] = {
+            "band": [lo, hi], "cycles": cycles[j], "amplitude": amp, "sin": aj, "cos": bj, "fit_rms": rms
+        }  # fmt: skip
+    report["fragment"] = {
+        "controller": {
+            "observer": {"kind": "momentum"},  # 8m learns from the momentum observer
+            "ripple_ff": {
+                "enabled": True,
+                "cycles": [round(x, 6) for x in cycles],
+                "max_amplitude": [round(x, 5) for x in top],
+                "start_sin": [round(x, 5) for x in a],
+                "start_cos": [round(x, 5) for x in b],
+            },
+        }
+    }
+    return report
+
+
+IDENTIFY = {"friction": identify_friction, "ripple": identify_ripple}
+RIPPLE_BOUND_FACTOR = 2.0  # CHOSEN: the fragment's max_amplitude, twice the ripple identified
+
+
 def run(path: Path, args: argparse.Namespace) -> int:
     import yaml
 
@@ -136,7 +208,7 @@ def run(path: Path, args: argparse.Namespace) -> int:
     try:
         cfg = load_config(args.config)
         with Arm(path, timeout=args.timeout) as arm:
-            rep = identify_friction(arm, cfg, args)
+            rep = IDENTIFY[args.what](arm, cfg, args)
     except (ConfigError, ValueError) as exc:
         _err(f"ndoctl identify: {exc}")
         return EXIT_USAGE
@@ -147,15 +219,23 @@ def run(path: Path, args: argparse.Namespace) -> int:
         _err(f"ndoctl identify: {exc.message} [{exc.code}]")
         return _EXIT_FOR_CODE.get(exc.code, EXIT_FAILED)
     text = yaml.safe_dump(rep["fragment"], default_flow_style=None, sort_keys=False)
-    out = Path(args.out or f"friction-{Path(str(args.config)).stem}.yaml")
-    out.write_text("# ndoctl identify friction: merge into the daemon's config\n" + text)
+    out = Path(args.out or f"{args.what}-{Path(str(args.config)).stem}.yaml")
+    out.write_text(f"# ndoctl identify {args.what}: merge into the daemon's config\n" + text)
     if args.json:
         _out(json.dumps({**rep, "saved": str(out)}))
     else:
         for j, r in rep["joints"].items():
-            _out(
-                f"joint {j}: coulomb {r['coulomb']:.4f} N m, viscous {r['viscous']:.4f} N m s/rad "
-                f"(fit rms {r['fit_rms']:.2g} N m)"
-            )
+            _out(f"joint {j}: " + _summary(args.what, r))
         _out("\n" + text + f"saved to {out}")
     return EXIT_OK
+
+
+def _summary(what: str, r: dict[str, Any]) -> str:
+    if what == "ripple":
+        return (
+            f"ripple {r['amplitude']:.4f} N m at {r['cycles']:g} per revolution (rms {r['fit_rms']:.2g} N m)"
+        )
+    return (
+        f"coulomb {r['coulomb']:.4f} N m, viscous {r['viscous']:.4f} N m s/rad "
+        f"(fit rms {r['fit_rms']:.2g} N m)"
+    )

@@ -23,10 +23,12 @@ coefficient is not adapted: its error is a smooth disturbance the observer follo
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from dataclasses import replace
+from typing import Any, NamedTuple
 
 from ndoarm.control.gains import FrictionFfConfig
-from ndoarm.control.model import Vec3
+from ndoarm.control.model import Vec3, bump
 from ndoarm.control.switching import sgn  # every call has a nonzero argument (the speed checks)
 
 ADAPT_MIN = 0.5  # CHOSEN: the adapted Coulomb coefficient stays within these multiples of the
@@ -120,3 +122,22 @@ class CoulombAdapter:
         self.coulomb[i] = new
         self.count += 1
         return Adaptation(i, jump, old, new)
+
+
+def take_adaptation(c: Any, a: Adaptation, v: float) -> None:
+    """Take an adapted Coulomb coefficient (8k) bumplessly: the observer's D' and the torque history
+    u = tau - F_hat move by the feed-forward's change at the present velocity v."""
+    f = c.ff
+    assert f is not None and c.observer is not None
+    c.ff = replace(f, coulomb=bump(f.coulomb, a.joint, a.new - a.old))
+    d = (a.new - a.old) * math.tanh(v / f.band)
+    c.observer.shift(a.joint, d)
+    c._tau1, c._tau2 = bump(c._tau1, a.joint, -d), bump(c._tau2, a.joint, -d)
+
+
+def friction_summary(c: Any) -> dict[str, object]:
+    """The feed-forward's Coulomb coefficients as they stand (8i, 8k) and the adaptations made."""
+    return {
+        "coulomb": None if c.ff is None else list(c.ff.coulomb),
+        "adaptations": 0 if c.adapter is None else c.adapter.count,
+    }

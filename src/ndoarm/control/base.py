@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import NamedTuple
 
-from ndoarm.control.adapt import Adaptation, CoulombAdapter
+from ndoarm.control.adapt import Adaptation, CoulombAdapter, take_adaptation
 from ndoarm.control.backlash import BacklashComp
 from ndoarm.control.contact import Contact, ContactDetector
 from ndoarm.control.feedback import friction_model, in_cells, predict, predict_pair
@@ -29,7 +29,6 @@ from ndoarm.control.model import (
     ArmParams,
     Terms,
     Vec3,
-    bump,
     consts,
     coriolis_times,
     mass_times,
@@ -39,6 +38,7 @@ from ndoarm.control.model import (
 from ndoarm.control.momentum import MomentumObserver
 from ndoarm.control.notch import Notch
 from ndoarm.control.observer import NDO
+from ndoarm.control.payload import PayloadEstimator, take_payload
 from ndoarm.control.ripple import RippleLearner
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -76,7 +76,9 @@ class Controller(ABC):
     ) -> None:
         self.cfg = cfg
         self.nominal = nominal
-        self.k = consts(nominal)
+        pl = cfg.payload  # eq. 8q: a payload declared (start_kg), and estimated on line (estimate)
+        self.k = consts(replace(nominal, payload_mass=nominal.payload_mass + pl.start_kg))
+        self.payload = PayloadEstimator(pl, nominal, cfg.period) if pl.estimate else None
         self.dt = cfg.period
         self.tau_limit = cfg.torque_limit
         ob = cfg.observer
@@ -188,6 +190,13 @@ class Controller(ABC):
         self.last_dhat, self.last_s = old.last_dhat, old.last_s
         if self.notch is not None and old.notch is not None and self.notch.c == old.notch.c:
             self.notch.s1, self.notch.s2 = list(old.notch.s1), list(old.notch.s2)  # 8o: the same filter
+        if self.payload is not None and old.payload is not None:  # 8q: the payload as estimated
+            self.payload.m, self.payload.delta, self.payload.p = (
+                old.payload.m,
+                old.payload.delta,
+                old.payload.p,
+            )
+            self.k = consts(self.payload.model())
         if self.ripple is not None and old.ripple is not None:
             self.ripple.carry_from(old.ripple)  # 8m
             self._qlast = old._qlast
@@ -303,6 +312,12 @@ class Controller(ABC):
             self.last_adaptations = self.adapter.update(ref.qd, qd, dhat)
             for ad in self.last_adaptations:
                 take_adaptation(self, ad, ref.qd[ad.joint])
+        if self.payload is not None:  # eq. 8q
+            if self.last_contact is not None:
+                self.payload.reset()  # a contact is not payload
+            old = self.payload.m
+            if self.payload.update(q, qd, ref.qdd, dhat) is not None:  # D': the friction ff cancels F
+                take_payload(self, self.payload, old)
         return tau
 
     def law(self, state: ArmState, ref: RefSample, dhat: Vec3) -> Vec3:
@@ -327,22 +342,3 @@ class Controller(ABC):
             m[1] + cqd[1] + t.G2 - dhat[1] + sw[1],
             m[2] + cqd[2] + t.G3 - dhat[2] + sw[2],
         )
-
-
-def take_adaptation(c: Controller, a: Adaptation, v: float) -> None:
-    """Take an adapted Coulomb coefficient (8k) bumplessly: the observer's D' and the torque history
-    u = tau - F_hat move by the feed-forward's change at the present velocity v."""
-    f = c.ff
-    assert f is not None and c.observer is not None
-    c.ff = replace(f, coulomb=bump(f.coulomb, a.joint, a.new - a.old))
-    d = (a.new - a.old) * math.tanh(v / f.band)
-    c.observer.shift(a.joint, d)
-    c._tau1, c._tau2 = bump(c._tau1, a.joint, -d), bump(c._tau2, a.joint, -d)
-
-
-def friction_summary(c: Controller) -> dict[str, object]:
-    """The feed-forward's Coulomb coefficients as they stand (8i, 8k) and the adaptations made."""
-    return {
-        "coulomb": None if c.ff is None else list(c.ff.coulomb),
-        "adaptations": 0 if c.adapter is None else c.adapter.count,
-    }

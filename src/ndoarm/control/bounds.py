@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ndoarm.config import ConfigError
+from ndoarm.config import ConfigError, Key
 from ndoarm.control.switching import ImpFal
 
 # CHOSEN: the largest plausible sliding variable s (rad/s): the GFTSM surface (alpha 7, beta 2,
@@ -132,11 +132,20 @@ BOUNDS: dict[str, Bound] = {
     "ripple_ff.gain": Bound(0.0, 100.0, "CHOSEN", "1/s: settles in about 2 / gain"),
     "ripple_ff.min_rate_hz": Bound(0.1, 1000.0, "CHOSEN", "Hz: up to the loop's rate"),
     "ripple_ff.max_amplitude": Bound(0.0, 1000.0, "CHOSEN", "N m: as the friction's bound"),
+    "ripple_ff.start_sin": Bound(-1000.0, 1000.0, "CHOSEN", "N m: within max_amplitude (checked)"),
+    "ripple_ff.start_cos": Bound(-1000.0, 1000.0, "CHOSEN", "N m: within max_amplitude (checked)"),
     "notch.frequency_hz": Bound(
         0.0, 0.49, "CHOSEN", "Hz, f T <= 0.49: below the loop's Nyquist rate 1 / (2 T)", per_period=True
     ),
     "backlash.play": Bound(0.0, 0.1, "CHOSEN", "rad, as arm.compliance.backlash: 6 degrees"),
     "backlash.torque_band": Bound(0.0, 1000.0, "CHOSEN", "N m: as the friction's bound", lo_open=True),
+    "payload.start_kg": Bound(0.0, 1000.0, "CHOSEN", "kg: as the arm's masses (within max_kg, checked)"),
+    "payload.max_kg": Bound(0.0, 1000.0, "CHOSEN", "kg: as the arm's masses"),
+    "payload.forget_s": Bound(0.0, 600.0, "CHOSEN", "s: slower than the observer", lo_open=True),
+    "payload.apply_s": Bound(0.0, 10.0, "CHOSEN", "s: at least one cycle", lo_open=True),
+    "payload.max_rate": Bound(0.0, 100.0, "CHOSEN", "kg/s", lo_open=True),
+    "payload.min_excitation": Bound(0.0, 1000.0, "CHOSEN", "N m/kg"),
+    "payload.p0": Bound(0.0, 1e6, "CHOSEN", "kg^2", lo_open=True),
     "notch.q": Bound(0.1, 10.0, "CHOSEN", "the notch's width f / q: 10 f to f / 10", lo_open=False),
 }
 
@@ -209,3 +218,12 @@ def check_torque(c: Any, torque_limit: tuple[float, float, float], path: str = "
                 f"{path}.{b.key}" + ("" if one else f"[{i}]"),
                 f"{b.what} = {tau:.4g} N m exceeds {which} {lim:g} N m",
             )
+
+
+def key(name: str, why: str, unit: str = "", **kw: Any) -> Key:
+    """The Key of a gain: its range from control/bounds.py's table (a rate-scaled bound at the highest
+    rate; ``check_rates`` applies it at the configured one)."""
+    b = BOUNDS[name]
+    note = f"{b.source}: {b.why}" + ("; checked at the configured rate_hz" if b.per_period else "")
+    hi = None if b.per_period else b.hi  # a bound on w T: check_rates, at the configured rate
+    return Key(f"{why}. Bound: {note}", unit, b.lo, hi, b.lo_open, source=b.source, **kw)

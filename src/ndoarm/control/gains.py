@@ -10,6 +10,8 @@ from typing import Annotated, Any
 
 from ndoarm.config import ConfigError, FieldError, Key, Vec3, load
 from ndoarm.control.bounds import BOUNDS, TORQUE_BOUNDS, check_torque
+from ndoarm.control.bounds import key as _b
+from ndoarm.control.options import BacklashConfig, NotchConfig, PayloadConfig, RippleFfConfig
 
 # --- controller ---------------------------------------------------------------------------------------
 
@@ -17,15 +19,6 @@ CONTROLLERS = "ndoarm.control.controllers:CONTROLLERS"  # the law's name: a key 
 OBSERVER_STRUCTURES = ("lower-triangular", "diagonal")
 OBSERVER_KINDS = ("paper", "momentum")
 CONTACT_REACTIONS = ("fault", "stop")
-
-
-def _b(key: str, why: str, unit: str = "", **kw: Any) -> Key:
-    """The Key of a gain: its range from control/bounds.py's table (a rate-scaled bound at the highest
-    rate; ``check_rates`` applies it at the configured one)."""
-    b = BOUNDS[key]
-    note = f"{b.source}: {b.why}" + ("; checked at the configured rate_hz" if b.per_period else "")
-    hi = None if b.per_period else b.hi  # a bound on w T: check_rates, at the configured rate
-    return Key(f"{why}. Bound: {note}", unit, b.lo, hi, b.lo_open, source=b.source, **kw)
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,40 +105,6 @@ class FrictionFfConfig:  # eq. 8i; coefficients identified (ndoctl identify fric
     @property
     def active(self) -> bool:
         return any(self.coulomb) or any(self.viscous)
-
-
-@dataclass(frozen=True, slots=True)
-class RippleFfConfig:  # eq. 8m (docs/controller.md), CHOSEN; off by default
-    enabled: Annotated[bool, Key("learn the motors' torque ripple on line and feed it forward (8m)")] = False
-    cycles: Annotated[
-        Vec3,
-        _b("ripple_ff.cycles", "periods per joint revolution (pole pairs x gear ratio; 0: none)", "1/rev"),
-    ] = (0.0, 0.0, 0.0)
-    gain: Annotated[float, _b("ripple_ff.gain", "the LMS rate (CHOSEN 8)", "1/s")] = 8.0
-    min_rate_hz: Annotated[
-        float, _b("ripple_ff.min_rate_hz", "learn only while the ripple passes this fast (CHOSEN 10)", "Hz")
-    ] = 10.0
-    max_amplitude: Annotated[
-        Vec3, _b("ripple_ff.max_amplitude", "the learned ripple's bound per joint (CHOSEN 1)", "N m")
-    ] = (1.0, 1.0, 1.0)
-
-
-@dataclass(frozen=True, slots=True)
-class NotchConfig:  # eq. 8o (docs/controller.md), CHOSEN; off by default
-    frequency_hz: Annotated[
-        Vec3, _b("notch.frequency_hz", "the torque's notch per joint at its gear mode (0: none)", "Hz")
-    ] = (0.0, 0.0, 0.0)
-    q: Annotated[Vec3, _b("notch.q", "its quality: the width is frequency / q (CHOSEN 1)")] = (1.0,) * 3
-
-
-@dataclass(frozen=True, slots=True)
-class BacklashConfig:  # eq. 8p (docs/controller.md), CHOSEN; off by default
-    play: Annotated[
-        Vec3, _b("backlash.play", "the gear's play per joint the law compensates (0: none)", "rad")
-    ] = (0.0, 0.0, 0.0)
-    torque_band: Annotated[
-        Vec3, _b("backlash.torque_band", "the model torque over which the flank switches (CHOSEN 0.2)", "N m")
-    ] = (0.2, 0.2, 0.2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,6 +245,7 @@ class ControllerConfig:
     ripple_ff: RippleFfConfig = field(default_factory=RippleFfConfig)
     notch: NotchConfig = field(default_factory=NotchConfig)
     backlash: BacklashConfig = field(default_factory=BacklashConfig)
+    payload: PayloadConfig = field(default_factory=PayloadConfig)
     contact: ContactConfig = field(default_factory=ContactConfig)
 
     @property
@@ -332,6 +292,12 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
             f"the ripple feed-forward learns from the momentum observer (8m): needs observer.kind momentum,"
             f" got {c.observer.kind!r}",
         )
+    if c.payload.start_kg > c.payload.max_kg:
+        raise ConfigError(f"{path}.payload.start_kg", f"above payload.max_kg ({c.payload.max_kg:g} kg)")
+    r = c.ripple_ff
+    for j in range(3):
+        if math.hypot(r.start_sin[j], r.start_cos[j]) > r.max_amplitude[j]:
+            raise ConfigError(f"{path}.ripple_ff.start_sin[{j}]", "the start is beyond max_amplitude")
     check_rates(c, path)
     check_torque(c, c.torque_limit, path)
     return replace(c, hbar=hbar)

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import math
 
-from ndoarm.control.gains import RippleFfConfig
 from ndoarm.control.model import Vec3
+from ndoarm.control.options import RippleFfConfig
 
 _sin = math.sin
 _cos = math.cos
@@ -38,8 +38,8 @@ class RippleLearner:
         self.g = cfg.gain * period
         # the ripple passes at n |qd| / 2 pi Hz: at least min_rate_hz from this speed on
         self.v_min = tuple(_TWO_PI * cfg.min_rate_hz / n if n > 0.0 else math.inf for n in cfg.cycles)
-        self.a = [0.0, 0.0, 0.0]
-        self.b = [0.0, 0.0, 0.0]
+        self.a = list(cfg.start_sin)  # from `ndoctl identify ripple`, or zero
+        self.b = list(cfg.start_cos)
         self.warm = round(WARM_S / period)  # cycles after a reset before learning (the observer converging)
         self.wait = self.warm
 

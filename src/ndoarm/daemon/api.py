@@ -9,7 +9,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from ndoarm.control.base import friction_summary
+from ndoarm.control.adapt import friction_summary
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.gains import change
 from ndoarm.daemon.machine import Event

@@ -61,9 +61,11 @@ def sweep(joint: int, speed: float, hold: tuple[float, float, float], lo: float,
             f"joint {joint}: a band of {hi - lo:.3g} rad is too short for {speed:g} rad/s "
             f"(needs {2 * d_ramp + 2 * SETTLE_S * speed:.3g} rad)"
         )
-    segs: list[tuple[float, float, float]] = []  # (duration, v0, v1): a ramp unless v0 == v1
+    # (duration, v0, v1): a ramp unless v0 == v1; at rest first, so that the first pass, like the
+    # second, starts from a joint at rest (the approach to lo may end still moving)
+    segs: list[tuple[float, float, float]] = [(REST_S, 0.0, 0.0)]
     windows = []
-    t0 = 0.0
+    t0 = REST_S
     for sgn in (1.0, -1.0):
         v = sgn * speed
         segs += [(Tr, 0.0, v), (cruise, v, v), (Tr, v, 0.0), (REST_S, 0.0, 0.0)]

@@ -15,8 +15,8 @@ from typing import Any
 
 from ndoarm.control.bounds import BOUNDS
 from ndoarm.control.compliant import from_mode, link_inertia
-from ndoarm.control.gains import BacklashConfig, RippleFfConfig
 from ndoarm.control.model import Vec3
+from ndoarm.control.options import BacklashConfig, PayloadConfig, RippleFfConfig
 from ndoarm.offline.metrics import metrics
 from ndoarm.offline.response import mse_after, reversal
 from ndoarm.offline.scenario import SimSetup, load_setup
@@ -37,7 +37,7 @@ CONTROLLERS = (
 # a controller name's options: +rff the ripple feed-forward (8m) at the motors' periods, bounded at 10 %
 # of their peak torque; +pred a missing reply predicted (8n) for up to the safety's 3 missed replies
 # +notch: the torque notch (8o) at a compliant gear's mode; +blc: the backlash compensated (8p); as identified
-OPTIONS = ("rff", "pred", "notch", "blc")
+OPTIONS = ("rff", "pred", "notch", "blc", "pay")  # +pay: the payload estimated on line (8q), up to the rating
 PREDICT = 3
 MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
@@ -132,8 +132,12 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
         c = replace(c, ripple_ff=rff)
     if "pred" in opts:
         c = replace(c, predict_missing=PREDICT)
-    if "blc" in opts and imp.kind == "backlash":  # the play compensated (8p), as identified; band 0.1 % of peak
+    if (
+        "blc" in opts and imp.kind == "backlash"
+    ):  # the play compensated (8p), as identified; band 0.1 % of peak
         c = replace(c, backlash=BacklashConfig(play=(imp.value,) * 3, torque_band=_share(s, 0.001)))
+    if "pay" in opts:  # up to the table's largest payload: the arm's rating (PAYLOAD_KG)
+        c = replace(c, payload=PayloadConfig(estimate=True, max_kg=max(PAYLOAD_KG.get(scenario, (0.5,)))))
     if "notch" in opts and imp.kind == "compliance":  # none for a mode at the Nyquist rate or past it
         f = imp.value if imp.value <= NOTCH_BOUND * c.rate_hz else 0.0
         c = replace(c, notch=replace(c.notch, frequency_hz=(f, f, f)))

@@ -1,0 +1,101 @@
+"""Eq. 8q of docs/controller.md: the payload estimated on line and put into the model (gain scheduling on
+the payload). Pure.
+
+A tip payload m_p enters M, C and G linearly (model.consts: a, b, c, g2, g3 each gain a multiple of m_p),
+so the rigid-body torque is tau_0(m) = tau_0(0) + Y(q, qd, qdd) m with Y = dM/dm qdd + dC/dm qd + dG/dm,
+the same closed forms on the consts' derivative (``unit``). The model's payload m_hat short of the
+true one by delta leaves D = -Y delta in the disturbance (eq. 3, the friction apart), so the observer's
+estimate gives the regression
+
+  -D_hat' = Y(q, qd, qdd_d) delta + noise      (D_hat' of D' = F_hat - F + ...: the friction feed-forward
+                                                 cancels the friction, 8i; qdd_d the reference's)
+
+A scalar recursive least squares estimates delta, with forgetting over ``forget_s``, updated only while
+|Y| is at least ``min_excitation`` (N m/kg: the pose and motion tell a payload). Every ``apply_s`` the
+estimate goes into the model: m_hat += delta_hat within [0, ``max_kg``] (the arm's rating) and at most
+``max_rate`` kg/s, delta_hat -> 0. The observer's estimate moves by +Y Delta at that sample, so that the
+law's torque does not jump (bumpless), and the observer starts a new interval (its momentum M0 qd
+changed with M0). A reported contact resets the estimate: a contact is not payload.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+from ndoarm.control.model import ArmParams, Consts, Vec3, consts, coriolis_times, mass_times, terms
+from ndoarm.control.options import PayloadConfig
+
+
+def unit(nominal: ArmParams) -> Consts:
+    """d consts / d m_p: the payload's part of each constant per kg (model.consts)."""
+    one, none = consts(replace(nominal, payload_mass=1.0)), consts(replace(nominal, payload_mass=0.0))
+    return Consts(*(a - b for a, b in zip(one, none, strict=True)))
+
+
+def regressor(u: Consts, q: Vec3, qd: Vec3, qdd: Vec3) -> Vec3:
+    """Y(q, qd, qdd): d(M qdd + C qd + G) / d m_p (the closed forms are linear in the consts)."""
+    t = terms(u, q[1], q[2])
+    m = mass_times(t, qdd)
+    c = coriolis_times(t, qd, qd)
+    return (m[0] + c[0], m[1] + c[1] + t.G2, m[2] + c[2] + t.G3)
+
+
+class PayloadEstimator:
+    def __init__(self, cfg: PayloadConfig, nominal: ArmParams, period: float) -> None:
+        self.cfg = cfg
+        self.base = nominal  # the model without the estimate
+        self.u = unit(nominal)
+        self.m = cfg.start_kg  # the model's payload now
+        self.delta = 0.0  # the estimate of what the model still lacks
+        self.p = cfg.p0
+        self.lam = math.exp(-period / cfg.forget_s)
+        self.every = max(1, round(cfg.apply_s / period))
+        self.step_max = cfg.max_rate * cfg.apply_s
+        self.n = 0
+        self.last_y: Vec3 = (0.0, 0.0, 0.0)
+
+    def model(self) -> ArmParams:
+        """The nominal model with the payload as estimated."""
+        return replace(self.base, payload_mass=self.base.payload_mass + self.m)
+
+    def reset(self) -> None:
+        """A contact reported, or a new start: what the model holds stays, the running estimate goes."""
+        self.delta, self.p = 0.0, self.cfg.p0
+
+    def update(self, q: Vec3, qd: Vec3, qdd_ref: Vec3, dhat: Vec3) -> float | None:
+        """One sample (D_hat less the friction feed-forward). Returns the model's new payload when it
+        is to change now (the caller rebuilds the model), else None."""
+        y = regressor(self.u, q, qd, qdd_ref)
+        self.last_y = y
+        yy = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
+        if yy >= self.cfg.min_excitation**2 and all(math.isfinite(x) for x in dhat):
+            # scalar RLS on -D_hat = Y delta (three equations a sample, one unknown)
+            e = (-dhat[0] - y[0] * self.delta) * y[0] + (-dhat[1] - y[1] * self.delta) * y[1]
+            e += (-dhat[2] - y[2] * self.delta) * y[2]
+            g = self.p / (self.lam + self.p * yy)
+            self.delta += g * e
+            self.p = (self.p - g * yy * self.p) / self.lam
+        self.n += 1
+        if self.n % self.every:
+            return None
+        d = max(-self.step_max, min(self.step_max, self.delta))
+        new = max(0.0, min(self.cfg.max_kg, self.m + d))
+        if new == self.m:
+            return None
+        self.delta -= new - self.m
+        self.m = new
+        return new
+
+
+def take_payload(c: Any, est: PayloadEstimator, old: float) -> None:
+    """The model takes the new payload estimate bumplessly (8q): its constants, and the observer's D_hat
+    moved by +Y (m_new - m_old) at the last sample; the observer starts a new interval."""
+    c.k = consts(est.model())
+    y, d = est.last_y, est.m - old
+    obs = c.observer
+    if obs is not None:
+        for j in (0, 1, 2):
+            obs.shift(j, y[j] * d)
+        obs.primed = False

@@ -1,0 +1,112 @@
+"""The payload estimated on line and put into the model (docs/controller.md 8q, issue 26). Pure, no bus."""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import replace
+
+import pytest
+
+from ndoarm.config import ConfigError
+from ndoarm.control.controllers import ArmState, RefSample, make_controller
+from ndoarm.control.gains import parse_controller
+from ndoarm.control.model import consts, coriolis_times, mass_times, terms
+from ndoarm.control.options import PayloadConfig
+from ndoarm.control.payload import PayloadEstimator, regressor, unit
+from ndoarm.offline.imperfections import Imperfection, run_one
+from ndoarm.offline.scenario import load_setup
+
+
+def _torque(arm, q, qd, qdd):
+    t = terms(consts(arm), q[1], q[2])
+    m, c = mass_times(t, qdd), coriolis_times(t, qd, qd)
+    return (m[0] + c[0], m[1] + c[1] + t.G2, m[2] + c[2] + t.G3)
+
+
+def test_the_regressor_is_the_model_torques_derivative_in_the_payload(platform_arm):
+    rng = random.Random(3)
+    print("seed 3")
+    u = unit(platform_arm)
+    for _ in range(20):
+        q, qd, qdd = (tuple(rng.uniform(-2, 2) for _ in range(3)) for _ in range(3))
+        y = regressor(u, q, qd, qdd)
+        a = _torque(replace(platform_arm, payload_mass=0.7), q, qd, qdd)
+        b = _torque(replace(platform_arm, payload_mass=0.2), q, qd, qdd)
+        for j in range(3):  # linear in the payload: the difference over 0.5 kg is 0.5 Y exactly
+            assert (a[j] - b[j]) / 0.5 == pytest.approx(y[j], rel=1e-9, abs=1e-12)
+
+
+def test_the_estimate_finds_the_missing_payload_and_the_model_takes_it_within_its_bounds(platform_arm):
+    rng = random.Random(5)
+    print("seed 5")
+    cfg = PayloadConfig(estimate=True, max_kg=0.5, apply_s=0.01, max_rate=5.0)
+    est = PayloadEstimator(cfg, platform_arm, 1e-3)
+    true = 0.3
+    for _ in range(3000):
+        q, qd, qdd = (tuple(rng.uniform(-1, 1) for _ in range(3)) for _ in range(3))
+        y = regressor(est.u, q, qd, qdd)
+        dhat = tuple(-(true - est.m) * y[j] + rng.gauss(0.0, 0.01) for j in range(3))
+        est.update(q, qd, qdd, dhat)
+    assert est.m == pytest.approx(true, abs=0.01)
+    est.reset()
+    assert est.delta == 0.0 and est.m == pytest.approx(true, abs=0.01)  # what the model holds stays
+    heavy = PayloadEstimator(replace(cfg, max_kg=0.2), platform_arm, 1e-3)
+    for _ in range(3000):
+        q, qd, qdd = (tuple(rng.uniform(-1, 1) for _ in range(3)) for _ in range(3))
+        y = regressor(heavy.u, q, qd, qdd)
+        heavy.update(q, qd, qdd, tuple(-(true - heavy.m) * y[j] for j in range(3)))
+    assert heavy.m == 0.2  # never beyond the rating
+
+
+def test_the_model_takes_a_new_payload_without_a_torque_jump():
+    s = load_setup("platform")
+    pc = PayloadConfig(estimate=True, max_kg=0.5, apply_s=0.001, max_rate=200.0, min_excitation=1000.0)
+    cfg = replace(s.controller, payload=pc)  # (learning nothing itself: min_excitation)
+    c = make_controller(cfg, s.arm)
+    q, qd = (0.1, 0.5, -0.4), (0.0, 0.0, 0.0)
+    ref = RefSample(q, qd, (0.0, 0.0, 0.0))
+    c.reset(ArmState(q, qd))
+    taus = [c.step(ArmState(q, qd), ref) for _ in range(50)]
+    c.payload.delta = 0.2  # as if it had found 0.2 kg missing: the model takes it at the next step
+    k0 = c.k
+    taus += [c.step(ArmState(q, qd), ref) for _ in range(3)]
+    assert c.k != k0 and c.payload.m == pytest.approx(0.2) and c.payload.delta == pytest.approx(0.0)
+    jump = max(abs(a - b) for a, b in zip(taus[-1], taus[-4], strict=True))
+    g = regressor(c.payload.u, q, qd, (0.0, 0.0, 0.0))
+    assert jump < 0.05 * 0.2 * max(abs(x) for x in g)  # the D_hat moved with the model: no jump
+
+
+def test_a_declared_payload_is_in_the_model_and_the_keys_are_checked():
+    s = load_setup("platform")
+    c = make_controller(replace(s.controller, payload=PayloadConfig(start_kg=0.3, max_kg=0.5)), s.arm)
+    assert c.k == consts(replace(s.arm.scaled(s.controller.hbar), payload_mass=0.3))
+    assert c.payload is None  # declared, not estimated
+    with pytest.raises(ConfigError, match=r"controller\.payload\.start_kg.*above payload\.max_kg"):
+        parse_controller({"payload": {"start_kg": 2.0, "max_kg": 1.0}})
+    with pytest.raises(ConfigError, match=r"controller\.payload\.forget_s"):
+        parse_controller({"payload": {"forget_s": 0}})
+    assert parse_controller({}).payload.estimate is False
+
+
+def test_a_gains_change_keeps_the_estimated_payload():
+    s = load_setup("platform")
+    cfg = replace(s.controller, payload=PayloadConfig(estimate=True, max_kg=0.5))
+    a = make_controller(cfg, s.arm)
+    a.payload.m = 0.25
+    a.k = consts(a.payload.model())
+    b = make_controller(cfg, s.arm)
+    b.carry_from(a)
+    assert b.payload.m == 0.25 and b.k == a.k
+
+
+def test_an_unannounced_payload_is_estimated_and_tracked_as_if_declared():
+    """The platform with 0.5 kg at the tip the model does not know (the table's worst payload case)."""
+    imp = Imperfection("payload 0.5 kg", "payload", 0.5)
+    plain = run_one(("platform", imp, "ndo-bgftsmc", 0, 3.0))
+    est = run_one(("platform", imp, "ndo-bgftsmc+pay", 0, 3.0))
+    lsmc = run_one(("platform", imp, "ndo-lsmc+pay", 0, 3.0))
+    print("MSE plain", plain["mse"], "estimated", est["mse"], "NDO-LSMC", lsmc["mse"])
+    assert plain["mse"][1] > 1e-6 and est["mse"][1] < plain["mse"][1] / 100.0
+    assert est["stable"] and all(a < b for a, b in zip(est["mse"], lsmc["mse"], strict=True))
+    assert math.isfinite(est["tv"][1])
