@@ -11,7 +11,7 @@ import pytest
 from ndoarm.config import ConfigError
 from ndoarm.control import compliant
 from ndoarm.control.gains import parse_controller
-from ndoarm.control.notch import Notch, coefficients, gain
+from ndoarm.control.notch import Notch, gain
 from ndoarm.control.params import parse_arm
 from ndoarm.control.plant import rk4_hold
 from ndoarm.offline.imperfections import Imperfection, run_one
@@ -112,7 +112,6 @@ def test_the_notch_takes_out_its_frequency_and_passes_the_rest():
     assert ys[-1][2] == pytest.approx(0.5, abs=1e-12)  # a constant torque passes (DC gain 1)
     n.reset((1.0, 1.0, 1.0))
     assert n((1.0, 1.0, 1.0)) == pytest.approx((1.0, 1.0, 1.0), abs=1e-12)  # reset at rest: no transient
-    assert coefficients(100.0, 1.0, T)[0] == coefficients(100.0, 1.0, T)[2]
 
 
 def test_the_notch_is_a_controller_key_off_by_default_and_bounded_below_nyquist():
@@ -242,3 +241,53 @@ def test_backlash_compensated_takes_the_flanks_offset_out_of_the_tracking():
     print("MSE plain", plain["mse"], "compensated", comp["mse"], "NDO-LSMC", lsmc["mse"])
     assert plain["mse"][1] > 1e-6 and comp["mse"][1] < plain["mse"][1] / 100.0
     assert comp["stable"] and all(a < b for a, b in zip(comp["mse"], lsmc["mse"], strict=True))
+
+
+# --- found by a hostile review: the substep at other poses, the stops, the disturbances' side ------------
+
+
+def _energy(g, k, x):
+    from ndoarm.control.model import terms
+
+    t = terms(g.k_link, x[1], x[2])
+    v = x[3:6]
+    ke = 0.5 * (t.m11 * v[0] ** 2 + t.m22 * v[1] ** 2 + 2 * t.m23 * v[1] * v[2] + t.m33 * v[2] ** 2)
+    ke += 0.5 * sum(g.arm.rotor_inertia[j] * x[9 + j] ** 2 for j in range(3))
+    return ke + 0.5 * sum(k[j] * (x[6 + j] - x[j]) ** 2 for j in range(3))
+
+
+@pytest.mark.parametrize("q0", [(0.0, 0.4, -0.3), (0.0, -math.pi / 2, 0.0)])
+def test_an_undamped_frictionless_gear_keeps_its_energy_at_any_pose(platform_arm, q0):
+    """With the shoulder hanging the yaw link's inertia is 1e-4 kg m^2 and its mode 6x the configured
+    one: a substep chosen at q = 0 lost 4 % of the energy in 1 s there."""
+    arm = replace(platform_arm, viscous=(0.0,) * 3, coulomb=(0.0,) * 3, gravity=0.0)
+    k, _ = compliant.from_mode(arm, (300.0,) * 3, (0.0,) * 3)
+    g = compliant.gear(replace(arm, stiffness=k))
+    x = list(compliant.initial(q0))
+    x[9], x[10] = 2.0, -1.0  # the rotors set swinging
+    x = tuple(x)
+    e0 = _energy(g, k, x)
+    x = compliant.hold(g, x, (0.0, 0.0, 0.0), 1e-3, 1000)
+    assert abs(_energy(g, k, x) - e0) < 1e-3 * e0
+
+
+def test_a_compliant_link_on_its_stop_settles_there(platform_arm):
+    """The link without its rotor's inertia makes the stop's spring 30x stiffer than the rigid arm's."""
+    arm = replace(platform_arm, gravity=0.0)
+    k, b = compliant.from_mode(arm, (100.0, 0.0, 0.0), (0.1, 0.0, 0.0))
+    stops = ((-1.0, 1.0), (-3.0, 3.0), (-3.0, 3.0))
+    p = SimPlant(replace(arm, stiffness=k, gear_damping=b), (0.95, math.pi / 2, 0.0), (), 2000.0, stops)
+    for _ in range(500):
+        p.advance((2.0, 0.0, 0.0), 1e-3)  # pushed into the stop at +1 rad
+    assert abs(p.link_qd[0]) < 0.05 and 1.0 < p.link_q[0] < 1.001
+
+
+def test_a_disturbance_pushes_the_link_not_the_rotor(platform_arm):
+    from ndoarm.sim.config import Disturbance
+
+    arm = replace(platform_arm, gravity=0.0, coulomb=(0.0,) * 3, viscous=(0.0,) * 3)
+    k, b = compliant.from_mode(arm, (100.0, 0.0, 0.0), (0.1, 0.0, 0.0))
+    push = (Disturbance(kind="step", joint=0, torque=0.05, time=0.0),)
+    p = SimPlant(replace(arm, stiffness=k, gear_damping=b), (0.0, 0.0, 0.0), push, 2000.0)
+    p.advance((0.0, 0.0, 0.0), 1e-3)
+    assert p.link_qd[0] > 0.0 and p.link_qd[0] > 10.0 * abs(p.qd[0])  # the link moves first

@@ -37,6 +37,24 @@ def test_a_change_is_validated_as_at_load_and_named_in_the_error():
         change(c, {"torque_limit": [18, 18, 9]}, lim, nom)
 
 
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("notch.frequency_hz", [0, 100, 0]),
+        ("backlash.play", [0, 0.003, 0]),
+        ("payload.start_kg", 0.2),
+        ("ripple_ff.start_sin", [0, 0.1, 0]),
+    ],
+)
+def test_the_plants_compensations_are_set_by_config_not_while_running(key, value):
+    """A hostile review found each of these stepping the torque when changed while running (a notch's
+    filter starting from zero, the law's position shifted by the play, the ripple's start thrown away)."""
+    cfg = load_config(CONFIGS / "platform.yaml")
+    c, lim, nom = cfg.controller, cfg.safety.torque_limit, cfg.arm.scaled(cfg.controller.hbar)
+    with pytest.raises(ConfigError, match=rf"controller.{key}: not a runtime gain"):
+        change(c, {key: value}, lim, nom)
+
+
 def test_saved_gains_are_read_back_over_the_config(tmp_path):
     cfg = load_config(CONFIGS / "platform.yaml")
     c = cfg.controller

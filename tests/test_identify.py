@@ -146,9 +146,9 @@ def test_identify_ripple_on_the_embedded_arm(tmp_path):
         assert code == 0
         frag = yaml.safe_load(out.read_text())["controller"]
         rf = frag["ripple_ff"]
-        amp = float(np.hypot(rf["start_sin"][1], rf["start_cos"][1]))
-        print("identified", rf, "amplitude", amp)
-        assert amp == pytest.approx(0.1, rel=0.1)
+        print("identified", rf)
+        # the plant's ripple is +0.1 sin(189 q): the start is a = +0.1, b = 0 (a sign or phase flip fails)
+        assert rf["start_sin"][1] == pytest.approx(0.1, rel=0.1) and abs(rf["start_cos"][1]) < 0.01
         assert rf["cycles"][1] == pytest.approx(189.0) and rf["enabled"] is True
         assert frag["observer"]["kind"] == "momentum"
         assert rf["start_sin"][0] == 0.0 and rf["start_cos"][2] == 0.0  # joints not identified: as configured
@@ -167,5 +167,12 @@ def test_identify_ripple_refuses_a_bad_cycles_list(tmp_path, capsys):
         assert ndoctl(d.ctl("enable")) == 0
         assert ndoctl(d.ctl("identify", "ripple", "--config", str(d.cfg), "--cycles", "1,2")) == 2
         assert "--cycles takes 3 numbers" in capsys.readouterr().err
+        # at 0.6 rad/s the AK80-9's ripple passes at 18 Hz, where the loop no longer follows it (a review
+        # measured 0.165 for 0.1 N m at 0.4 rad/s)
+        assert (
+            ndoctl(d.ctl("identify", "ripple", "--config", str(d.cfg), "--joint", "1", "--speeds", "0.6"))
+            == 2
+        )
+        assert "passes faster than 3.5 Hz (at most 0.116 rad/s" in capsys.readouterr().err
     finally:
         d.stop()

@@ -4,6 +4,7 @@ sweep through local processes and through a (local) Dask cluster's concurrent.fu
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -84,20 +85,33 @@ def test_the_cli_sweep_and_its_errors(tmp_path, capsys):
 
 
 def test_the_sweep_crosses_the_imperfections_each_at_the_worst_of_its_range(capsys, tmp_path):
-    grid = {
-        **SMALL,
-        "hbar": (0.98,),
-        "payload_kg": (0.0,),
-        "imperfection": ("nominal", "ripple", "compliance"),
-    }
+    imps = ("nominal", "ripple", "backlash")
+    grid = {**SMALL, "hbar": (0.98,), "payload_kg": (0.0,), "imperfection": imps}
     got = cases(["platform"], ["ndo-bgftsmc"], grid)
-    assert [c.imperfection for c in got] == ["nominal", "ripple", "compliance"]
-    runs = {c.imperfection: run_case(c) for c in got}
+    assert [c.imperfection for c in got] == list(imps)
+    res = run_sweep(got, tmp_path / "s", "process", jobs=2, figures=False)
+    runs = {r["imperfection"]: r for r in res["rows"]}
     assert runs["ripple"]["mse_after_1s"] > 10 * runs["nominal"]["mse_after_1s"]  # the 5 % ripple
-    assert runs["compliance"]["mse_after_1s"] != runs["nominal"]["mse_after_1s"]
-    with pytest.raises(ValueError, match="unknown imperfection 'backlash': expected one of"):
-        cases(["platform"], ["ndo-bgftsmc"], {**grid, "imperfection": ("backlash",)})
+    assert runs["backlash"]["mse_after_1s"] > 100 * runs["nominal"]["mse_after_1s"]  # 3 mrad: (1.5 mrad)^2
+    worst = max(runs.values(), key=lambda r: r["mse_after_1s"])["imperfection"]  # the 5 % ripple's
+    assert res["worst"]["platform/ndo-bgftsmc"]["mse_after_1s"]["at"]["imperfection"] == worst != "nominal"
+    assert f", {worst} |" in (tmp_path / "s" / "sweep.md").read_text()  # the table names it
+    with pytest.raises(ValueError, match="unknown imperfection 'wobble': expected one of"):
+        cases(["platform"], ["ndo-bgftsmc"], {**grid, "imperfection": ("wobble",)})
     argv = ["simulate", "--sweep", "--scenario", "platform", "--controller", "ndo-bgftsmc"]
     small = ["--hbar", "1.0", "--friction", "1.0", "--quantize", "on", "--duration", "1.5", "--no-figures"]
     assert ndoctl([*argv, *small, "--out", str(tmp_path), "--imperfection", "nominal,wobble"]) == 2
     assert "unknown imperfection 'wobble'" in capsys.readouterr().err
+
+
+def test_a_diverged_run_is_the_worst_case_whichever_order_the_runs_come_in():
+    from ndoarm.offline.sweep import worst
+
+    base = {"scenario": "p", "controller": "c", "hbar": 1.0, "payload_kg": 0.0, "friction": 1.0}
+    base |= {"quantize": True, "imperfection": "nominal", "max_abs_error_after_1s": 0.1, "torque_tv": 1.0}
+    ok = {**base, "mse_after_1s": 1e-6, "dhat_noise_rms": 0.1, "stable": True}
+    bad = {**base, "mse_after_1s": math.nan, "dhat_noise_rms": math.nan, "stable": False, "hbar": 1.2}
+    for rows in ([ok, bad], [bad, ok]):
+        w = worst(rows)["p/c"]
+        assert w["mse_after_1s"]["value"] == math.inf and w["mse_after_1s"]["at"]["hbar"] == 1.2
+        assert w["unstable"] == 1

@@ -175,8 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--speeds",
         type=_floats,
-        default=[0.1, 0.2, 0.4, 0.6],
-        help="rad/s, comma list (default 0.1,0.2,0.4,0.6)",
+        default=None,
+        help="rad/s, comma list (default friction 0.1,0.2,0.4,0.6; ripple: the speed at which the ripple"
+        " passes at 2 Hz)",
     )
     s.add_argument("--band", type=float, default=1.2, help="rad swept around the current pose (default 1.2)")
     s.add_argument("--sweep-timeout", type=float, default=120.0, help="seconds one sweep may take")
@@ -229,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--imperfection",
         type=lambda v: [x.strip() for x in v.split(",") if x.strip()],
         help="sweep: also on imperfections, each at the worst of its range: nominal,static,ripple,payload,"
-        "late,compliance (default nominal)",
+        "late,compliance,backlash (default nominal)",
     )
     s.add_argument(
         "--imperfections",

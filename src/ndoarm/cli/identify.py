@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import threading
 import time
 from pathlib import Path
@@ -16,6 +17,9 @@ import numpy as np
 
 from ndoarm.cli.output import _EXIT_FOR_CODE, EXIT_FAILED, EXIT_OK, EXIT_USAGE, _err, _out
 
+FRICTION_SPEEDS = [0.1, 0.2, 0.4, 0.6]  # rad/s, CHOSEN: identify friction's default speeds
+RIPPLE_HZ = 2.0  # CHOSEN: identify ripple's default speed passes the ripple at this frequency
+RIPPLE_MAX_HZ = 3.5  # CHOSEN: and no faster (at 6 Hz the fit read 0.118 for 0.1 N m, at 12 Hz 0.165)
 BAND_MARGIN = 0.1  # rad, CHOSEN: the sweep band stays this far inside the position limits
 SPEED_FRACTION = 0.8  # CHOSEN: speeds at most this fraction of the velocity limit
 
@@ -75,9 +79,11 @@ def _held(arm: Any) -> tuple[float, float, float]:
     return (q[0], q[1], q[2])
 
 
-def _speeds(args: argparse.Namespace, cfg: Any, j: int) -> list[float]:
+def _speeds(
+    args: argparse.Namespace, cfg: Any, j: int, default: list[float] = FRICTION_SPEEDS
+) -> list[float]:
     vlim = cfg.safety.velocity_limit
-    speeds = [v for v in args.speeds if v <= SPEED_FRACTION * vlim[j]]
+    speeds = [v for v in (args.speeds or default) if v <= SPEED_FRACTION * vlim[j]]
     if not speeds:
         raise ValueError(f"joint {j}: every speed is above {SPEED_FRACTION:g} x its velocity limit")
     return speeds
@@ -160,8 +166,15 @@ def identify_ripple(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str, A
         if cycles[j] <= 0.0:
             raise ValueError(f"joint {j}: its motor has no pole pairs in the motor table: give --cycles")
         lo, hi = _band(hold[j], args.band / 2.0, cfg.safety.position_limits[j])
+        v_top = 2.0 * math.pi * RIPPLE_MAX_HZ / cycles[j]  # the loop follows the ripple up to this speed
+        speeds = [v for v in _speeds(args, cfg, j, [2.0 * math.pi * RIPPLE_HZ / cycles[j]]) if v <= v_top]
+        if not speeds:
+            raise ValueError(
+                f"joint {j}: at every speed the ripple passes faster than {RIPPLE_MAX_HZ:g} Hz (at most"
+                f" {v_top:.3g} rad/s at {cycles[j]:g} periods a revolution)"
+            )
         qs, vs, ys = [], [], []
-        for v in _speeds(args, cfg, j):
+        for v in speeds:
             d, lost = _run_sweep(arm, sweep(j, v, hold, lo, hi), args.sweep_timeout)
             y = gravity_less(d["tau"], d["q"], j, nominal)
             for sv in (v, -v):

@@ -67,8 +67,8 @@ def _cmd_imperfections(args: argparse.Namespace, names: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
     behind = {
         "ndo-bgftsmc vs ndo-lsmc": ahead(rows),
-        "ndo-bgftsmc+rff+pred vs ndo-lsmc": ahead(rows, "ndo-lsmc", "ndo-bgftsmc+rff+pred"),
-        "ndo-bgftsmc+rff+pred vs ndo-lsmc+rff+pred": ahead(rows, "ndo-lsmc+rff+pred", "ndo-bgftsmc+rff+pred"),
+        "ndo-bgftsmc+all vs ndo-lsmc": ahead(rows, "ndo-lsmc", "ndo-bgftsmc+all"),
+        "ndo-bgftsmc+all vs ndo-lsmc+all": ahead(rows, "ndo-lsmc+all", "ndo-bgftsmc+all"),
     }
     (out / "imperfections.json").write_text(json.dumps({"rows": rows, "not_ahead": behind}, indent=2))
     (out / "imperfections.md").write_text(format_table(rows))

@@ -13,7 +13,9 @@ carry (theta, theta_d): :func:`measured`. The true link angle is q.
 
 The state is 12 numbers: (q, q_d, theta, theta_d). Steps are RK4 in fixed friction modes, cut at each
 velocity zero crossing of a side with friction (as control/plant.py does for the rigid arm), on substeps
-short enough for the gear's mode (MODE_STEP).
+short enough for the fastest mode at the step's pose (MODE_STEP; the mode of the configured frequency
+is the one at q = 0: elsewhere the link's inertia, and so the mode, differs). External torques act on
+the links (``extra``): a push on a link is beyond its gear.
 
 Eq. 2.3e, backlash: a gear with play b_j (``backlash``, rad) transmits nothing while |theta_j - q_j| <=
 b_j / 2; beyond it the spring and damper act on the excess, and the teeth can only push. Pure."""
@@ -48,6 +50,8 @@ def from_mode(p: ArmParams, frequency_hz: Vec3, damping_ratio: Vec3) -> tuple[Ve
         if f > 0.0:
             if jm <= 0.0:
                 raise ValueError(f"joint {j}: a compliant joint needs a rotor inertia > 0 (eq. 2.3d)")
+            if j == 0 and p.yaw_inertia <= 0.0:
+                raise ValueError("a compliant yaw needs its link's own inertia: yaw_inertia > 0 (eq. 2.3d)")
             w = 2.0 * math.pi * f
             je = jm * jl[j] / (jm + jl[j])
             k[j], b[j] = w * w * je, 2.0 * z * w * je
@@ -61,16 +65,6 @@ def link_inertia(p: ArmParams) -> Vec3:
     return (t.m11, t.m22, t.m33)
 
 
-def mode_frequency(p: ArmParams) -> float:
-    """The fastest gear mode's omega (rad/s) at q = 0, by the definition of :func:`from_mode` (0: none)."""
-    jl = link_inertia(p)
-    w = 0.0
-    for j in (0, 1, 2):
-        if p.stiffness[j] > 0.0:
-            w = max(w, math.sqrt(p.stiffness[j] * (1.0 / p.rotor_inertia[j] + 1.0 / jl[j])))
-    return w
-
-
 @dataclass(frozen=True, slots=True)
 class Gear:
     """The compliant arm's constants, made once: the link side's parameters (no friction, ripple or rotor
@@ -80,11 +74,12 @@ class Gear:
     link: ArmParams
     k_link: Consts
     joints: tuple[int, ...]  # the compliant joints
-    omega: float  # the fastest mode, rad/s
 
 
 def gear(p: ArmParams) -> Gear:
     c = tuple(j for j in (0, 1, 2) if p.stiffness[j] > 0.0)
+    if 0 in c and p.yaw_inertia <= 0.0:
+        raise ValueError("a compliant yaw needs its link's own inertia: yaw_inertia > 0 (eq. 2.3d)")
 
     def off(v: Vec3, x: float = 0.0) -> Vec3:
         return (x if 0 in c else v[0], x if 1 in c else v[1], x if 2 in c else v[2])
@@ -100,7 +95,7 @@ def gear(p: ArmParams) -> Gear:
         gear_damping=(0.0, 0.0, 0.0),
         backlash=(0.0, 0.0, 0.0),
     )
-    return Gear(p, link, consts(link), c, mode_frequency(p))
+    return Gear(p, link, consts(link), c)
 
 
 def initial(q0: Vec3) -> State12:
@@ -254,10 +249,37 @@ def step(g: Gear, x: State12, tau: Vec3, dt: float, extra: Extra | None = None) 
     return _rk4(g, x, tau, left, modes, (qdd, thdd), extra)
 
 
-def hold(g: Gear, x: State12, tau: Vec3, dt: float, n: int = 1, extra: Extra | None = None) -> State12:
-    """Advance n steps of dt with tau held, each in substeps of at most MODE_STEP / omega."""
-    sub = max(1, math.ceil(dt * g.omega / MODE_STEP - 1e-9))
-    h = dt / sub
-    for _ in range(n * sub):
-        x = step(g, x, tau, h, extra)
+def mode_at(g: Gear, x: State12, stiffness_extra: float = 0.0) -> float:
+    """The fastest mode (rad/s) at x's pose, bounded from above: each compliant joint's two-mass
+    omega^2 = K (1/J + 1/J_l) with J_l the link's inertia there (the yaw's M_l11; for the shoulder and
+    the elbow the smallest eigenvalue of M_l's 2x2 block, which their coupling can bring a joint down
+    to), and a stiffness on the links (the simulated arm's stops) over the smallest of those."""
+    t = terms(g.k_link, x[1], x[2])
+    half = 0.5 * (t.m22 + t.m33)
+    low = half - math.sqrt((0.5 * (t.m22 - t.m33)) ** 2 + t.m23 * t.m23)
+    jl = (t.m11, low, low)
+    p = g.arm
+    w2 = stiffness_extra / min(t.m11, low) if stiffness_extra > 0.0 else 0.0
+    for j in g.joints:
+        w2 = max(w2, p.stiffness[j] * (1.0 / p.rotor_inertia[j] + 1.0 / jl[j]))
+    return math.sqrt(w2)
+
+
+def hold(
+    g: Gear,
+    x: State12,
+    tau: Vec3,
+    dt: float,
+    n: int = 1,
+    extra: Extra | None = None,
+    stiffness_extra: float = 0.0,
+) -> State12:
+    """Advance n steps of dt with tau held on the motors and ``extra(q, qd)`` on the links (the external
+    disturbances, the stops: a push on a link acts beyond its gear), each step in substeps of at most
+    MODE_STEP / the fastest mode at its pose (``stiffness_extra``: the stiffest such torque, N m/rad)."""
+    for _ in range(n):
+        sub = max(1, math.ceil(dt * mode_at(g, x, stiffness_extra) / MODE_STEP - 1e-9))
+        h = dt / sub
+        for _ in range(sub):
+            x = step(g, x, tau, h, extra)
     return x

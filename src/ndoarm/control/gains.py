@@ -297,7 +297,10 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
     r = c.ripple_ff
     for j in range(3):
         if math.hypot(r.start_sin[j], r.start_cos[j]) > r.max_amplitude[j]:
-            raise ConfigError(f"{path}.ripple_ff.start_sin[{j}]", "the start is beyond max_amplitude")
+            where = f"{path}.ripple_ff.start_{'sin' if r.start_sin[j] else 'cos'}[{j}]"
+            raise ConfigError(
+                where, f"the start's amplitude is beyond max_amplitude ({r.max_amplitude[j]:g} N m)"
+            )
     check_rates(c, path)
     check_torque(c, c.torque_limit, path)
     return replace(c, hbar=hbar)

@@ -21,6 +21,9 @@ from ndoarm.daemon.statefile import read as read_state_file
 from ndoarm.daemon.statefile import set_aside
 
 NOT_RUNTIME = ("name", "rate_hz")  # a law or a rate is a restart, not a gain
+# the plant's compensations of issue 26 (8o, 8p, 8q, the ripple's start) change what the law is given or
+# what it sends, not a gain: a change of them while running would step the torque; set them by config
+RESTART_ONLY = ("notch", "backlash", "payload", "ripple_ff.start_sin", "ripple_ff.start_cos")
 
 
 def as_section(c: ControllerConfig) -> dict[str, Any]:
@@ -50,7 +53,7 @@ def change(
     sec = as_section(current)
     known = flatten(sec)
     for key, value in changes.items():
-        if key in NOT_RUNTIME:
+        if key in NOT_RUNTIME or key in RESTART_ONLY or key.split(".")[0] in RESTART_ONLY:
             raise ConfigError(f"controller.{key}", "not a runtime gain: change the config and restart ndod")
         if key not in known:
             near = ", ".join(k for k in known if k.split(".")[0] == key.split(".")[0]) or ", ".join(known)

@@ -7,6 +7,7 @@ controllers. ``ndoctl simulate --imperfections`` writes the table."""
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -27,17 +28,15 @@ CONTROLLERS = (
     "ndo-lsmc",
     "bgftsmc",
     "ndo-nftsmc",
-    "ndo-bgftsmc+rff+pred",
-    "ndo-lsmc+rff+pred",
-    "ndo-bgftsmc+notch",
-    "ndo-lsmc+notch",
-    "ndo-bgftsmc+blc",
-    "ndo-lsmc+blc",
+    "ndo-bgftsmc+all",
+    "ndo-lsmc+all",
 )
-# a controller name's options: +rff the ripple feed-forward (8m) at the motors' periods, bounded at 10 %
-# of their peak torque; +pred a missing reply predicted (8n) for up to the safety's 3 missed replies
-# +notch: the torque notch (8o) at a compliant gear's mode; +blc: the backlash compensated (8p); as identified
-OPTIONS = ("rff", "pred", "notch", "blc", "pay")  # +pay: the payload estimated on line (8q), up to the rating
+# a controller name's options (issue 26, each off in the shipped configs, each as an identification
+# would set it): +rff the ripple feed-forward (8m) at the motors' periods, bounded at 10 % of their peak
+# torque; +pred a missing reply predicted (8n) for up to the safety's 3 missed replies; +notch the torque
+# notch (8o) at a compliant gear's mode; +blc the backlash compensated (8p); +pay the payload estimated
+# on line (8q), up to the rating; +all every one of them (notch and blc where the case has their gear)
+OPTIONS = ("rff", "pred", "notch", "blc", "pay", "all")
 PREDICT = 3
 MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
@@ -126,16 +125,16 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
     controller, *opts = controller.split("+")
     if not set(opts) <= set(OPTIONS):
         raise ValueError(f"unknown option in {args[2]!r}: expected +{' +'.join(OPTIONS)}")
+    if "all" in opts:
+        opts = list(OPTIONS)
     c = s.controller
     if "rff" in opts:
         rff = RippleFfConfig(enabled=True, cycles=ripple_cycles(s), max_amplitude=_share(s, 0.1))
         c = replace(c, ripple_ff=rff)
     if "pred" in opts:
         c = replace(c, predict_missing=PREDICT)
-    if (
-        "blc" in opts and imp.kind == "backlash"
-    ):  # the play compensated (8p), as identified; band 0.1 % of peak
-        c = replace(c, backlash=BacklashConfig(play=(imp.value,) * 3, torque_band=_share(s, 0.001)))
+    if "blc" in opts and imp.kind == "backlash":  # the play compensated (8p); band 0.03 % of peak
+        c = replace(c, backlash=BacklashConfig(play=(imp.value,) * 3, torque_band=_share(s, 0.0003)))
     if "pay" in opts:  # up to the table's largest payload: the arm's rating (PAYLOAD_KG)
         c = replace(c, payload=PayloadConfig(estimate=True, max_kg=max(PAYLOAD_KG.get(scenario, (0.5,)))))
     if "notch" in opts and imp.kind == "compliance":  # none for a mode at the Nyquist rate or past it
@@ -177,8 +176,8 @@ def table(
     for i, (s, imp, c) in enumerate(keys):
         rs = runs[i * seeds : (i + 1) * seeds]
 
-        def med(name: str, rs: list[dict[str, Any]] = rs) -> list[float]:
-            return [statistics.median(r[name][j] for r in rs) for j in range(3)]
+        def med(name: str, rs: list[dict[str, Any]] = rs) -> list[float]:  # a diverged run's NaN: the worst
+            return [statistics.median(_nan_inf(r[name][j]) for r in rs) for j in range(3)]
 
         row = {
             "scenario": s,
@@ -197,11 +196,15 @@ def table(
     return rows
 
 
+def _nan_inf(v: float) -> float:
+    return math.inf if v != v else v
+
+
 def ahead(
     rows: list[dict[str, Any]], other: str = "ndo-lsmc", mine: str = "ndo-bgftsmc"
 ) -> list[tuple[str, str, int]]:
     """Where NDO-BGFTSMC's MSE is not below ``other``'s: (scenario, case, joint); ``mine`` names the
-    NDO-BGFTSMC row (e.g. ``ndo-bgftsmc+rff+pred``: with the options of OPTIONS)."""
+    NDO-BGFTSMC row (e.g. ``ndo-bgftsmc+all``: with the options of OPTIONS)."""
     by = {(r["scenario"], r["case"], r["controller"]): r for r in rows}
     out = []
     for (s, case, c), r in by.items():

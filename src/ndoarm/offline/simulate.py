@@ -275,8 +275,9 @@ def _sampled(
             if gear is None:
                 first = plant_accel(arm, x, tau_in, k_true)  # eq. 2.3a: the mode too (a joint may be stuck)
                 qdd = first[1]
-            else:
-                qdd = compliant.decide_modes(gear, x, tau_in, None)[1]
+            else:  # the motors' torque on the rotors, the disturbance on the links (2.3d)
+                on_links = _const(d)
+                qdd = compliant.decide_modes(gear, x, tau, on_links)[1]
             D = _true_disturbance(k_nom, q, qd, qdd, tau)
             log[i] = (t, *q, *qd, *ref.q, *ref.qd, *tau, *ctrl.last_dhat, *D, *ctrl.last_s)
             if i == n:
@@ -286,7 +287,7 @@ def _sampled(
                 x = rk4_hold(arm, x, tau_in, h, sub, first=first, k=k_true)  # its first stage: the qdd logged
             else:
                 y = measure(_rotor(x))
-                x = compliant.hold(gear, x, tau_in, h, sub)
+                x = compliant.hold(gear, x, tau, h, sub, on_links)
         except (ArithmeticError, ValueError) as exc:
             if isinstance(exc, ValueError) and "math domain" not in str(exc):
                 raise
@@ -295,6 +296,10 @@ def _sampled(
             break
 
     return _split(log)
+
+
+def _const(d: Vec3) -> Callable[[Vec3, Vec3], Vec3]:
+    return lambda q, qd: d
 
 
 def _rotor(x: Sequence[float]) -> tuple[float, ...]:

@@ -7,6 +7,7 @@ engine's executor (Dask distributed's ``Client.get_executor()``, ``--executor da
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -71,8 +72,8 @@ def worst_of(scenario: str, kind: str) -> Imperfection:
     if not found:
         kinds = sorted({i.kind for i in imperfections(scenario)})
         raise ValueError(f"unknown imperfection {kind!r}: expected one of {', '.join(kinds)}")
-    if kind == "compliance":  # the mode the plain law rings up (docs/controller.md 8o)
-        return next(i for i in found if i.value == 300.0 and i.damping == 0.05)
+    if kind == "compliance":  # the lightest damped of the fastest mode below Nyquist (docs/controller.md 8o)
+        return max(found, key=lambda i: (i.value < 500.0, i.value, -i.damping))
     return found[-1]
 
 
@@ -183,8 +184,10 @@ def worst(rows: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
             v = r[m]
             if v is None:
                 continue
+            v = v if math.isfinite(v) else math.inf  # a diverged run (NaN) is the worst, not skipped
             if m not in w or v > w[m]["value"]:
-                w[m] = {"value": v, "at": {k: r[k] for k in ("hbar", "payload_kg", "friction", "quantize")}}
+                at = ("hbar", "payload_kg", "friction", "quantize", "imperfection")
+                w[m] = {"value": v, "at": {k: r[k] for k in at}}
     return out
 
 

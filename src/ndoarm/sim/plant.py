@@ -130,10 +130,17 @@ class SimPlant:
         self.last_disturbance = disturbance_at(self.disturbances, self.t)
 
     def _advance_compliant(self, tau: Vec3, n: int, h: float, extra: Extra | None) -> None:
+        """The motors' torque on the rotors; the disturbances and the stops on the links (eq. 2.3d)."""
         g = self.gear
         assert g is not None
+        k = STOP_STIFFNESS if extra is not None else 0.0
         for _ in range(n):
             d = disturbance_at(self.disturbances, self.t)
-            self.x = compliant.hold(g, self.x, (tau[0] + d[0], tau[1] + d[1], tau[2] + d[2]), h, 1, extra)  # type: ignore[arg-type]
+
+            def on_links(q: Vec3, qd: Vec3, d: Vec3 = d) -> Vec3:
+                e = extra(q, qd) if extra is not None else (0.0, 0.0, 0.0)
+                return (e[0] + d[0], e[1] + d[1], e[2] + d[2])
+
+            self.x = compliant.hold(g, self.x, tau, h, 1, on_links, k)  # type: ignore[arg-type]
             self.t += h
         self.last_disturbance = disturbance_at(self.disturbances, self.t)
