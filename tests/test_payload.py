@@ -47,7 +47,7 @@ def test_the_estimate_finds_the_missing_payload_and_the_model_takes_it_within_it
         q, qd, qdd = (tuple(rng.uniform(-1, 1) for _ in range(3)) for _ in range(3))
         y = regressor(est.u, q, qd, qdd)
         dhat = tuple(-(true - est.m) * y[j] + rng.gauss(0.0, 0.01) for j in range(3))
-        est.update(q, qd, qdd, dhat)
+        est.update(q, qd, RefSample(q, qd, qdd), dhat)
     assert est.m == pytest.approx(true, abs=0.01)
     est.reset()
     assert est.delta == 0.0 and est.m == pytest.approx(true, abs=0.01)  # what the model holds stays
@@ -55,7 +55,7 @@ def test_the_estimate_finds_the_missing_payload_and_the_model_takes_it_within_it
     for _ in range(3000):
         q, qd, qdd = (tuple(rng.uniform(-1, 1) for _ in range(3)) for _ in range(3))
         y = regressor(heavy.u, q, qd, qdd)
-        heavy.update(q, qd, qdd, tuple(-(true - heavy.m) * y[j] for j in range(3)))
+        heavy.update(q, qd, RefSample(q, qd, qdd), tuple(-(true - heavy.m) * y[j] for j in range(3)))
     assert heavy.m == 0.2  # never beyond the rating
 
 
@@ -110,3 +110,64 @@ def test_an_unannounced_payload_is_estimated_and_tracked_as_if_declared():
     assert plain["mse"][1] > 1e-6 and est["mse"][1] < plain["mse"][1] / 100.0
     assert est["stable"] and all(a < b for a, b in zip(est["mse"], lsmc["mse"], strict=True))
     assert math.isfinite(est["tv"][1])
+
+
+# --- found by a hostile review ---------------------------------------------------------------------------
+
+
+def _moving(rng):
+    q = tuple(rng.uniform(-1, 1) for _ in range(3))
+    qd = tuple(rng.choice((-1, 1)) * rng.uniform(0.2, 1.0) for _ in range(3))
+    return q, qd, tuple(rng.uniform(-1, 1) for _ in range(3))
+
+
+def test_nothing_is_learned_while_a_contacts_detector_rearms_or_from_a_transient(platform_arm):
+    rng = random.Random(11)
+    print("seed 11")
+    est = PayloadEstimator(PayloadConfig(estimate=True, max_kg=1.0), platform_arm, 1e-3)
+    est.reset(1.0, 1e-3)  # a contact reported: the detector re-arms in 1 s
+    for _ in range(999):
+        q, qd, qdd = _moving(rng)
+        est.update(q, qd, RefSample(q, qd, qdd), (0.0, -1.0, -0.5))  # the push goes on
+    assert est.delta == 0.0 and est.m == 0.0
+    q, qd, qdd = _moving(rng)
+    far = RefSample(tuple(x + 0.05 for x in q), qd, qdd)  # 50 mrad off the reference: a transient
+    est.wait = 0
+    est.update(q, qd, far, (0.0, -1.0, -0.5))
+    assert est.delta == 0.0
+
+
+def test_a_non_finite_sample_never_reaches_the_model(platform_arm):
+    rng = random.Random(13)
+    print("seed 13")
+    est = PayloadEstimator(PayloadConfig(estimate=True, max_kg=1.0, apply_s=0.001), platform_arm, 1e-3)
+    est.wait = 0
+    q, qd, qdd = _moving(rng)
+    est.update(q, qd, RefSample(q, qd, qdd), (0.0, math.nan, 0.0))
+    assert est.delta == 0.0 and est.m == 0.0 and math.isfinite(est.p)
+
+
+def test_the_rate_limit_holds_whatever_apply_s_is(platform_arm):
+    for apply_s in (1e-3, 1.5e-3, 0.05):
+        est = PayloadEstimator(PayloadConfig(estimate=True, max_kg=5.0, apply_s=apply_s), platform_arm, 1e-3)
+        est.wait = 10**9  # learning nothing: only the applications of a large estimate
+        est.delta = 4.0
+        q, qd, qdd = (0.0, 0.3, 0.3), (0.5, 0.5, 0.5), (0.0, 0.0, 0.0)
+        for _ in range(1000):
+            est.update(q, qd, RefSample(q, qd, qdd), (0.0, 0.0, 0.0))
+        assert est.m == pytest.approx(1.0, abs=0.06)  # max_rate 1 kg/s over 1 s
+    with pytest.raises(ConfigError, match=r"controller\.payload\.apply_s: shorter than a cycle"):
+        parse_controller({"payload": {"apply_s": 1e-4}})
+
+
+def test_an_enable_restarts_the_estimate_keeps_the_model_and_the_status_shows_it():
+    from ndoarm.control.payload import payload_summary
+
+    s = load_setup("platform")
+    c = make_controller(replace(s.controller, payload=PayloadConfig(estimate=True, max_kg=0.5)), s.arm)
+    c.payload.m, c.payload.delta, c.payload.wait = 0.3, 0.2, 0
+    c.reset(ArmState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    assert c.payload.delta == 0.0 and c.payload.wait > 0 and c.payload.m == 0.3
+    assert payload_summary(c) == {"model_kg": 0.3, "estimating": True}
+    d = make_controller(replace(s.controller, payload=PayloadConfig(start_kg=0.2, max_kg=0.5)), s.arm)
+    assert payload_summary(d) == {"model_kg": 0.2, "estimating": False}

@@ -130,6 +130,8 @@ class Controller(ABC):
             self.adapter.reset()  # what it learned stays
         if self.ripple is not None:
             self.ripple.reset()  # and here too
+        if self.payload is not None:
+            self.payload.reset()  # (the model keeps its payload: 8q)
         self.last_adaptations: list[Adaptation] = []
         self._qlast: Vec3 | None = None  # the last step's q (the ripple's interval midpoint, 8m)
         # u: the torques the observer and the prediction are fed (what was sent, minus the feed-forward)
@@ -190,19 +192,21 @@ class Controller(ABC):
         self.last_dhat, self.last_s = old.last_dhat, old.last_s
         if self.notch is not None and old.notch is not None and self.notch.c == old.notch.c:
             self.notch.s1, self.notch.s2 = list(old.notch.s1), list(old.notch.s2)  # 8o: the same filter
-        if self.payload is not None and old.payload is not None:  # 8q: the payload as estimated
-            self.payload.m, self.payload.delta, self.payload.p = (
-                old.payload.m,
-                old.payload.delta,
-                old.payload.p,
-            )
-            self.k = consts(self.payload.model())
+        if self.payload is not None and old.payload is not None:
+            self.carry_payload(old)
         if self.ripple is not None and old.ripple is not None:
             self.ripple.carry_from(old.ripple)  # 8m
             self._qlast = old._qlast
         if self.adapter and old.adapter and self.cfg.friction_ff == old.cfg.friction_ff and self.ff:
             self.adapter.coulomb = list(old.adapter.coulomb)  # the same friction, as learned (8k)
             self.ff = replace(self.ff, coulomb=tuple(old.adapter.coulomb))
+
+    def carry_payload(self, old: Controller) -> None:
+        """The payload as the old controller estimated it, into this one's model (8q)."""
+        p, o = self.payload, old.payload
+        assert p is not None and o is not None
+        p.m, p.delta, p.p, p.wait, p.n = o.m, o.delta, o.p, o.wait, o.n
+        self.k = consts(p.model())
 
     def saturate(self, tau: Vec3) -> Vec3:
         """Each joint's torque within +-torque_limit: min(max(tau, -lim), lim), as conditionals."""
@@ -313,10 +317,10 @@ class Controller(ABC):
             for ad in self.last_adaptations:
                 take_adaptation(self, ad, ref.qd[ad.joint])
         if self.payload is not None:  # eq. 8q
-            if self.last_contact is not None:
-                self.payload.reset()  # a contact is not payload
+            if self.last_contact is not None:  # a contact is not payload: nothing until the detector re-arms
+                self.payload.reset(self.cfg.contact.arm_s, self.dt)
             old = self.payload.m
-            if self.payload.update(q, qd, ref.qdd, dhat) is not None:  # D': the friction ff cancels F
+            if self.payload.update(q, qd, ref, dhat) is not None:  # D': the friction ff cancels F
                 take_payload(self, self.payload, old)
         return tau
 

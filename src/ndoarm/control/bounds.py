@@ -144,7 +144,7 @@ BOUNDS: dict[str, Bound] = {
     "payload.forget_s": Bound(0.0, 600.0, "CHOSEN", "s: slower than the observer", lo_open=True),
     "payload.apply_s": Bound(0.0, 10.0, "CHOSEN", "s: at least one cycle", lo_open=True),
     "payload.max_rate": Bound(0.0, 100.0, "CHOSEN", "kg/s", lo_open=True),
-    "payload.min_excitation": Bound(0.0, 1000.0, "CHOSEN", "N m/kg"),
+    "payload.min_excitation": Bound(0.0, 1000.0, "CHOSEN", "N m/kg", lo_open=True),
     "payload.p0": Bound(0.0, 1e6, "CHOSEN", "kg^2", lo_open=True),
     "notch.q": Bound(0.1, 10.0, "CHOSEN", "the notch's width f / q: 10 f to f / 10", lo_open=False),
 }

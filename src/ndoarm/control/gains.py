@@ -292,6 +292,8 @@ def parse_controller(d: Any, path: str = "controller", hbar: float = 0.98) -> Co
             f"the ripple feed-forward learns from the momentum observer (8m): needs observer.kind momentum,"
             f" got {c.observer.kind!r}",
         )
+    if c.payload.apply_s < c.period:
+        raise ConfigError(f"{path}.payload.apply_s", f"shorter than a cycle ({c.period:g} s)")
     if c.payload.start_kg > c.payload.max_kg:
         raise ConfigError(f"{path}.payload.start_kg", f"above payload.max_kg ({c.payload.max_kg:g} kg)")
     r = c.ripple_ff

@@ -11,7 +11,12 @@ estimate gives the regression
                                                  cancels the friction, 8i; qdd_d the reference's)
 
 A scalar recursive least squares estimates delta, with forgetting over ``forget_s``, updated only while
-|Y| is at least ``min_excitation`` (N m/kg: the pose and motion tell a payload). Every ``apply_s`` the
+|Y| is at least ``min_excitation`` (N m/kg: the pose and motion tell a payload), each joint's equation
+only while that joint slips (STICK_SPEED), only while the arm tracks (TRACK_ERROR), and not for WARM_S
+after a reset (an enable) or until a reported contact's detector has re-armed. Its variance is kept
+within ``p0``, and a non-finite estimate is reset. A steady external torque along gravity that lasts
+for seconds is indistinguishable from a payload and is learned as one, within ``max_kg``: the contact
+detector (8j) is what tells a push. Every ``apply_s`` the
 estimate goes into the model: m_hat += delta_hat within [0, ``max_kg``] (the arm's rating) and at most
 ``max_rate`` kg/s, delta_hat -> 0. The observer's estimate moves by +Y Delta at that sample, so that the
 law's torque does not jump (bumpless), and the observer starts a new interval (its momentum M0 qd
@@ -26,6 +31,11 @@ from typing import Any
 
 from ndoarm.control.model import ArmParams, Consts, Vec3, consts, coriolis_times, mass_times, terms
 from ndoarm.control.options import PayloadConfig
+
+WARM_S = 0.25  # CHOSEN: nothing learned this long after a reset (the observer converging: 50 of its
+# time constants at the default bandwidth)
+STICK_SPEED = 0.05  # rad/s, CHOSEN: a joint's equation is used only while it slips faster than this
+TRACK_ERROR = 0.01  # rad, CHOSEN: a sample is used only while every joint tracks within this
 
 
 def unit(nominal: ArmParams) -> Consts:
@@ -52,7 +62,9 @@ class PayloadEstimator:
         self.p = cfg.p0
         self.lam = math.exp(-period / cfg.forget_s)
         self.every = max(1, round(cfg.apply_s / period))
-        self.step_max = cfg.max_rate * cfg.apply_s
+        self.step_max = cfg.max_rate * self.every * period  # kg per application: max_rate
+        self.warm = round(WARM_S / period)
+        self.wait = self.warm
         self.n = 0
         self.last_y: Vec3 = (0.0, 0.0, 0.0)
 
@@ -60,23 +72,32 @@ class PayloadEstimator:
         """The nominal model with the payload as estimated."""
         return replace(self.base, payload_mass=self.base.payload_mass + self.m)
 
-    def reset(self) -> None:
-        """A contact reported, or a new start: what the model holds stays, the running estimate goes."""
+    def reset(self, hold_s: float = WARM_S, period: float | None = None) -> None:
+        """A new start (an enable), or a contact reported: the running estimate goes and nothing is learned
+        for ``hold_s`` (the observer converging; a contact's detector re-arming); what the model holds
+        stays (``ndoctl status`` shows it)."""
         self.delta, self.p = 0.0, self.cfg.p0
+        self.wait = self.warm if period is None else max(self.warm, round(hold_s / period))
 
-    def update(self, q: Vec3, qd: Vec3, qdd_ref: Vec3, dhat: Vec3) -> float | None:
-        """One sample (D_hat less the friction feed-forward). Returns the model's new payload when it
-        is to change now (the caller rebuilds the model), else None."""
-        y = regressor(self.u, q, qd, qdd_ref)
+    def update(self, q: Vec3, qd: Vec3, ref: Any, dhat: Vec3) -> float | None:
+        """One sample (``ref``: the RefSample; D_hat'). Returns the model's new payload when it is to
+        change now (the caller rebuilds the model), else None. A joint's equation is used only while it
+        and its reference slip faster than STICK_SPEED (near rest the observer holds the stuck friction,
+        not a payload); a sample only while every joint tracks within TRACK_ERROR (not a transient)."""
+        y = regressor(self.u, q, qd, ref.qdd)
         self.last_y = y
-        yy = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
-        if yy >= self.cfg.min_excitation**2 and all(math.isfinite(x) for x in dhat):
-            # scalar RLS on -D_hat = Y delta (three equations a sample, one unknown)
-            e = (-dhat[0] - y[0] * self.delta) * y[0] + (-dhat[1] - y[1] * self.delta) * y[1]
-            e += (-dhat[2] - y[2] * self.delta) * y[2]
-            g = self.p / (self.lam + self.p * yy)
-            self.delta += g * e
-            self.p = (self.p - g * yy * self.p) / self.lam
+        if self.wait:
+            self.wait -= 1
+        elif all(abs(a - b) <= TRACK_ERROR for a, b in zip(q, ref.q, strict=True)):
+            w = [abs(qd[j]) >= STICK_SPEED and abs(ref.qd[j]) >= STICK_SPEED for j in (0, 1, 2)]
+            yy = sum(y[j] * y[j] for j in (0, 1, 2) if w[j])
+            if yy >= self.cfg.min_excitation**2:
+                e = sum((-dhat[j] - y[j] * self.delta) * y[j] for j in (0, 1, 2) if w[j])
+                g = self.p / (self.lam + self.p * yy)  # scalar RLS on -D_hat = Y delta
+                self.delta += g * e
+                self.p = min(self.cfg.p0, (self.p - g * yy * self.p) / self.lam)  # no windup past p0
+                if not (math.isfinite(self.delta) and math.isfinite(self.p)):
+                    self.reset()  # a non-finite D_hat or state never reaches the model
         self.n += 1
         if self.n % self.every:
             return None
@@ -99,3 +120,10 @@ def take_payload(c: Any, est: PayloadEstimator, old: float) -> None:
         for j in (0, 1, 2):
             obs.shift(j, y[j] * d)
         obs.primed = False
+
+
+def payload_summary(c: Any) -> dict[str, object]:
+    """The payload the model holds (declared, or as estimated: 8q), for the daemon's status."""
+    est = c.payload
+    declared = c.cfg.payload.start_kg
+    return {"model_kg": declared if est is None else est.m, "estimating": est is not None}

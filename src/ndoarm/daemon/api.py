@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ndoarm.control.adapt import friction_summary
+from ndoarm.control.payload import payload_summary
 from ndoarm.daemon.errors import RequestError
 from ndoarm.daemon.gains import change
 from ndoarm.daemon.machine import Event
@@ -189,6 +190,7 @@ class RequestApi:
             "motor_fault_replies": list(c.motor_faults),
             "faults": self.safety.counters.faults,
             "friction_ff": friction_summary(self.controller),
+            "payload": payload_summary(self.controller),
             "feedback": {
                 "stale_cycles": self.safety.counters.stale_cycles,
                 "predicted_cycles": self.safety.counters.predicted_cycles,

@@ -86,6 +86,8 @@ class GainDesk:
         new_cfg: ControllerConfig = a["config"]
         old = self.d.controller
         new = make_controller(new_cfg, self.d.cfg.arm, reply_lsb=reply_lsb(self.d.cfg.joints))
+        if new.payload is not None and old.payload is not None:  # the model with its payload (8q), before
+            new.carry_payload(old)  # the torque check below
         why = self._saturates(new, old)
         if why is not None:
             raise RequestError("bad_argument", f"gains: {why}; refused, nothing changed")
