@@ -151,8 +151,8 @@ def identify_friction(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str,
 
 def identify_ripple(arm: Any, cfg: Any, args: argparse.Namespace) -> dict[str, Any]:
     """Slow sweeps of each joint; the ripple at its periods per revolution (identify/ripple.py)."""
-    from ndoarm.identify.friction import SETTLE_S, sweep
-    from ndoarm.identify.ripple import cruise_rows, fit_ripple, gravity_less
+    from ndoarm.identify.friction import SETTLE_S, cruise_rows, gravity_less, sweep
+    from ndoarm.identify.ripple import fit_ripple
 
     hold = _held(arm)
     nominal = cfg.arm.scaled(cfg.controller.hbar)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ndoarm.control.model import ArmParams, Terms, consts, terms
+from ndoarm.control.model import ArmParams, consts, terms
 
 RAMP_ACCEL = 2.0  # rad/s^2, CHOSEN: the peak acceleration of the cosine ramps
 MIN_RAMP_S = 0.2  # CHOSEN
@@ -111,24 +111,32 @@ def cruise_torque(
     """mean(tau_j - G0_j(q)) over the telemetry rows of the cruise at reference velocity v (the longest
     run of rows with qd_ref_j = v), SETTLE_S left out at both ends so both passes cover the same
     positions."""
+    m = cruise_rows(t, qd_ref, joint, v, SETTLE_S)
+    if np.count_nonzero(m) < 10:
+        raise ValueError(f"joint {joint}: only {np.count_nonzero(m)} rows at {v:g} rad/s after settling")
+    return float(gravity_less(tau[m], q[m], joint, nominal).mean())
+
+
+def gravity_less(tau: np.ndarray, q: np.ndarray, joint: int, nominal: ArmParams) -> np.ndarray:
+    """tau_j - G0_j(q) per row."""
+    if joint == 0:
+        return tau[:, 0].astype(float)
+    k = consts(nominal)
+    g = np.array([terms(k, x[1], x[2])[7 if joint == 1 else 8] for x in q])
+    return tau[:, joint] - g
+
+
+def cruise_rows(t: np.ndarray, qd_ref: np.ndarray, joint: int, v: float, settle: float) -> np.ndarray:
+    """The rows of the cruise at reference velocity v (its longest run), ``settle`` left out at both ends."""
     on = np.abs(qd_ref[:, joint] - v) <= 1e-6 * max(1.0, abs(v))
     edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
-    runs = list(zip(edges[::2], edges[1::2], strict=True))
-    if not runs:
+    if edges.size == 0:
         raise ValueError(f"joint {joint}: no telemetry at the cruise speed {v:g} rad/s")
+    runs = list(zip(edges[::2], edges[1::2], strict=True))
     a, b = max(runs, key=lambda r: r[1] - r[0])
     m = np.zeros(t.size, bool)
     m[a:b] = True
-    m &= (t >= t[a] + SETTLE_S) & (t <= t[b - 1] - SETTLE_S)
-    if np.count_nonzero(m) < 10:
-        raise ValueError(f"joint {joint}: only {np.count_nonzero(m)} rows at {v:g} rad/s after settling")
-    k = consts(nominal)
-    g = np.array([_gravity(terms(k, x[1], x[2]), joint) for x in q[m]])
-    return float((tau[m, joint] - g).mean())
-
-
-def _gravity(t: Terms, joint: int) -> float:
-    return 0.0 if joint == 0 else (t.G2 if joint == 1 else t.G3)
+    return m & (t >= t[a] + settle) & (t <= t[b - 1] - settle)
 
 
 def fit(speeds: list[float], h: list[float]) -> tuple[float, float, float]:

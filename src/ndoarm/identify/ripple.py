@@ -20,31 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ndoarm.control.model import ArmParams, consts, terms
-
 MIN_PERIODS = 3.0  # CHOSEN: the ripple's periods the cruises must cover for a fit
-
-
-def gravity_less(tau: np.ndarray, q: np.ndarray, joint: int, nominal: ArmParams) -> np.ndarray:
-    """tau_j - G0_j(q) per row."""
-    if joint == 0:
-        return tau[:, 0].astype(float)
-    k = consts(nominal)
-    g = np.array([terms(k, x[1], x[2])[7 if joint == 1 else 8] for x in q])
-    return tau[:, joint] - g
-
-
-def cruise_rows(t: np.ndarray, qd_ref: np.ndarray, joint: int, v: float, settle: float) -> np.ndarray:
-    """The rows of the cruise at reference velocity v (its longest run), ``settle`` left out at both ends."""
-    on = np.abs(qd_ref[:, joint] - v) <= 1e-6 * max(1.0, abs(v))
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
-    if edges.size == 0:
-        raise ValueError(f"joint {joint}: no telemetry at the cruise speed {v:g} rad/s")
-    runs = list(zip(edges[::2], edges[1::2], strict=True))
-    a, b = max(runs, key=lambda r: r[1] - r[0])
-    m = np.zeros(t.size, bool)
-    m[a:b] = True
-    return m & (t >= t[a] + settle) & (t <= t[b - 1] - settle)
 
 
 def fit_ripple(q: np.ndarray, v: np.ndarray, y: np.ndarray, n: float) -> tuple[float, float, float]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -11,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+
+from ndoarm.offline.metrics import nan_as_inf
 
 if TYPE_CHECKING:
     from ndoarm.offline.trace import Trace
@@ -110,10 +111,6 @@ SWEEP_PLOTS = (("mse_after_1s", "MSE after 1 s (rad²)"), ("torque_tv", "torque 
 SWEEP_FACTORS = (("hbar", "hbar"), ("payload_kg", "payload (kg)"), ("friction", "plant friction ×"))
 
 
-def _nan_inf(v: float) -> float:
-    return math.inf if v != v else v
-
-
 def sweep_figure(rows: list[dict], path: Path) -> Path:
     """Each metric's worst case per controller against each factor (worst over the other factors and
     over quantization on / off), one line per scenario / controller, log scale."""
@@ -128,7 +125,7 @@ def sweep_figure(rows: list[dict], path: Path) -> Path:
                 if len(xs) < 2:
                     continue
                 # a diverged run's NaN counts as the worst (max() would keep or drop it by order)
-                ys = [max(_nan_inf(r[m]) for r in mine if r[f] == x) for x in xs]
+                ys = [max(nan_as_inf(r[m]) for r in mine if r[f] == x) for x in xs]
                 ax.plot(xs, ys, marker="o", label=key, color=f"C{n % 10}")
             ax.set_yscale("log")
             ax.set_xlabel(flabel)

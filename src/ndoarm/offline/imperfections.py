@@ -7,7 +7,6 @@ controllers. ``ndoctl simulate --imperfections`` writes the table."""
 
 from __future__ import annotations
 
-import math
 import statistics
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -18,7 +17,7 @@ from ndoarm.control.bounds import BOUNDS
 from ndoarm.control.compliant import from_mode, link_inertia
 from ndoarm.control.model import Vec3
 from ndoarm.control.options import BacklashConfig, PayloadConfig, RippleFfConfig
-from ndoarm.offline.metrics import metrics
+from ndoarm.offline.metrics import metrics, nan_as_inf
 from ndoarm.offline.response import mse_after, reversal
 from ndoarm.offline.scenario import SimSetup, load_setup
 from ndoarm.offline.simulate import late_pattern, simulate
@@ -177,7 +176,7 @@ def table(
         rs = runs[i * seeds : (i + 1) * seeds]
 
         def med(name: str, rs: list[dict[str, Any]] = rs) -> list[float]:  # a diverged run's NaN: the worst
-            return [statistics.median(_nan_inf(r[name][j]) for r in rs) for j in range(3)]
+            return [statistics.median(nan_as_inf(r[name][j]) for r in rs) for j in range(3)]
 
         row = {
             "scenario": s,
@@ -194,10 +193,6 @@ def table(
         if progress:
             progress(f"{s} {imp.name} {c}: MSE " + " ".join(f"{x:.2e}" for x in row["mse"]))
     return rows
-
-
-def _nan_inf(v: float) -> float:
-    return math.inf if v != v else v
 
 
 def ahead(

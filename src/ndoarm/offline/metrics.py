@@ -17,6 +17,11 @@ STEP_HORIZON_S = 0.2  # CHOSEN: settling/overshoot are judged over this long aft
 SETTLE_BAND = 0.05  # 5 % settling (decision 7)
 
 
+def nan_as_inf(v: float) -> float:
+    """A diverged run's NaN as the worst value (max() and the median would keep or drop it by order)."""
+    return math.inf if v != v else v
+
+
 def _step_response(tr: Trace, j: int) -> tuple[float, float] | None:
     """5 % settling time (s) and overshoot (% of the jump) of D_hat after the disturbance step near
     1.57 s; None when there is no observer or no step.
