@@ -4,6 +4,8 @@ through reset (+ home) without a restart. A motor power cycle mid-run also unhom
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from ndoarm.daemon import RequestError
@@ -19,10 +21,13 @@ PASSIVE, BUS_OFF, RESTARTED, ACTIVE = 0, 1, 2, 4
 
 def _faulted_within_3_cycles_with_zero_torque(r, n0: int, start: str, silent: bool = False) -> None:
     """``silent``: the injection silenced the motors; the cycle in flight then is answered by nobody, so
-    the 3 cycles count from the first whose read found no reply."""
+    the 3 cycles count from the first whose read found no reply. A power cut that lands between two
+    joints' replies leaves the first joint one reply younger (ages [2, 3, 3]): the fault then names the
+    first joint at the limit, which is as right, so a silent case takes either reply_timeout reason."""
     d = r.daemon
     r.wait(lambda d: d.state == State.FAULT, "the fault", timeout=60)
-    assert d.fault_reason.startswith(start), d.fault_reason
+    between = silent and re.match(r"reply_timeout: joint \d missed \d+ replies in a row", d.fault_reason)
+    assert d.fault_reason.startswith(start) or between, d.fault_reason
     k_inject = round(r.sim.last_inject_t / d.T) - 1  # the arm's clock runs one period ahead of the daemon's
     assert d.fault_k - k_inject - (1 if silent else 0) <= 3, (d.fault_k, k_inject)
     print(f"{start}: FAULT {d.fault_k - k_inject} cycles after the injection")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 
 import can
@@ -82,7 +83,10 @@ def _faulted_in_3_cycles(hil, n0: int, reason: str, evidence, silent: bool = Fal
     """``silent``: the motors went quiet; the cycle in flight is answered by nobody, so the 3 cycles
     count from the first whose read found no reply (evidence: the last reply)."""
     st = hil.wait_state("FAULT", WAIT)
-    assert st["fault"].startswith(reason), st["fault"]
+    # silent: a cut between two joints' replies leaves the first one reply younger, and the fault then
+    # names the first joint at the limit (as right: the cycles are counted below either way)
+    between = silent and re.match(r"reply_timeout: joint \d missed \d+ replies in a row", st["fault"])
+    assert st["fault"].startswith(reason) or between, st["fault"]
     seen = hil.spy_caught_up()
     # silent: the last reply can come before n0 (the spy had caught up, and the motors went quiet before
     # the daemon's next command: seen once in a clean-clone run), so look back over the last few cycles
