@@ -222,7 +222,7 @@ def test_the_compensation_puts_the_link_on_the_flank_the_models_torque_loads():
     from ndoarm.control.model import Terms
 
     t = Terms(1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, -1.0)  # G2 > 0 loads joint 2 up, G3 < 0 joint 3 down
-    c = BacklashComp((2e-3, 2e-3, 2e-3), (0.01, 0.01, 0.01))
+    c = BacklashComp((2e-3, 2e-3, 2e-3), (0.01, 0.01, 0.01), 1e-3)
     q = c.link((0.5, 0.5, 0.5), t, (0.0, 0.0, 0.0), (3.0, 0.0, 0.0))
     assert q == pytest.approx((0.499, 0.499, 0.501), abs=1e-12)  # joint 1 by its acceleration
     assert parse_controller({}).backlash.play == (0.0, 0.0, 0.0)

@@ -77,6 +77,46 @@ def test_the_model_takes_a_new_payload_without_a_torque_jump():
     assert jump < 0.05 * 0.2 * max(abs(x) for x in g)  # the D_hat moved with the model: no jump
 
 
+@pytest.mark.parametrize("kind", ["momentum", "paper"])
+def test_a_model_change_neither_skips_the_observers_next_interval_nor_biases_it(kind):
+    """Found on paper-sim with 1 mrad of backlash: each time the model took a new payload the observer
+    restarted its interval, and there that set off excursions of up to 12 mrad on the shoulder. The
+    observer's last sample is rebased on the new model instead: at rest, holding the new model's
+    gravity, the next interval's D_bar is zero (it would be half the gravity's change unrebased)."""
+    s = load_setup("platform")
+    pc = PayloadConfig(estimate=True, max_kg=0.5, apply_s=0.001, max_rate=200.0, min_excitation=1000.0)
+    obs = replace(s.controller.observer, kind=kind)
+    c = make_controller(replace(s.controller, payload=pc, observer=obs), s.arm)
+    q, qd = (0.1, 0.5, -0.4), (0.0, 0.0, 0.0)
+    ref = RefSample(q, qd, (0.0, 0.0, 0.0))
+    c.reset(ArmState(q, qd))
+    for _ in range(5):
+        c.step(ArmState(q, qd), ref)
+    c.payload.delta = 0.2
+    c.step(ArmState(q, qd), ref)  # the model takes 0.2 kg here
+    assert c.payload.m == pytest.approx(0.2)
+    t = terms(c.k, q[1], q[2])
+    o = c.observer
+    if kind == "momentum":
+        o.update(t, coriolis_times(t, qd, qd), qd, (0.0, t.G2, t.G3), c.dt)
+        assert o.dbar is not None  # the interval was closed
+        assert max(abs(x) for x in o.dbar) < 1e-9, o.dbar
+    else:  # the paper's observer: its last sample's C0 qd + G0 is the new model's
+        assert o.primed and (o.h1, o.h2, o.h3) == pytest.approx((0.0, t.G2, t.G3), abs=1e-12)
+
+
+def test_with_backlash_the_payload_estimate_costs_the_tracking_nothing():
+    """Paper-sim, 1 mrad of play on every joint, its true payload 0: with the payload estimated (8q) as
+    well as the play compensated (8p) every joint tracks about as with 8p alone. Within 5x: the play's
+    episodes move a joint's MSE by about 3x between runs; before the rebase the shoulder and elbow were
+    83x and 36x worse over these 6 s."""
+    imp = Imperfection("backlash 1 mrad", "backlash", 1e-3)
+    blc = run_one(("paper-sim", imp, "ndo-bgftsmc+blc", 0, 6.0))
+    both = run_one(("paper-sim", imp, "ndo-bgftsmc+blc+pay", 0, 6.0))
+    print("MSE 8p", blc["mse"], "8p + 8q", both["mse"])
+    assert both["stable"] and all(b <= 5.0 * a for a, b in zip(blc["mse"], both["mse"], strict=True))
+
+
 def test_a_declared_payload_is_in_the_model_and_the_keys_are_checked():
     s = load_setup("platform")
     c = make_controller(replace(s.controller, payload=PayloadConfig(start_kg=0.3, max_kg=0.5)), s.arm)

@@ -116,7 +116,7 @@ class Controller(ABC):
                 raise ValueError("controller.ripple_ff learns from the momentum observer (8m): kind momentum")
             self.ripple = RippleLearner(cfg.ripple_ff, cfg.period)
         bl = cfg.backlash  # eq. 8p
-        self.backlash = BacklashComp(bl.play, bl.torque_band) if any(bl.play) else None
+        self.backlash = BacklashComp(bl.play, bl.torque_band, self.dt) if any(bl.play) else None
         n = cfg.notch  # eq. 8o
         self.notch = Notch(n.frequency_hz, n.q, cfg.period) if any(n.frequency_hz) else None
         self.reset()
@@ -132,6 +132,8 @@ class Controller(ABC):
             self.ripple.reset()  # and here too
         if self.payload is not None:
             self.payload.reset()  # (the model keeps its payload: 8q)
+        if self.backlash is not None:
+            self.backlash.reset()
         self.last_adaptations: list[Adaptation] = []
         self._qlast: Vec3 | None = None  # the last step's q (the ripple's interval midpoint, 8m)
         # u: the torques the observer and the prediction are fed (what was sent, minus the feed-forward)
@@ -320,7 +322,8 @@ class Controller(ABC):
             if self.last_contact is not None:  # a contact is not payload: nothing until the detector re-arms
                 self.payload.reset(self.cfg.contact.arm_s, self.dt)
             old = self.payload.m
-            if self.payload.update(q, qd, ref, dhat) is not None:  # D': the friction ff cancels F
+            settled = self.backlash is None or self.backlash.settled()  # no joint in its play (8p)
+            if self.payload.update(q, qd, ref, dhat, settled) is not None:  # D': the ff cancels F
                 take_payload(self, self.payload, old)
         return tau
 

@@ -61,6 +61,14 @@ class MomentumObserver:
         """Move the estimate of one joint by delta (both stages), e.g. with the feed-forward (8k)."""
         self.d1, self.d2 = bump(self.d1, joint, delta), bump(self.d2, joint, delta)
 
+    def rebase(self, t: Terms, cqd: Vec3, qd: Vec3) -> None:
+        """The model changed (a payload taken, 8q): the last sample's momentum and C0^T qd - G0 again, on
+        the new terms t at that sample, so that the next interval closes on one model (no restart)."""
+        m11, m22, m23, m33 = t.m11, t.m22, t.m23, t.m33
+        v1, v2, v3 = qd
+        self.mom = (m11 * v1, m22 * v2 + m23 * v3, m23 * v2 + m33 * v3)
+        self.h = _ctqd_minus_g(t, cqd, qd)
+
     def estimate(self, qd: Vec3 | None = None) -> Vec3:
         return self.d2 if self.second else self.d1
 

@@ -87,6 +87,11 @@ class NDO:
             return x, x, n22, n23, x, n22 + n23, n23 + n33
         return x, 0.0, n22, n23, 0.0, n23, n33
 
+    def rebase(self, t: Terms, cqd: Vec3, qd: Vec3) -> None:
+        """The model changed (a payload taken, 8q): the last sample's C0 qd + G0 again, on the new terms
+        t at that sample (``qd`` is that sample's, as stored), so the next interval closes on one model."""
+        self.h1, self.h2, self.h3 = cqd[0], cqd[1] + t.G2, cqd[2] + t.G3
+
     def update(self, t: Terms, cqd: Vec3, qd: Vec3, tau: Vec3, dt: float) -> None:
         """Take a new sample (nominal terms t, C0(q,qd) qd and the velocity qd at it) and advance the
         estimate over the interval since the previous sample, during which ``tau`` acted (eq. 8d)."""

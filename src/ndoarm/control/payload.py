@@ -67,6 +67,7 @@ class PayloadEstimator:
         self.wait = self.warm
         self.n = 0
         self.last_y: Vec3 = (0.0, 0.0, 0.0)
+        self.last_state: tuple[Vec3, Vec3] = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     def model(self) -> ArmParams:
         """The nominal model with the payload as estimated."""
@@ -79,16 +80,17 @@ class PayloadEstimator:
         self.delta, self.p = 0.0, self.cfg.p0
         self.wait = self.warm if period is None else max(self.warm, round(hold_s / period))
 
-    def update(self, q: Vec3, qd: Vec3, ref: Any, dhat: Vec3) -> float | None:
+    def update(self, q: Vec3, qd: Vec3, ref: Any, dhat: Vec3, settled: bool = True) -> float | None:
         """One sample (``ref``: the RefSample; D_hat'). Returns the model's new payload when it is to
         change now (the caller rebuilds the model), else None. A joint's equation is used only while it
         and its reference slip faster than STICK_SPEED (near rest the observer holds the stuck friction,
-        not a payload); a sample only while every joint tracks within TRACK_ERROR (not a transient)."""
+        not a payload); a sample only while every joint tracks within TRACK_ERROR (not a transient) and
+        ``settled``: no joint in its play (8p: the teeth's crossing is not a payload)."""
         y = regressor(self.u, q, qd, ref.qdd)
-        self.last_y = y
+        self.last_y, self.last_state = y, (q, qd)  # (the sample the observer took this step)
         if self.wait:
             self.wait -= 1
-        elif all(abs(a - b) <= TRACK_ERROR for a, b in zip(q, ref.q, strict=True)):
+        elif settled and all(abs(a - b) <= TRACK_ERROR for a, b in zip(q, ref.q, strict=True)):
             w = [abs(qd[j]) >= STICK_SPEED and abs(ref.qd[j]) >= STICK_SPEED for j in (0, 1, 2)]
             yy = sum(y[j] * y[j] for j in (0, 1, 2) if w[j])
             if yy >= self.cfg.min_excitation**2:
@@ -112,14 +114,18 @@ class PayloadEstimator:
 
 def take_payload(c: Any, est: PayloadEstimator, old: float) -> None:
     """The model takes the new payload estimate bumplessly (8q): its constants, and the observer's D_hat
-    moved by +Y (m_new - m_old) at the last sample; the observer starts a new interval."""
+    moved by +Y (m_new - m_old) at the last sample, whose terms the observer takes again on the new
+    model (``rebase``: its next interval closes on one model, and is not skipped: a restart at every
+    application set off excursions with backlash)."""
     c.k = consts(est.model())
     y, d = est.last_y, est.m - old
     obs = c.observer
     if obs is not None:
         for j in (0, 1, 2):
             obs.shift(j, y[j] * d)
-        obs.primed = False
+        q, qd = est.last_state
+        t = terms(c.k, q[1], q[2])
+        obs.rebase(t, coriolis_times(t, qd, qd), qd)
 
 
 def payload_summary(c: Any) -> dict[str, object]:
