@@ -8,7 +8,15 @@ from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 PURE = ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor", "ndoarm.identify")
-IO = ("ndoarm.daemon", "ndoarm.bus", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.sim", "ndoarm.cli")
+IO = (
+    "ndoarm.daemon",
+    "ndoarm.bus",
+    "ndoarm.ipc",
+    "ndoarm.telemetry",
+    "ndoarm.sim",
+    "ndoarm.cli",
+    "ndoarm.ros2",
+)
 MAX_FILE_LINES = 350
 MAX_BASES = 2  # a class with more bases is a long class cut into mixins: model the concept instead
 
@@ -115,7 +123,7 @@ def test_no_class_has_more_than_two_bases():
 LAYERS = (  # docs/architecture.md, top to bottom: a module may import its own layer and the ones above
     ("ndoarm", "ndoarm.config", "ndoarm.logs"),
     ("ndoarm.control", "ndoarm.trajectory", "ndoarm.motor", "ndoarm.identify"),
-    ("ndoarm.bus", "ndoarm.bus_fast", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.client"),
+    ("ndoarm.bus", "ndoarm.bus_fast", "ndoarm.ipc", "ndoarm.telemetry", "ndoarm.client", "ndoarm.ros2"),
     ("ndoarm.sim",),
     ("ndoarm.offline",),
     ("ndoarm.daemon",),

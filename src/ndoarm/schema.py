@@ -26,6 +26,7 @@ from ndoarm.daemon.timing import TimingConfig
 from ndoarm.ipc.settings import IpcConfig
 from ndoarm.motor.joints import JointEntry, JointMap, joints_of
 from ndoarm.offline.scenario import ScenarioConfig, load_setup
+from ndoarm.ros2.config import Ros2Config
 from ndoarm.sim.config import BusConfig, SimConfig
 
 Joints3 = tuple[JointEntry, JointEntry, JointEntry]
@@ -58,6 +59,7 @@ class ConfigFile:
     ipc: Annotated[IpcConfig | None, Key("the control socket")] = None
     homing: Annotated[HomingSection | None, Key("how each joint's absolute angle is found")] = None
     streaming: Annotated[StreamingConfig | None, Key("streaming setpoints")] = None
+    ros2: Annotated[Ros2Config | None, Key("ndod on ROS 2 (DDS): topics, services; null: off")] = None
     note: Annotated[str | None, Key("free text")] = None
 
 

@@ -145,6 +145,7 @@ SECTIONS = (
     "ipc",  # ipc/__init__.py
     "homing",  # daemon/homing_config.py
     "streaming",  # daemon/streaming.py
+    "ros2",  # ros2/config.py
     "note",  # free text
 )
 

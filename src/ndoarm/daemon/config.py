@@ -21,6 +21,7 @@ from ndoarm.daemon.safety_config import SafetyConfig, parse_safety, with_motor_d
 from ndoarm.daemon.streaming import StreamingConfig, parse_streaming
 from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
+from ndoarm.ros2.config import Ros2Config, parse_ros2
 from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
 from ndoarm.telemetry.live import LiveConfig, PlotJugglerConfig
 
@@ -41,6 +42,7 @@ class DaemonConfig:
     homing: HomingConfig = field(default_factory=HomingConfig)
     live: PlotJugglerConfig | None = None  # telemetry.live.plotjuggler: a UDP JSON stream, opt-in
     streaming: StreamingConfig = field(default_factory=StreamingConfig)
+    ros2: Ros2Config | None = None  # ros2: ndod on a ROS 2 system's DDS, opt-in (ros2/)
 
 
 END_POLICIES = ("stop", "refuse")
@@ -144,4 +146,5 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         homing=parse_homing(raw.get("homing"), joints, safety.torque_limit),
         live=tel.live.plotjuggler,
         streaming=parse_streaming(raw.get("streaming")),
+        ros2=parse_ros2(raw.get("ros2")),
     )

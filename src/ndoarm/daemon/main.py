@@ -140,6 +140,24 @@ def _open_bus(cfg: DaemonConfig, log: Any, truth_rows: int = EMBEDDED_TRUTH_ROWS
     return EmbeddedBus(b.channel, make_arm)
 
 
+def _start_ros2(d: Daemon, handler: Handler, server: Server, log: Any) -> None:
+    """The ROS 2 bridge in the service process (ros2/bridge.py); a failure to open DDS is logged and
+    shown in ``stats`` (ros2.error): ndod goes on without it, on its socket."""
+    from ndoarm.ros2.bridge import Ros2Bridge
+
+    c = d.cfg.ros2
+    assert c is not None
+    bridge = Ros2Bridge(c, handler, d.ring, tuple(j.name for j in d.cfg.joints), log)
+    handler.ros2 = bridge
+    try:
+        bridge.start(server.stopped)
+    except Exception as exc:  # no cyclonedds, no such interface, a bad domain: said, not fatal
+        bridge.counters["error"] = f"{type(exc).__name__}: {exc}"
+        log.error("ros2_failed", error=bridge.counters["error"])
+        return
+    log.info("ros2_started", domain_id=c.domain_id, interface=c.interface, joint_states=c.joint_states)
+
+
 def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sdir: Path | None) -> int:
     """Fork the service process (before any thread exists); the loop keeps its end of the pipes."""
     ctrl_loop, ctrl_svc = multiprocessing.Pipe(duplex=True)
@@ -158,6 +176,8 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sd
                 log.info(
                     "telemetry_live", to=f"{d.cfg.live.host}:{d.cfg.live.port}", rate_hz=d.cfg.live.rate_hz
                 )
+            if d.cfg.ros2 is not None:
+                _start_ros2(d, handler, server, log)
             server.handler = handler
             if cal_path is not None:
                 threading.Thread(

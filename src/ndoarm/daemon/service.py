@@ -61,6 +61,7 @@ class Handler:
         link.setpoint_gap_s = cfg.controller.period  # at most one setpoint reaches the loop per cycle
         self.state_dir = state_dir  # where `gains --save` writes (ndod's --state-dir)
         self.live: Any = None  # the PlotJuggler stream (telemetry/live.py), if configured
+        self.ros2: Any = None  # the ROS 2 bridge (ros2/bridge.py), if configured
         self.link = link
         self.ring = ring
         self.main_pid = main_pid
@@ -86,6 +87,8 @@ class Handler:
                 out["ipc"] = dict(self.server.counters)
             if self.live is not None:
                 out["telemetry_live"] = dict(self.live.counters)
+            if self.ros2 is not None:
+                out["ros2"] = {**self.ros2.counters, "refused": dict(self.ros2.counters["refused"])}
             out["setpoints_coalesced"] = self.link.sp_coalesced  # newer ones came before the loop took them
             out["setpoints_forwarded"] = self.link.sp_forwarded  # to the loop: at most one per period
             return out

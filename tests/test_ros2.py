@@ -1,0 +1,290 @@
+"""ndod on a ROS 2 system's DDS (issue 27, ros2/bridge.py). The test is a ROS 2 node of its own: its DDS
+types are written here from the ROS message definitions (not imported from ndoarm), and it speaks on the
+loopback with unicast discovery only (no multicast anywhere)."""
+
+import math
+from dataclasses import dataclass
+
+import pytest
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import float64, int32, int64, sequence, uint8, uint32, uint64
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+from ndoarm.config import ConfigError
+from ndoarm.ipc import Client
+from ndoarm.ros2.config import parse_ros2
+
+from .support import Ndod, until, wait_until
+
+DOMAIN = 42  # CHOSEN: a domain no other test uses
+LOOPBACK = (
+    "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name='lo'/></Interfaces>"
+    "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
+    "<Peers><Peer address='127.0.0.1'/></Peers></Discovery></Domain></CycloneDDS>"
+)
+
+# --- ROS 2 message definitions, as DDS types (pkg/msg/Type -> pkg::msg::dds_::Type_) -------------------
+
+
+@dataclass
+class Stamp(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Dur(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Hdr(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Stamp
+    frame_id: str
+
+
+@dataclass
+class JS(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
+    header: Hdr
+    name: sequence[str]
+    position: sequence[float64]
+    velocity: sequence[float64]
+    effort: sequence[float64]
+
+
+@dataclass
+class KV(IdlStruct, typename="diagnostic_msgs::msg::dds_::KeyValue_"):
+    key: str
+    value: str
+
+
+@dataclass
+class DS(IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticStatus_"):
+    level: uint8
+    name: str
+    message: str
+    hardware_id: str
+    values: sequence[KV]
+
+
+@dataclass
+class DA(IdlStruct, typename="diagnostic_msgs::msg::dds_::DiagnosticArray_"):
+    header: Hdr
+    status: sequence[DS]
+
+
+@dataclass
+class JTP(IdlStruct, typename="trajectory_msgs::msg::dds_::JointTrajectoryPoint_"):
+    positions: sequence[float64]
+    velocities: sequence[float64]
+    accelerations: sequence[float64]
+    effort: sequence[float64]
+    time_from_start: Dur
+
+
+@dataclass
+class JT(IdlStruct, typename="trajectory_msgs::msg::dds_::JointTrajectory_"):
+    header: Hdr
+    joint_names: sequence[str]
+    points: sequence[JTP]
+
+
+@dataclass
+class TrigReq(IdlStruct, typename="std_srvs::srv::dds_::Trigger_Request_"):  # rmw_cyclonedds' header first
+    guid: uint64
+    seq: int64
+    structure_needs_at_least_one_member: uint8
+
+
+@dataclass
+class TrigRep(IdlStruct, typename="std_srvs::srv::dds_::Trigger_Response_"):
+    guid: uint64
+    seq: int64
+    success: bool
+    message: str
+
+
+class Node:
+    """The test's DDS participant: ROS 2's default QoS, a deep reader history (nothing lost between takes)."""
+
+    def __init__(self) -> None:
+        self.domain = Domain(DOMAIN, LOOPBACK)
+        self.dp = DomainParticipant(DOMAIN)
+        reliable = Policy.Reliability.Reliable(duration(milliseconds=100))
+        self.qos = Qos(reliable, Policy.History.KeepLast(10))
+        self.deep = Qos(reliable, Policy.History.KeepLast(5000))
+        self.states = self.reader("rt/joint_states", JS)
+        self.diag = self.reader("rt/diagnostics", DA)
+        self.commands = self.writer("rt/joint_commands", JS)
+        self.trajectory = self.writer("rt/ndod/joint_trajectory", JT)
+        self.seq = 0
+        self.services = {
+            v: (self.writer(f"rq/ndod/{v}Request", TrigReq), self.reader(f"rr/ndod/{v}Reply", TrigRep))
+            for v in ("enable", "disable", "stop", "estop", "reset")
+        }
+
+    def reader(self, name: str, typ: type) -> DataReader:
+        return DataReader(self.dp, Topic(self.dp, name, typ, qos=self.qos), qos=self.deep)
+
+    def writer(self, name: str, typ: type) -> DataWriter:
+        return DataWriter(self.dp, Topic(self.dp, name, typ, qos=self.qos), qos=self.qos)
+
+    def matched(self, writer: DataWriter) -> bool:
+        return bool(writer.get_matched_subscriptions())
+
+    def next_state(self, timeout: float = 30.0) -> JS:
+        got: list[JS] = []
+        wait_until(lambda: bool(got.extend(self.states.take(N=5000)) or got), "a JointState", timeout)
+        return got[-1]
+
+    def call(self, verb: str) -> TrigRep:
+        w, r = self.services[verb]
+        wait_until(lambda: self.matched(w), f"the {verb} service")
+        self.seq += 1
+        w.write(TrigReq(0x1234, self.seq, 0))
+        got: list[TrigRep] = []
+        wait_until(lambda: any(x.seq == self.seq for x in (got.extend(r.take(N=10)) or got)), f"{verb} reply")
+        return next(x for x in got if x.seq == self.seq)
+
+
+@pytest.fixture(scope="module")
+def ros(tmp_path_factory):
+    d = Ndod(tmp_path_factory.mktemp("ros2"), yaml=f"ros2: {{domain_id: {DOMAIN}}}\n")
+    node = Node()
+    try:
+        yield d, node
+    finally:
+        d.stop()
+
+
+def _stats(d: Ndod) -> dict:
+    with Client(d.sock) as c:
+        return c.call("stats")["ros2"]
+
+
+def _refused(d: Ndod, reason: str) -> int:
+    return _stats(d)["refused"].get(reason, 0)
+
+
+def _command(node: Node, names, q, qd=()) -> None:
+    node.commands.write(JS(Hdr(Stamp(0, 0), ""), list(names), list(q), list(qd), []))
+
+
+NAMES = ["yaw", "shoulder", "elbow"]  # configs/sim.yaml's joints
+
+
+def test_joint_states_carry_the_configs_names_and_the_measured_angles(ros):
+    d, node = ros
+    m = node.next_state()
+    st = d.status()
+    assert list(m.name) == [j["name"] for j in st["joints"]] == NAMES
+    m = node.next_state()
+    st = d.status()  # the arm at rest: the newest message and the status agree
+    assert all(abs(a - j["q"]) < 2e-3 for a, j in zip(m.position, st["joints"], strict=True)), (m, st)
+    assert len(m.velocity) == len(m.effort) == 3 and m.header.stamp.sec > 1_700_000_000  # the system clock
+    diag: list[DA] = []
+    wait_until(lambda: bool(diag.extend(node.diag.take(N=10)) or diag), "a DiagnosticArray")
+    s = diag[-1].status[0]
+    values = {kv.key: kv.value for kv in s.values}
+    assert s.name == "ndod" and values["state"] == d.status()["state"] and "all_homed" in values
+
+
+def test_commands_stream_the_arm_and_their_end_brings_it_to_rest(ros):
+    d, node = ros
+    assert node.call("enable").success
+    st = d.wait_state("HOLD")
+    q0 = [j["q"] for j in st["joints"]]
+    wait_until(lambda: node.matched(node.commands), "the commands' reader")
+    target = q0[0] + 0.2
+    n = 150  # a smooth ramp, then the target held, as a ROS controller publishes it
+    path = [q0[0] + 0.2 * (3 * x * x - 2 * x**3) for x in (min(1.0, i / 100) for i in range(1, n + 1))]
+    for i, y in enumerate(path):  # each setpoint after the next JointState (paced by the arm, not a clock)
+        node.next_state()
+        _command(node, NAMES, [y, q0[1], q0[2]])
+        if i == 110:
+            st = d.status()  # still streaming, on the target
+            assert st["state"] == "STREAMING" and abs(st["joints"][0]["q"] - target) < 0.01, st["joints"][0]
+    assert _stats(d)["commands_accepted"] >= n
+    st = d.wait_status(lambda s: s["state"] == "HOLD", "the stream's end")  # no more setpoints: holdover
+    st = d.wait_status(lambda s: max(abs(j["qd"]) for j in s["joints"]) < 0.05, "the arm at rest")
+    assert abs(st["joints"][0]["q"] - target) < 0.01 and abs(st["joints"][2]["q"] - q0[2]) < 0.01
+
+
+def _bad(hold: list[float]) -> list[tuple[str, list[str], list[float]]]:
+    """(the reason counted, names, positions) of each bad message kind, from the held pose."""
+    y, s, e = hold
+    return [
+        ("names", ["yaw", "shoulder", "wrist"], [y, s, e]),
+        ("names", ["yaw", "shoulder"], [y, s]),  # one joint missing
+        ("shape", NAMES, [y, s]),
+        ("setpoint", NAMES, [math.nan, s, e]),
+        ("setpoint", NAMES, [5.0, s, e]),  # beyond the yaw's limit
+        ("setpoint", NAMES, [y + 0.3, s, e]),  # a step beyond streaming.max_step
+    ]
+
+
+def test_every_bad_message_is_refused_counted_and_moves_nothing(ros):
+    d, node = ros
+    hold = d.wait_state("HOLD")["hold_q"]
+    for reason, names, q in _bad(hold):
+        n = _refused(d, reason)
+        _command(node, names, q)
+        wait_until(lambda r=reason, n=n: _refused(d, r) > n, f"the {reason} refusal of {names} {q}")
+        st = d.wait_state("HOLD")  # a stream begun for it is ended at once: the reference never moved
+        refs = [j["q_ref"] for j in st["joints"]]
+        assert st["hold_q"] == hold and max(abs(a - b) for a, b in zip(refs, hold, strict=True)) < 1e-9
+    assert node.call("disable").success
+    d.wait_state("IDLE")
+    n = _refused(d, "state")
+    _command(node, NAMES, hold)
+    wait_until(lambda: _refused(d, "state") > n, "the wrong state's refusal")
+    assert d.status()["state"] == "IDLE"
+    rep = node.call("disable")  # IDLE already: the service says why, success false
+    assert not rep.success and "disable" in rep.message
+
+
+def test_a_joint_trajectory_message_is_loaded_and_run(ros):
+    d, node = ros
+    assert node.call("enable").success
+    st = d.wait_state("HOLD")
+    q0 = [j["q"] for j in st["joints"]]
+    end = [q0[0] - 0.1, q0[1], q0[2] + 0.1]
+    pts = [
+        JTP([*q0], [0.0] * 3, [], [], Dur(0, 0)),
+        JTP([*end], [0.0] * 3, [], [], Dur(1, 0)),
+    ]
+    wait_until(lambda: node.matched(node.trajectory), "the trajectory's reader")
+    n = _stats(d)["trajectories_started"]
+    node.trajectory.write(JT(Hdr(Stamp(0, 0), ""), NAMES, pts))
+    d.wait_status(lambda s: s["state"] == "RUNNING" and s["trajectory"] == "ros2", "the trajectory running")
+    st = d.wait_state("HOLD")
+    assert _stats(d)["trajectories_started"] == n + 1
+    assert all(abs(j["q"] - e) < 0.01 for j, e in zip(st["joints"], end, strict=True)), st["joints"]
+    n = _refused(d, "names")
+    node.trajectory.write(JT(Hdr(Stamp(0, 0), ""), ["a", "b", "c"], pts))
+    wait_until(lambda: _refused(d, "names") > n, "a trajectory with other joints refused")
+    assert until(lambda: d.status()["state"] == "HOLD", 1.0)
+
+
+@pytest.mark.parametrize(
+    "section, match",
+    [
+        ({"peers": ["10.0.0.7"]}, r"ros2\.peers: 10\.0\.0\.7 is not loopback"),
+        ({"interface": "eth0"}, r"ros2\.interface: eth0 is not lo"),
+        ({"joint_states": "joint_states"}, r"ros2\.joint_states: expected an absolute ROS 2 name"),
+        ({"joint_commands": "/a b"}, r"ros2\.joint_commands"),
+        ({"rate_hz": 2000}, r"ros2\.rate_hz"),
+        ({"domain_id": 233}, r"ros2\.domain_id"),
+        ({"interface": "lo'/><x"}, r"ros2\.interface: expected a network interface"),
+    ],
+)
+def test_a_bad_ros2_section_is_refused_naming_the_key(section, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_ros2(section)
+    assert parse_ros2(None) is None and parse_ros2({}).interface == "lo"
