@@ -226,6 +226,23 @@ def test_the_late_pattern_is_seeded_starts_on_time_and_late_at_its_rate():
     assert 0.19 < share < 0.21
 
 
+def test_the_late_pattern_bounded_in_a_row_is_what_the_daemon_runs_through():
+    """The table's late case: never 3 late in a row for one joint (the daemon FAULTs at
+    safety.max_missed_replies = 3 in a row), the same draws otherwise (0 keeps the unbounded pattern)."""
+    free, bounded = late_pattern(0.2, 5, 20_000), late_pattern(0.2, 5, 20_000, in_row=2)
+    longest = [0, 0, 0]
+    for j in range(3):
+        run = 0
+        for row in bounded:
+            run = 0 if row[j] else run + 1
+            longest[j] = max(longest[j], run)
+    assert longest == [2, 2, 2]
+    share = sum(not f for row in bounded for f in row) / (3 * len(bounded))
+    assert 0.18 < share < 0.2  # the free pattern's 0.2 less the draws that would have made a third
+    pairs = [(b, f) for rb, rf in zip(bounded, free, strict=True) for b, f in zip(rb, rf, strict=True)]
+    assert all(b == f or (b and not f) for b, f in pairs)  # only late ones made on time
+
+
 def _rippled_platform(duration: float, rff: bool = True, **ctrl):
     s = load_setup("platform")
     s = apply(replace(s, scenario=replace(s.scenario, duration=duration)), Imperfection("r", "ripple", 0.03))

@@ -130,10 +130,9 @@ class Controller(ABC):
             self.adapter.reset()  # what it learned stays
         if self.ripple is not None:
             self.ripple.reset()  # and here too
-        if self.payload is not None:
-            self.payload.reset()  # (the model keeps its payload: 8q)
-        if self.backlash is not None:
-            self.backlash.reset()
+        for part in (self.payload, self.backlash):  # (the model keeps its payload: 8q)
+            if part is not None:
+                part.reset()
         self.last_adaptations: list[Adaptation] = []
         self._qlast: Vec3 | None = None  # the last step's q (the ripple's interval midpoint, 8m)
         # u: the torques the observer and the prediction are fed (what was sent, minus the feed-forward)
@@ -322,8 +321,8 @@ class Controller(ABC):
             if self.last_contact is not None:  # a contact is not payload: nothing until the detector re-arms
                 self.payload.reset(self.cfg.contact.arm_s, self.dt)
             old = self.payload.m
-            settled = self.backlash is None or self.backlash.settled()  # no joint in its play (8p)
-            if self.payload.update(q, qd, ref, dhat, settled) is not None:  # D': the ff cancels F
+            settled = self.backlash is None or self.backlash.settled()  # no joint in its play (8p); D':
+            if self.payload.update(q, qd, ref, dhat, settled) is not None:  # the friction ff cancels F
                 take_payload(self, self.payload, old)
         return tau
 

@@ -37,7 +37,7 @@ CONTROLLERS = (
 # on line (8q), up to the rating; +all every one of them (notch and blc where the case has their gear)
 OPTIONS = ("rff", "pred", "notch", "blc", "pay", "all")
 PREDICT = 3
-MAX_MISSED = 3  # the safety's max_missed_replies (its default): more missing replies in a row FAULT
+MAX_MISSED = 3  # the safety's max_missed_replies (its default): this many missing replies in a row FAULT
 SEEDS = 3  # CHOSEN: runs per figure (their median)
 START_STEP = 1.7e-6  # rad, CHOSEN: run s starts at q0 + s x this on every joint (below a reply LSB of 3.8e-4)
 # CHOSEN: a compliant joint's rotor, where the arm has none (paper-sim: the paper's model has no armature),
@@ -94,7 +94,7 @@ def apply(setup: SimSetup, imp: Imperfection) -> SimSetup:
     elif imp.kind == "payload":
         arm = replace(arm, payload_mass=arm.payload_mass + v)
     elif imp.kind == "late":
-        sc = replace(sc, late_replies=v)
+        sc = replace(sc, late_replies=v, late_in_row=MAX_MISSED - 1)  # what the daemon runs through
     elif imp.kind == "compliance":  # eq. 2.3d on every joint; a rotor of 1 / INERTIA_RATIO where none
         r, jl = arm.rotor_inertia, link_inertia(arm)
         rotor = tuple(r[j] if r[j] > 0.0 else jl[j] / INERTIA_RATIO for j in (0, 1, 2))
@@ -144,7 +144,8 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
     m = metrics(tr)
     rev = reversal(tr)
     run, longest = [0, 0, 0], 0  # the longest run of one joint's missing replies
-    for fresh in late_pattern(run_setup.scenario.late_replies, sc.seed, len(tr.t)):
+    lsc = run_setup.scenario
+    for fresh in late_pattern(lsc.late_replies, lsc.seed, len(tr.t), lsc.late_in_row):
         run = [0 if f else r + 1 for f, r in zip(fresh, run, strict=True)]
         longest = max(longest, *run)
     each = rev["reversal_glitches_mrad"]
@@ -154,7 +155,7 @@ def run_one(args: tuple[str, Imperfection, str, int, float | None]) -> dict[str,
         "glitch": [g if g is not None else float("nan") for g in rev["reversal_glitch_mrad"]],
         "growth": [e[-1] / e[0] if len(e) > 1 and e[0] > 0 else float("nan") for e in each],
         "stable": bool(m["stable"]),
-        "would_fault": longest > MAX_MISSED,  # the daemon FAULTs past max_missed_replies in a row
+        "would_fault": longest >= MAX_MISSED,  # the daemon FAULTs at max_missed_replies in a row
     }
 
 

@@ -39,6 +39,7 @@ class Scenario:
     quantize: bool
     continuous_coarsen: int
     late_replies: float = 0.0
+    late_in_row: int = 0
     seed: int = 0
 
 
@@ -138,12 +139,24 @@ class ScenarioConfig:
         float,
         Key(
             "sampled mode: each joint's reply is a period late with this probability (issue 26); the"
-            " cycle then runs as the daemon runs it (zero torque, daemon/loop.py)",
+            " cycle then runs as the daemon runs it (predicted within controller.predict_missing, else zero"
+            " torque: daemon/loop.py)",
             "",
             0.0,
             1.0,
         ),
     ] = 0.0
+    late_in_row: Annotated[
+        int,
+        Key(
+            "sampled mode: at most this many late replies in a row for one joint, 0 for no bound (the daemon"
+            " FAULTs at safety.max_missed_replies in a row, which this simulator does not model)",
+            "",
+            0,
+            1_000_000,
+            expect="a whole number >= 0",
+        ),
+    ] = 0
     seed: Annotated[int, Key("the late replies' random seed", "", 0, 2**32 - 1)] = 0
 
     def scenario(self) -> Scenario:
@@ -162,6 +175,7 @@ class ScenarioConfig:
             quantize=self.quantize,
             continuous_coarsen=self.continuous_coarsen,
             late_replies=self.late_replies,
+            late_in_row=self.late_in_row,
             seed=self.seed,
         )
 

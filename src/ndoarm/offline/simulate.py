@@ -249,7 +249,7 @@ def _sampled(
     y = measure(x if gear is None else _rotor(x))  # the reply to the previous command: one sample old
     ctrl.reset(y)
     log = np.empty((n + 1, 25))
-    pattern = late_pattern(sc.late_replies, sc.seed, n + 1)
+    pattern = late_pattern(sc.late_replies, sc.seed, n + 1, sc.late_in_row)
     missed = [0, 0, 0]
     for i in range(n + 1):
         t = i * T
@@ -307,15 +307,21 @@ def _rotor(x: Sequence[float]) -> tuple[float, ...]:
     return (*x[6:9], *x[9:12])
 
 
-def late_pattern(late: float, seed: int, n: int) -> list[tuple[bool, bool, bool]]:
+def late_pattern(late: float, seed: int, n: int, in_row: int = 0) -> list[tuple[bool, bool, bool]]:
     """Per cycle, whether each joint's reply is on time: each a period late with probability ``late``
-    (seeded; cycle 0, the reply to the state at rest, always on time)."""
+    (seeded; cycle 0, the reply to the state at rest, always on time), and with ``in_row`` > 0 never
+    more than that many late in a row for one joint."""
     if not late:
         return [(True, True, True)] * n
     rng = random.Random(seed)
-    return [(True, True, True)] + [
-        (rng.random() >= late, rng.random() >= late, rng.random() >= late) for _ in range(n - 1)
-    ]
+    out = [(True, True, True)]
+    run = [0, 0, 0]
+    for _ in range(n - 1):
+        draw = (rng.random() >= late, rng.random() >= late, rng.random() >= late)  # (3 draws a cycle)
+        fresh = tuple(f or (in_row > 0 and r >= in_row) for f, r in zip(draw, run, strict=True))
+        run = [0 if f else r + 1 for f, r in zip(fresh, run, strict=True)]
+        out.append(fresh)  # type: ignore[arg-type]
+    return out  # type: ignore[return-value]
 
 
 def _split(log: np.ndarray) -> tuple[np.ndarray, ...]:
