@@ -288,3 +288,55 @@ def test_a_bad_ros2_section_is_refused_naming_the_key(section, match):
     with pytest.raises(ConfigError, match=match):
         parse_ros2(section)
     assert parse_ros2(None) is None and parse_ros2({}).interface == "lo"
+
+
+def test_a_ros2_recording_decodes_into_the_rows_of_the_csv_recording(ros, tmp_path):
+    """``ndoctl record FILE.mcap --ros2``: read back with mcap-ros2-support's own reader, its rows are the
+    CSV recording's (over the cycles both recorded), and its /joint_states carry q, qd and tau."""
+    import threading
+
+    import numpy as np
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from ndoarm.cli.record import record
+    from ndoarm.telemetry import COLUMNS, load_recording
+    from ndoarm.telemetry.ros2mcap import load_ros2_mcap
+
+    d, _ = ros
+    out = {}
+
+    def rec(name: str, ros2: bool) -> None:
+        out[name] = record(d.sock, tmp_path / name, duration=1.0, ros2=ros2)
+
+    threads = [threading.Thread(target=rec, args=a) for a in (("a.csv", False), ("b.mcap", True))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    csv, ros2 = load_recording(tmp_path / "a.csv"), load_ros2_mcap(tmp_path / "b.mcap")
+    both = np.intersect1d(csv["k"], ros2["k"])
+    assert len(both) >= 100, (len(csv["k"]), len(ros2["k"]))
+    a, b = np.isin(csv["k"], both), np.isin(ros2["k"], both)
+    for c in COLUMNS:  # the CSV's %.9g against the exact doubles
+        np.testing.assert_allclose(ros2[c][b], csv[c][a], rtol=6e-9, atol=1e-300, err_msg=c)
+    with (tmp_path / "b.mcap").open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        js = [m for *_, m in reader.iter_decoded_messages(topics=["/joint_states"])]
+    assert len(js) == len(ros2["k"]) and list(js[0].name) == NAMES
+    first = js[0]
+    assert list(first.position) == [ros2[f"q{j}"][0] for j in (1, 2, 3)]
+    assert list(first.effort) == [ros2[f"tau{j}"][0] for j in (1, 2, 3)]
+
+
+def test_ndoctl_records_ros2_through_start_and_stop_and_refuses_it_for_csv(ros, tmp_path, capsys):
+    from ndoarm.cli import main as ndoctl
+    from ndoarm.telemetry.ros2mcap import load_ros2_mcap
+
+    d, _ = ros
+    assert ndoctl(d.ctl("record", "start", str(tmp_path / "r.mcap"), "--ros2")) == 0
+    assert ndoctl(d.ctl("record", "stop")) == 0
+    assert len(load_ros2_mcap(tmp_path / "r.mcap")["k"]) >= 1
+    capsys.readouterr()
+    assert ndoctl(d.ctl("record", "run", str(tmp_path / "r.csv"), "--ros2", "--duration", "0.1")) != 0
+    assert "not a .mcap file" in capsys.readouterr().err

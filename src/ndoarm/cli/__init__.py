@@ -156,6 +156,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("action", choices=["start", "stop", "run"])
     s.add_argument("file", nargs="?")
     s.add_argument("--duration", type=float, help="run: stop after this many seconds")
+    s.add_argument(
+        "--ros2",
+        action="store_true",
+        help="FILE.mcap as ROS 2 messages (CDR: sensor_msgs/JointState and the rows as"
+        " std_msgs/Float64MultiArray), which ros2 bag play and Foxglove read",
+    )
     s.add_argument("--done", help=argparse.SUPPRESS)  # run: write the result here (record start's child)
     s.set_defaults(func=_cmd_daemon)
 

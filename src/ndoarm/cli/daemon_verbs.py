@@ -174,10 +174,12 @@ def _record(verb: str, args: argparse.Namespace, path: Path) -> Any:
     if not args.file:
         raise IpcError("bad_argument", f"record {args.action}: needs FILE")
     out = Path(args.file).resolve()
+    if args.ros2 and out.suffix != ".mcap":
+        raise IpcError("bad_argument", f"record --ros2: {out.name} is not a .mcap file")
     if args.action == "start":
-        return start_background(path, out)
+        return start_background(path, out, args.ros2)
     done = Path(args.done) if args.done else None
-    return run_foreground(path, out, args.duration, done)
+    return run_foreground(path, out, args.duration, done, args.ros2)
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:

@@ -30,16 +30,24 @@ def record(
     duration: float | None = None,
     stop: threading.Event | None = None,
     on_started: Callable[[], None] | None = None,
+    ros2: bool = False,
 ) -> dict[str, Any]:
-    """Stream rows from the daemon into ``path`` until ``duration``, ``stop`` or the daemon closes."""
+    """Stream rows from the daemon into ``path`` until ``duration``, ``stop`` or the daemon closes;
+    ``ros2``: an MCAP file of ROS 2 messages (telemetry/ros2mcap.py)."""
     stop = stop or threading.Event()
     t_end = None if duration is None else time.monotonic() + duration
     with Client(sock) as c:
+        names = [j["name"] for j in c.call("status")["joints"]] if ros2 else []
         stream = c.stream("record")
         head = next(stream)
         if head.get("columns") != list(COLUMNS):
             raise IpcError("bad_stream", "the daemon's telemetry columns differ from this ndoctl's")
-        writer = McapWriter(path) if path.suffix == ".mcap" else CsvWriter(path)
+        if ros2:
+            from ndoarm.telemetry.ros2mcap import Ros2McapWriter
+
+            writer: Any = Ros2McapWriter(path, names)
+        else:
+            writer = McapWriter(path) if path.suffix == ".mcap" else CsvWriter(path)
         lost = 0
         try:
             if on_started is not None:
@@ -73,7 +81,7 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def start_background(sock: Path, path: Path) -> dict[str, Any]:
+def start_background(sock: Path, path: Path, ros2: bool = False) -> dict[str, Any]:
     state = _state_file(sock)
     if state.exists():
         old = json.loads(state.read_text())
@@ -95,6 +103,7 @@ def start_background(sock: Path, path: Path) -> dict[str, Any]:
             str(sock),
             "--done",
             str(done),
+            *(["--ros2"] if ros2 else []),
         ],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
@@ -129,7 +138,9 @@ def stop_background(sock: Path, timeout: float = 10.0) -> dict[str, Any]:
     return res
 
 
-def run_foreground(sock: Path, path: Path, duration: float | None, done: Path | None) -> dict[str, Any]:
+def run_foreground(
+    sock: Path, path: Path, duration: float | None, done: Path | None, ros2: bool = False
+) -> dict[str, Any]:
     """``ndoctl record run``: until SIGTERM / SIGINT / ``duration``. Prints "recording" once subscribed
     (what ``start_background`` waits for); the result also goes to ``done``."""
     stop = threading.Event()
@@ -140,7 +151,7 @@ def run_foreground(sock: Path, path: Path, duration: float | None, done: Path | 
         sys.stdout.write("recording\n")
         sys.stdout.flush()
 
-    res = record(sock, path, duration, stop, started)
+    res = record(sock, path, duration, stop, started, ros2)
     if done is not None:
         tmp = done.with_suffix(".tmp")
         tmp.write_text(json.dumps(res))
