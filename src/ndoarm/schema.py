@@ -28,6 +28,7 @@ from ndoarm.motor.joints import JointEntry, JointMap, joints_of
 from ndoarm.offline.scenario import ScenarioConfig, load_setup
 from ndoarm.ros2.config import Ros2Config
 from ndoarm.sim.config import BusConfig, SimConfig
+from ndoarm.telemetry.foxglove import FoxgloveConfig
 
 Joints3 = tuple[JointEntry, JointEntry, JointEntry]
 
@@ -60,6 +61,7 @@ class ConfigFile:
     homing: Annotated[HomingSection | None, Key("how each joint's absolute angle is found")] = None
     streaming: Annotated[StreamingConfig | None, Key("streaming setpoints")] = None
     ros2: Annotated[Ros2Config | None, Key("ndod on ROS 2 (DDS): topics, services; null: off")] = None
+    foxglove: Annotated[FoxgloveConfig | None, Key("the arm live in Foxglove (WebSocket); null: off")] = None
     note: Annotated[str | None, Key("free text")] = None
 
 

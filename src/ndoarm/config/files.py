@@ -146,6 +146,7 @@ SECTIONS = (
     "homing",  # daemon/homing_config.py
     "streaming",  # daemon/streaming.py
     "ros2",  # ros2/config.py
+    "foxglove",  # telemetry/foxglove.py
     "note",  # free text
 )
 

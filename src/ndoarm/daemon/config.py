@@ -23,6 +23,7 @@ from ndoarm.daemon.timing import TimingConfig, parse_timing
 from ndoarm.motor import JointMap, check_bus_load, parse_joints
 from ndoarm.ros2.config import Ros2Config, parse_ros2
 from ndoarm.sim.config import BusConfig, SimConfig, parse_bus, parse_sim
+from ndoarm.telemetry.foxglove import FoxgloveConfig, parse_foxglove
 from ndoarm.telemetry.live import LiveConfig, PlotJugglerConfig
 
 
@@ -43,6 +44,7 @@ class DaemonConfig:
     live: PlotJugglerConfig | None = None  # telemetry.live.plotjuggler: a UDP JSON stream, opt-in
     streaming: StreamingConfig = field(default_factory=StreamingConfig)
     ros2: Ros2Config | None = None  # ros2: ndod on a ROS 2 system's DDS, opt-in (ros2/)
+    foxglove: FoxgloveConfig | None = None  # foxglove: the arm live in Foxglove, opt-in
 
 
 END_POLICIES = ("stop", "refuse")
@@ -147,4 +149,5 @@ def load_config(name_or_path: str | Path) -> DaemonConfig:
         live=tel.live.plotjuggler,
         streaming=parse_streaming(raw.get("streaming")),
         ros2=parse_ros2(raw.get("ros2")),
+        foxglove=parse_foxglove(raw.get("foxglove")),
     )

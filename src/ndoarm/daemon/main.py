@@ -36,6 +36,7 @@ from ndoarm.daemon.calstore import calibration_path, persist_forever, state_dir
 from ndoarm.daemon.calstore import load as load_calibration
 from ndoarm.daemon.gains import gains_path, load_saved
 from ndoarm.daemon.link import LoopLink, ServiceLink
+from ndoarm.daemon.outlets import start_outlets
 from ndoarm.daemon.realtime import RealtimeNotGrantedError
 from ndoarm.daemon.safety import State
 from ndoarm.daemon.sdnotify import Notifier
@@ -46,7 +47,6 @@ from ndoarm.ipc.settings import ipc_settings
 from ndoarm.logs import setup as setup_logs
 from ndoarm.motor.dbcgen import codec_for_config
 from ndoarm.telemetry import Ring
-from ndoarm.telemetry.live import PlotJugglerStream
 from ndoarm.trajectory import TrajectoryError
 
 SHUTDOWN_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
@@ -140,24 +140,6 @@ def _open_bus(cfg: DaemonConfig, log: Any, truth_rows: int = EMBEDDED_TRUTH_ROWS
     return EmbeddedBus(b.channel, make_arm)
 
 
-def _start_ros2(d: Daemon, handler: Handler, server: Server, log: Any) -> None:
-    """The ROS 2 bridge in the service process (ros2/bridge.py); a failure to open DDS is logged and
-    shown in ``stats`` (ros2.error): ndod goes on without it, on its socket."""
-    from ndoarm.ros2.bridge import Ros2Bridge
-
-    c = d.cfg.ros2
-    assert c is not None
-    bridge = Ros2Bridge(c, handler, d.ring, tuple(j.name for j in d.cfg.joints), log)
-    handler.ros2 = bridge
-    try:
-        bridge.start(server.stopped)
-    except Exception as exc:  # no cyclonedds, no such interface, a bad domain: said, not fatal
-        bridge.counters["error"] = f"{type(exc).__name__}: {exc}"
-        log.error("ros2_failed", error=bridge.counters["error"])
-        return
-    log.info("ros2_started", domain_id=c.domain_id, interface=c.interface, joint_states=c.joint_states)
-
-
 def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sdir: Path | None) -> int:
     """Fork the service process (before any thread exists); the loop keeps its end of the pipes."""
     ctrl_loop, ctrl_svc = multiprocessing.Pipe(duplex=True)
@@ -170,14 +152,7 @@ def _fork_service(d: Daemon, server: Server, log: Any, cal_path: Path | None, sd
             bulk_rx.close()
             link = ServiceLink(ctrl_svc, bulk_tx, on_lost=lambda: server.stop(unlink=False))
             handler = Handler(d.store, link, d.ring, main_pid, d.cfg, sdir)
-            if d.cfg.live is not None:
-                handler.live = PlotJugglerStream(d.cfg.live, d.ring)
-                handler.live.start(server.stopped)
-                log.info(
-                    "telemetry_live", to=f"{d.cfg.live.host}:{d.cfg.live.port}", rate_hz=d.cfg.live.rate_hz
-                )
-            if d.cfg.ros2 is not None:
-                _start_ros2(d, handler, server, log)
+            start_outlets(d.cfg, d.ring, handler, server.stopped, log)
             server.handler = handler
             if cal_path is not None:
                 threading.Thread(

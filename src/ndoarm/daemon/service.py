@@ -62,6 +62,7 @@ class Handler:
         self.state_dir = state_dir  # where `gains --save` writes (ndod's --state-dir)
         self.live: Any = None  # the PlotJuggler stream (telemetry/live.py), if configured
         self.ros2: Any = None  # the ROS 2 bridge (ros2/bridge.py), if configured
+        self.foxglove: Any = None  # the Foxglove server (telemetry/foxglove.py), if configured
         self.link = link
         self.ring = ring
         self.main_pid = main_pid
@@ -89,6 +90,8 @@ class Handler:
                 out["telemetry_live"] = dict(self.live.counters)
             if self.ros2 is not None:
                 out["ros2"] = {**self.ros2.counters, "refused": dict(self.ros2.counters["refused"])}
+            if self.foxglove is not None:
+                out["foxglove"] = dict(self.foxglove.counters)
             out["setpoints_coalesced"] = self.link.sp_coalesced  # newer ones came before the loop took them
             out["setpoints_forwarded"] = self.link.sp_forwarded  # to the loop: at most one per period
             return out
