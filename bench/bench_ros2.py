@@ -7,11 +7,12 @@ this bench's own speak DDS on the loopback: one subscribes to /joint_states and 
 publishes /joint_commands at 1 kHz (a 0.05 rad, 0.5 Hz sine on the yaw around the held pose), which ndod
 streams to the arm. Once a second: the loop's deadlines run (cycles / (cycles + skipped), from stats),
 the JointStates received and the commands accepted. ``--fifo``: the loop at SCHED_FIFO 50 with mlockall (what
-configs/can0.yaml asks for; needs root).
+configs/can0.yaml asks for; needs root). ``--foxglove``: also the Foxglove server at 50 Hz, and a client
+of the bench's own subscribed to all its channels.
 
 Prints per-window figures and the medians (2 shared cores here: a window's tail is hypervisor noise).
 
-    python bench/bench_ros2.py [--windows 10] [--fifo]
+    python bench/bench_ros2.py [--windows 10] [--fifo] [--foxglove]
 """
 
 from __future__ import annotations
@@ -74,10 +75,37 @@ else:
 """
 
 
+FOX = r"""
+import asyncio, json, sys, time
+import websockets
+async def main(port, seconds):
+    n = 0
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
+        chans = {}
+        while len(chans) < 4:
+            m = json.loads(await ws.recv())
+            if m["op"] == "advertise":
+                chans.update({c["topic"]: c for c in m["channels"]})
+        subs = [{"id": i, "channelId": c["id"]} for i, c in enumerate(chans.values())]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            m = await ws.recv()
+            if isinstance(m, bytes):
+                n += 1
+                if n % 50 == 0:
+                    print(n, flush=True)
+asyncio.run(main(int(sys.argv[1]), float(sys.argv[2])))
+"""
+FOX_PORT = 18766  # CHOSEN: not the tests' (18765)
+
+
 class Peer:
     def __init__(self, role: str, q0: list[float], seconds: float) -> None:
         self.n = 0
         args = [sys.executable, "-c", PEER, role, XML, str(DOMAIN), json.dumps(q0), str(seconds)]
+        if role == "foxglove":
+            args = [sys.executable, "-c", FOX, str(FOX_PORT), str(seconds)]
         self.p = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
         threading.Thread(target=self._read, daemon=True).start()
 
@@ -105,7 +133,7 @@ def windows(mon: Client, n: int, peers: list[Peer]) -> list[tuple[float, int, li
     return rows
 
 
-def run(extra: str, n: int, with_peers: bool) -> tuple[list, dict]:
+def run(extra: str, n: int, with_peers: bool, fox: bool = False) -> tuple[list, dict]:
     with (
         ndod(extra, "--pacing", "clock", prefix="bench-ros2-") as (sock, _tmp),
         Client(sock, timeout=5.0) as mon,
@@ -113,6 +141,7 @@ def run(extra: str, n: int, with_peers: bool) -> tuple[list, dict]:
         mon.call("enable")
         q0 = mon.call("status")["hold_q"]
         peers = [Peer("sub", q0, n + 6.0), Peer("pub", q0, n + 6.0)] if with_peers else []
+        peers += [Peer("foxglove", q0, n + 6.0)] if fox else []
         time.sleep(3.0)  # discovery, and the stream begun by the first commands
         rows = windows(mon, n, peers)
         st = mon.call("stats")
@@ -125,17 +154,21 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--windows", type=int, default=10)
     ap.add_argument("--fifo", action="store_true", help="the loop at SCHED_FIFO 50 + mlockall (root)")
+    ap.add_argument("--foxglove", action="store_true", help="and a Foxglove client on ndod's server")
     a = ap.parse_args()
     rt = "timing: {rt: {sched_fifo_priority: 50, mlockall: true}}\n" if a.fifo else ""
     base, _ = run(rt, a.windows, False)
     ros2 = f"ros2: {{domain_id: {DOMAIN}, rate_hz: 1000}}\n"
-    rows, counters = run(rt + ros2, a.windows, True)
+    if a.foxglove:
+        ros2 += f"foxglove: {{port: {FOX_PORT}, rate_hz: 50}}\n"
+    rows, counters = run(rt + ros2, a.windows, True, a.foxglove)
     sched = "SCHED_FIFO 50 + mlockall" if a.fifo else "SCHED_OTHER"
     print(f"ndod --pacing clock, configs/sim.yaml, {sched}, enabled (HOLD, then STREAMING from commands)")
     heads = f"{'deadlines %':>12} {'JointStates/s':>14} {'commands sent/s':>16} {'accepted/s':>11}"
-    print(f"\n{'window':>6} {heads}")
-    for i, (pct, acc, (got, sent)) in enumerate(rows):
-        print(f"{i + 1:>6} {pct:>12.2f} {got:>14d} {sent:>16d} {acc:>11d}")
+    print(f"\n{'window':>6} {heads} {'Foxglove msgs/s':>16}")
+    for i, (pct, acc, (got, sent, *fox)) in enumerate(rows):
+        fx = fox[0] if fox else 0
+        print(f"{i + 1:>6} {pct:>12.2f} {got:>14d} {sent:>16d} {acc:>11d} {fx:>16d}")
     med_b = statistics.median(r[0] for r in base)
     med = statistics.median(r[0] for r in rows)
     print(f"\nbaseline (no ros2 section), median of {len(base)} windows: {med_b:.2f} % deadlines")

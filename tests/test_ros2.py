@@ -340,3 +340,12 @@ def test_ndoctl_records_ros2_through_start_and_stop_and_refuses_it_for_csv(ros, 
     capsys.readouterr()
     assert ndoctl(d.ctl("record", "run", str(tmp_path / "r.csv"), "--ros2", "--duration", "0.1")) != 0
     assert "not a .mcap file" in capsys.readouterr().err
+
+
+def test_the_qos_is_configurable_and_checked():
+    c = parse_ros2({"reliability": "best_effort", "depth": 5})
+    assert (c.reliability, c.depth) == ("best_effort", 5)
+    with pytest.raises(ConfigError, match=r"ros2\.reliability"):
+        parse_ros2({"reliability": "sometimes"})
+    with pytest.raises(ConfigError, match=r"ros2\.depth"):
+        parse_ros2({"depth": 0})

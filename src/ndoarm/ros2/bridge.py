@@ -13,7 +13,8 @@ the first, in HOLD, begins a stream; when they stop, the stream's holdover bring
 trajectory_msgs/JointTrajectory on ``joint_trajectory``: loaded (as a file is, validated) and started.
 std_srvs/Trigger services ``<services>/enable``, ``disable``, ``stop``, ``estop``, ``reset``. A bad
 message (wrong or missing joint names, NaN, out of limits, the wrong state) is refused, counted by its
-reason, logged, and moves nothing. QoS: ROS 2's default (reliable, volatile, keep last 10).
+reason, logged, and moves nothing. QoS: ROS 2's default (reliable, volatile, keep last 10), or as
+configured (``reliability``, ``depth``).
 """
 
 from __future__ import annotations
@@ -91,10 +92,15 @@ class Ros2Bridge:
         c = self.cfg
         self.domain = Domain(c.domain_id, cyclone_xml(c))
         dp = self.participant = DomainParticipant(c.domain_id)
-        qos = Qos(  # ROS 2's default profile, plain CDR as rmw_cyclonedds writes it
-            Policy.Reliability.Reliable(duration(milliseconds=100)),
+        rel = (
+            Policy.Reliability.Reliable(duration(milliseconds=100))
+            if c.reliability == "reliable"
+            else Policy.Reliability.BestEffort
+        )
+        qos = Qos(  # ROS 2's default profile unless configured, plain CDR as rmw_cyclonedds writes it
+            rel,
             Policy.Durability.Volatile,
-            Policy.History.KeepLast(10),
+            Policy.History.KeepLast(c.depth),
             Policy.DataRepresentation(use_cdrv0_representation=True),
         )
 

@@ -62,6 +62,17 @@ class Ros2Config:
         str, _topic("the prefix of the std_srvs/Trigger services enable, disable, stop, estop, reset")
     ] = "/ndod"
     frame_id: Annotated[str, Key("the header's frame_id of what ndod publishes")] = ""
+    reliability: Annotated[
+        str,
+        Key(
+            "the QoS of ndod's topics: reliable (ROS 2's default profile) or best_effort (its sensor-data"
+            " profile; a reliable subscriber does not match it)",
+            choices=("reliable", "best_effort"),
+        ),
+    ] = "reliable"
+    depth: Annotated[
+        int, Key("the QoS history: the last this many samples kept per topic (ROS 2: 10)", "", 1, 1000)
+    ] = 10
 
     def __post_init__(self) -> None:
         for key in ("joint_states", "diagnostics", "joint_commands", "joint_trajectory", "services"):
