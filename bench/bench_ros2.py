@@ -158,7 +158,7 @@ def main() -> int:
     a = ap.parse_args()
     rt = "timing: {rt: {sched_fifo_priority: 50, mlockall: true}}\n" if a.fifo else ""
     base, _ = run(rt, a.windows, False)
-    ros2 = f"ros2: {{domain_id: {DOMAIN}, rate_hz: 1000}}\n"
+    ros2 = f"ros2: {{domain_id: {DOMAIN}, rate_hz: 1000, commands: true}}\n"
     if a.foxglove:
         ros2 += f"foxglove: {{port: {FOX_PORT}, rate_hz: 50}}\n"
     rows, counters = run(rt + ros2, a.windows, True, a.foxglove)

@@ -8,6 +8,7 @@
 extends: sim
 
 ros2:
+  commands: true        # take commands over DDS: any process on this host may then drive the arm
   domain_id: 0
   interface: lo
   peers: [127.0.0.1]

@@ -155,7 +155,7 @@ class Node:
 
 @pytest.fixture(scope="module")
 def ros(tmp_path_factory):
-    d = Ndod(tmp_path_factory.mktemp("ros2"), yaml=f"ros2: {{domain_id: {DOMAIN}}}\n")
+    d = Ndod(tmp_path_factory.mktemp("ros2"), yaml=f"ros2: {{domain_id: {DOMAIN}, commands: true}}\n")
     node = Node()
     try:
         yield d, node
@@ -349,3 +349,110 @@ def test_the_qos_is_configurable_and_checked():
         parse_ros2({"reliability": "sometimes"})
     with pytest.raises(ConfigError, match=r"ros2\.depth"):
         parse_ros2({"depth": 0})
+
+
+# --- found by a hostile review -------------------------------------------------------------------------
+
+
+def test_commands_are_taken_only_when_the_config_says_so():
+    """DDS has no access control: any process that reaches the domain could drive the arm. So ndod reads
+    no command, trajectory or service unless ros2.commands (publishing needs nothing)."""
+    from ndoarm.ros2.bridge import Ros2Bridge
+
+    assert not parse_ros2({}).commands
+    off = Ros2Bridge(parse_ros2({}), lambda *a: None, None, tuple(NAMES), None)
+    on = Ros2Bridge(parse_ros2({"commands": True}), lambda *a: None, None, tuple(NAMES), None)
+    assert off.inputs is None and on.inputs is not None
+
+
+def test_topics_that_would_read_each_other_and_a_scope_id_in_a_peer_are_refused():
+    with pytest.raises(ConfigError, match=r"ros2\.joint_commands: the topics must differ"):
+        parse_ros2({"joint_commands": "/joint_states"})
+    with pytest.raises(ConfigError, match=r"ros2\.peers: an IPv6 scope id"):
+        parse_ros2({"peers": ['::1%x" Prune="true" y="<']})
+
+
+def test_the_command_rate_is_bounded():
+    from ndoarm.ros2.inputs import Inputs
+
+    inp = Inputs(
+        parse_ros2({"commands": True, "max_command_hz": 5}), None, tuple(NAMES), {"refused": {}}, None
+    )
+    assert [inp._admit() for _ in range(7)] == [True] * 5 + [False] * 2  # a burst of 5, then the bucket
+
+
+def test_an_undecodable_sample_is_counted_and_every_input_goes_on(ros):
+    """A JointState whose name is not UTF-8 (valid CDR otherwise) raised out of the reader's take() and
+    ended the inputs' thread: no e-stop answered after it."""
+    d, node = ros
+    st = d.status()
+    m = JS(Hdr(Stamp(0, 0), ""), ["ab"], [0.0], [], [])
+    raw = bytearray(m.serialize())
+    raw[raw.find(b"ab") : raw.find(b"ab") + 2] = b"\xff\xfe"
+    m.serialize = lambda **_: bytes(raw)  # (what a node with a Latin-1 joint name sends)
+    n = _refused(d, "undecodable")
+    wait_until(lambda: node.matched(node.commands), "the commands' reader")
+    node.commands.write(m)
+    wait_until(lambda: _refused(d, "undecodable") > n, "the undecodable sample counted")
+    rep = node.call("estop" if st["state"] != "FAULT" else "reset")
+    assert rep.success, rep.message  # the services answer still
+    d.wait_state("FAULT" if st["state"] != "FAULT" else "IDLE")
+    assert node.call("reset").success or d.status()["state"] == "IDLE"
+    d.wait_state("IDLE")
+
+
+def test_a_command_never_joins_a_socket_clients_stream(ros):
+    d, node = ros
+    assert node.call("enable").success
+    hold = d.wait_state("HOLD")["hold_q"]
+    with Client(d.sock) as c:
+        c.call("stream_begin")
+        n = _refused(d, "state")
+        _command(node, NAMES, [hold[0] + 0.01, hold[1], hold[2]])
+        wait_until(lambda: _refused(d, "state") > n, "the command refused: another client's stream")
+        st = d.status()
+        assert st["state"] == "STREAMING" and st["streaming"]["received"] == 0
+        c.call("stream_end")
+    d.wait_state("HOLD")
+
+
+def test_a_bad_first_setpoint_never_leaves_hold_and_a_refused_trajectory_loads_nothing(ros):
+    d, node = ros
+    hold = d.wait_state("HOLD")["hold_q"]
+    n = _refused(d, "setpoint")
+    _command(node, NAMES, [hold[0] + 0.3, hold[1], hold[2]])  # beyond max_step from the held pose
+    wait_until(lambda: _refused(d, "setpoint") > n, "the far setpoint refused")
+    st = d.status()
+    assert st["state"] == "HOLD" and st["streaming"] is None  # no stream was begun for it
+    wait_until(lambda: node.matched(node.trajectory), "the trajectory's reader")
+    q0 = [j["q"] for j in st["joints"]]
+    long = [JTP([*q0], [], [], [], Dur(0, 0)), JTP([q0[0] + 0.2, q0[1], q0[2]], [], [], [], Dur(6, 0))]
+    node.trajectory.write(JT(Hdr(Stamp(0, 0), ""), NAMES, long))
+    d.wait_status(lambda s: s["state"] == "RUNNING" and s["trajectory"] == "ros2", "the long one running")
+    n = _refused(d, "state")
+    short = [JTP([*q0], [], [], [], Dur(0, 0)), JTP([*q0], [], [], [], Dur(1, 0))]
+    node.trajectory.write(JT(Hdr(Stamp(0, 0), ""), NAMES, short))
+    wait_until(lambda: _refused(d, "state") > n, "the second refused while the first runs")
+    with Client(d.sock) as c:
+        listed = {t["name"]: t for t in c.call("list")}
+    assert listed["ros2"]["duration_s"] > 5.0  # still the running one
+    n = _refused(d, "shape")
+    assert node.call("stop").success
+    d.wait_state("HOLD")
+    some_v = [JTP([*q0], [0.0, 0.0, 0.0], [], [], Dur(0, 0)), JTP([*q0], [], [], [], Dur(1, 0))]
+    node.trajectory.write(JT(Hdr(Stamp(0, 0), ""), NAMES, some_v))
+    wait_until(lambda: _refused(d, "shape") > n, "velocities on some points refused")
+
+
+def test_the_ros2_recordings_sequence_wraps_past_32_bits(tmp_path):
+    import numpy as np
+
+    from ndoarm.telemetry import NCOL
+    from ndoarm.telemetry.ros2mcap import Ros2McapWriter, load_ros2_mcap
+
+    rows = np.zeros((2, NCOL))
+    rows[:, 0] = [2**32 + 5, 2**32 + 6]  # after 49.7 days at 1 kHz
+    w = Ros2McapWriter(tmp_path / "x.mcap", NAMES)
+    w.write(rows)
+    w.close()
+    assert list(load_ros2_mcap(tmp_path / "x.mcap")["k"]) == [2**32 + 5, 2**32 + 6]

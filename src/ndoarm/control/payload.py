@@ -19,8 +19,9 @@ for seconds is indistinguishable from a payload and is learned as one, within ``
 detector (8j) is what tells a push. Every ``apply_s`` the
 estimate goes into the model: m_hat += delta_hat within [0, ``max_kg``] (the arm's rating) and at most
 ``max_rate`` kg/s, delta_hat -> 0. The observer's estimate moves by +Y Delta at that sample, so that the
-law's torque does not jump (bumpless), and the observer starts a new interval (its momentum M0 qd
-changed with M0). A reported contact resets the estimate: a contact is not payload.
+law's torque does not jump (bumpless), and the observer takes that sample again on the new model
+(``rebase``: its next interval closes on one model). A reported contact resets the estimate: a
+contact is not payload.
 """
 
 from __future__ import annotations

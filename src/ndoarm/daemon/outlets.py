@@ -24,10 +24,16 @@ def start_outlets(cfg: DaemonConfig, ring: Ring, handler: Handler, stop: threadi
         log.info("telemetry_live", to=f"{cfg.live.host}:{cfg.live.port}", rate_hz=cfg.live.rate_hz)
     names = tuple(j.name for j in cfg.joints)
     if cfg.ros2 is not None:
+        from ndoarm.daemon.streaming import check_setpoint
         from ndoarm.ros2.bridge import Ros2Bridge
 
-        c = cfg.ros2
-        handler.ros2 = Ros2Bridge(c, handler, ring, names, log)
+        c, sf = cfg.ros2, cfg.safety
+
+        def precheck(sp: dict[str, Any], hold_q: list[float]) -> None:  # a first setpoint, from the held pose
+            q0 = (hold_q[0], hold_q[1], hold_q[2])
+            check_setpoint(sp, q0, sf.position_limits, sf.velocity_limit, cfg.streaming.max_step)
+
+        handler.ros2 = Ros2Bridge(c, handler, ring, names, log, precheck)
         if _started(handler.ros2, stop, "ros2", log):
             log.info(
                 "ros2_started", domain_id=c.domain_id, interface=c.interface, joint_states=c.joint_states

@@ -6,6 +6,7 @@ from __future__ import annotations
 import ipaddress
 from dataclasses import dataclass
 from typing import Annotated, Any
+from xml.sax.saxutils import quoteattr
 
 from ndoarm.config import FieldError, Key, load
 
@@ -35,6 +36,20 @@ class Ros2Config:
     allow_remote: Annotated[
         bool, Key("let DDS use an interface other than lo, peers off this host, and multicast")
     ] = False
+    commands: Annotated[
+        bool,
+        Key(
+            "take commands from DDS (joint_commands, joint_trajectory, the services). DDS has no access"
+            " control: any process that reaches the domain may then drive the arm"
+        ),
+    ] = False
+    command_velocities: Annotated[
+        bool, Key("use joint_commands' velocities (else positions only: a velocity is extrapolated)")
+    ] = False
+    max_command_hz: Annotated[
+        float,
+        Key("commands a second at most (CHOSEN: twice the loop's rate); more are refused", "Hz", 1.0, 1e5),
+    ] = 2000.0
     joint_states: Annotated[str, _topic("sensor_msgs/JointState out: the measured joints")] = "/joint_states"
     rate_hz: Annotated[
         float,
@@ -82,11 +97,18 @@ class Ros2Config:
                 raise FieldError(key, f"expected an absolute ROS 2 name such as /joint_states, got {name!r}")
             if not all(p.replace("_", "a").isalnum() and p.isascii() for p in parts):
                 raise FieldError(key, f"a ROS 2 name has letters, digits and _ only, got {name!r}")
+        names = [
+            getattr(self, k) for k in ("joint_states", "diagnostics", "joint_commands", "joint_trajectory")
+        ]
+        if len(set(names)) != len(names):
+            raise FieldError("joint_commands", f"the topics must differ (one would read another): {names}")
         for p in self.peers:
             try:
                 addr = ipaddress.ip_address(p)
             except ValueError:
                 raise FieldError("peers", f"expected IP addresses (not names), got {p!r}") from None
+            if "%" in p:
+                raise FieldError("peers", f"an IPv6 scope id is not taken (the interface says it): {p!r}")
             if not addr.is_loopback and not self.allow_remote:
                 raise FieldError("peers", f"{p} is not loopback: set allow_remote: true to reach it")
         if not self.interface or not all(c.isalnum() or c in "-_." for c in self.interface):
@@ -105,11 +127,11 @@ def parse_ros2(d: Any, path: str = "ros2") -> Ros2Config | None:
 def cyclone_xml(cfg: Ros2Config) -> str:
     """Cyclone DDS's configuration for the section: the interface, unicast discovery of the peers, and
     multicast off unless allow_remote."""
-    peers = "".join(f'<Peer address="{p}"/>' for p in cfg.peers)
+    peers = "".join(f"<Peer address={quoteattr(p)}/>" for p in cfg.peers)
     multicast = "true" if cfg.allow_remote else "false"
     return (
         "<CycloneDDS><Domain><General>"
-        f'<Interfaces><NetworkInterface name="{cfg.interface}"/></Interfaces>'
+        f"<Interfaces><NetworkInterface name={quoteattr(cfg.interface)}/></Interfaces>"
         f"<AllowMulticast>{multicast}</AllowMulticast></General>"
         f"<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>50"
         f"</MaxAutoParticipantIndex><Peers>{peers}</Peers></Discovery></Domain></CycloneDDS>"

@@ -43,7 +43,9 @@ class McapWriter:
         for r in rows:
             t_ns = self._t0 + int(r[1] * 1e9)  # the cycle's time on the recording's own axis
             msg = json.dumps(dict(zip(COLUMNS, r.tolist(), strict=True)), allow_nan=True).encode()
-            self._w.add_message(self._ch, log_time=t_ns, data=msg, publish_time=wall, sequence=int(r[0]))
+            self._w.add_message(
+                self._ch, log_time=t_ns, data=msg, publish_time=wall, sequence=int(r[0]) & 0xFFFFFFFF
+            )
         self.rows += len(rows)
 
     def close(self) -> None:

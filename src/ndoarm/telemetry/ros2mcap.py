@@ -77,7 +77,7 @@ class Ros2McapWriter:
             at = self._epoch + t_ns
             measured = at - int(PERIOD_S * 1e9)
             v = r.tolist()
-            seq = int(r[0])
+            seq = int(r[0]) & 0xFFFFFFFF  # (MCAP's sequence is 32 bits: wraps after 49.7 days at 1 kHz)
             w = self._w
             w.write_message(
                 TOPICS[0],
