@@ -173,7 +173,8 @@ def main() -> int:
     med = statistics.median(r[0] for r in rows)
     print(f"\nbaseline (no ros2 section), median of {len(base)} windows: {med_b:.2f} % deadlines")
     print(
-        f"ros2 at 1 kHz + a subscriber + 1 kHz commands, median of {len(rows)} windows: {med:.2f} % deadlines"
+        f"ros2 at 1 kHz + a subscriber + 1 kHz commands{' + a Foxglove client' if a.foxglove else ''},"
+        f" median of {len(rows)} windows: {med:.2f} % deadlines"
     )
     print(f"  windows >= 99 %: {sum(r[0] >= 99.0 for r in rows)} of {len(rows)}")
     print(f"  JointStates received/s: median {statistics.median(r[2][0] for r in rows):.0f}")
