@@ -456,3 +456,27 @@ def test_the_ros2_recordings_sequence_wraps_past_32_bits(tmp_path):
     w.write(rows)
     w.close()
     assert list(load_ros2_mcap(tmp_path / "x.mcap")["k"]) == [2**32 + 5, 2**32 + 6]
+
+
+def test_a_publisher_that_stops_in_mid_motion_leaves_the_arm_near_its_last_setpoint(ros):
+    """Found by a hostile review: a ramp of 0.045 rad per message that stops (a crashed ROS node) left
+    the arm about 1 rad past its last setpoint (the stream's target goes on at its velocity until the
+    holdover, then stops). The bridge lands its stream: silent for three of its intervals, it sends
+    the last setpoint again at rest."""
+    d, node = ros
+    if d.status()["state"] == "IDLE":
+        assert node.call("enable").success
+    hold = d.wait_state("HOLD")["hold_q"]
+    wait_until(lambda: node.matched(node.commands), "the commands' reader")
+    last = hold[0]
+    for i in range(1, 101):  # 6 mrad per JointState received
+        node.next_state()
+        last = hold[0] - 0.006 * i
+        _command(node, NAMES, [last, hold[1], hold[2]])
+    st = d.wait_status(lambda s: s["state"] == "HOLD", "the stream's end")
+    st = d.wait_status(lambda s: max(abs(j["qd"]) for j in s["joints"]) < 0.05, "the arm at rest")
+    drift = abs(st["joints"][0]["q"] - last)
+    print(f"rest {drift * 1e3:.1f} mrad from the last setpoint; landed {_stats(d).get('streams_landed')}")
+    # landed: 2.6 mrad here; unlanded, the stream's target went on for the holdover and the stop:
+    # 72 mrad here (1 rad in the review's 4.5 rad/s case)
+    assert drift < 0.025 and _stats(d)["streams_landed"] >= 1

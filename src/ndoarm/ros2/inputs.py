@@ -11,6 +11,10 @@ Every message is checked before it reaches the loop, and a refused one moves not
 - velocities are ignored unless ``command_velocities`` (a velocity is extrapolated between setpoints);
 - at most ``max_command_hz`` commands a second (a token bucket), the rest refused as ``rate``;
 - a trajectory only in HOLD, so a refused one never replaces what is loaded.
+A publisher that goes silent in mid-motion (a crashed node) would leave the arm far past its last
+setpoint: the stream's target goes on at its velocity until the holdover. So the bridge lands its
+stream: silent for LAND_INTERVALS of its command intervals, it sends the last setpoint again at rest
+(``streams_landed``), and the holdover then ends the stream there.
 Refusals are counted by reason; the log gets at most LOG_PER_S of them a second (and the count it
 left out), each reason cut to LOG_CHARS.
 """
@@ -31,6 +35,8 @@ TRAJECTORY_NAME = "ros2"  # the name a JointTrajectory is loaded under (replacin
 MAX_POINTS = 100_000  # a JointTrajectory's points at most (the socket's MAX_WAYPOINTS)
 LOG_PER_S = 10  # CHOSEN: refusals logged a second at most
 LOG_CHARS = 300  # CHOSEN: a logged reason's length at most
+LAND_INTERVALS = 3.0  # CHOSEN: a stream silent this many of its command intervals is landed
+LAND_MIN_S = 0.02  # CHOSEN: and never sooner than this (the stream's own holdover is 0.1 s)
 
 
 class BadMessageError(ValueError):
@@ -74,6 +80,9 @@ class Inputs:
         self.tokens, self.t_fill = float(cfg.max_command_hz), time.monotonic()
         self.log_window, self.logged, self.unlogged = 0.0, 0, 0
         self.lock = threading.Lock()
+        self.last_cmd: tuple[float, list[float]] | None = None  # (monotonic time, q) of the last accepted
+        self.interval = 0.0  # the commands' interval, smoothed
+        self.landed = True
 
     # -- refusals -------------------------------------------------------------------------------------
 
@@ -148,6 +157,28 @@ class Inputs:
                 "state", f"joint_commands: ndod is {st['state']}; streaming starts from HOLD"
             )
         self.counters["commands_accepted"] += 1
+        now = time.monotonic()
+        if self.last_cmd is not None and not self.landed:
+            self.interval += 0.2 * (now - self.last_cmd[0] - self.interval)
+        elif self.last_cmd is None or self.landed:
+            self.interval = 0.0
+        self.last_cmd, self.landed = (now, q), False
+
+    def land(self) -> None:
+        """Our stream silent for LAND_INTERVALS of its intervals: its last setpoint again, at rest."""
+        if self.landed or self.last_cmd is None:
+            return
+        t, q = self.last_cmd
+        if time.monotonic() - t < max(LAND_MIN_S, LAND_INTERVALS * self.interval):
+            return
+        self.landed = True
+        if not self._mine():
+            return
+        try:
+            self.handler("setpoint", {"q": q, "qd": [0.0, 0.0, 0.0]}, self.source)
+            self.counters["streams_landed"] = self.counters.get("streams_landed", 0) + 1
+        except IpcError:  # the stream over already (holdover, stop, fault): nothing to land
+            pass
 
     def trajectory(self, m: msgs.JointTrajectory) -> None:
         """A JointTrajectory -> loaded as ``ros2`` (validated as a file is) and started, in HOLD only."""
@@ -199,7 +230,13 @@ class Inputs:
         def serve(verb: str, rd: Any, wr: Any) -> Callable[[], None]:
             return lambda: self._serve(verb, rd, wr)
 
-        jobs = [("commands", r_cmd, use(r_cmd, self.command, "setpoint"))]
+        take_commands = use(r_cmd, self.command, "setpoint")
+
+        def commands() -> None:
+            take_commands()
+            self.land()
+
+        jobs = [("commands", r_cmd, commands)]
         jobs.append(("trajectory", r_traj, use(r_traj, self.trajectory, "trajectory")))
         jobs += [(f"service-{v}", rd, serve(v, rd, wr)) for v, (rd, wr) in services.items()]
         for name, reader, job in jobs:
@@ -215,7 +252,7 @@ class Inputs:
         ws.attach(ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any))
         while not stop.is_set():
             try:
-                ws.wait(duration(milliseconds=100))
+                ws.wait(duration(milliseconds=5))  # (the commands' thread also lands a silent stream)
                 job()
             except Exception as exc:  # never the thread's end (a sample that cannot be decoded: counted)
                 self.refuse("undecodable", f"{type(exc).__name__}: {exc}")
