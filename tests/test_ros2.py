@@ -480,3 +480,33 @@ def test_a_publisher_that_stops_in_mid_motion_leaves_the_arm_near_its_last_setpo
     # landed: 2.6 mrad here; unlanded, the stream's target went on for the holdover and the stop:
     # 72 mrad here (1 rad in the review's 4.5 rad/s case)
     assert drift < 0.025 and _stats(d)["streams_landed"] >= 1
+
+
+def test_the_landing_waits_three_of_the_commands_own_intervals(monkeypatch):
+    """A 30 Hz publisher is not landed between its commands once its interval is known (its first gap,
+    then smoothed), only when it is silent for three of them."""
+    from ndoarm.ros2 import inputs
+
+    calls = []
+
+    class Handler:
+        sp_stream = 1
+
+        def __call__(self, cmd, args, session=None):
+            calls.append(cmd)
+            return {"state": "STREAMING"} if cmd == "status" else {}
+
+    clock = [100.0]
+    monkeypatch.setattr(inputs.time, "monotonic", lambda: clock[0])
+    counters = {"refused": {}, "commands_accepted": 0}
+    inp = inputs.Inputs(parse_ros2({"commands": True}), Handler(), tuple(NAMES), counters, None)
+    inp.my_stream = 1
+    m = JS(Hdr(Stamp(0, 0), ""), NAMES, [0.0, 0.0, 0.0], [], [])
+    for _ in range(5):
+        inp.command(m)
+        clock[0] += 0.033
+        inp.land()
+    assert calls.count("setpoint") == 5, calls  # no landing between them
+    clock[0] += 3 * 0.033
+    inp.land()
+    assert calls.count("setpoint") == 6 and counters["streams_landed"] == 1

@@ -13,7 +13,8 @@ Every message is checked before it reaches the loop, and a refused one moves not
 - a trajectory only in HOLD, so a refused one never replaces what is loaded.
 A publisher that goes silent in mid-motion (a crashed node) would leave the arm far past its last
 setpoint: the stream's target goes on at its velocity until the holdover. So the bridge lands its
-stream: silent for LAND_INTERVALS of its command intervals, it sends the last setpoint again at rest
+stream: silent for LAND_INTERVALS of its command intervals (LAND_UNKNOWN_S after the first command), it
+sends the last setpoint again at rest
 (``streams_landed``), and the holdover then ends the stream there.
 Refusals are counted by reason; the log gets at most LOG_PER_S of them a second (and the count it
 left out), each reason cut to LOG_CHARS.
@@ -37,6 +38,7 @@ LOG_PER_S = 10  # CHOSEN: refusals logged a second at most
 LOG_CHARS = 300  # CHOSEN: a logged reason's length at most
 LAND_INTERVALS = 3.0  # CHOSEN: a stream silent this many of its command intervals is landed
 LAND_MIN_S = 0.02  # CHOSEN: and never sooner than this (the stream's own holdover is 0.1 s)
+LAND_UNKNOWN_S = 0.05  # CHOSEN: before the commands' interval is known (one command so far)
 
 
 class BadMessageError(ValueError):
@@ -105,7 +107,7 @@ class Inputs:
         """The token bucket: at most max_command_hz commands a second, bursts of as many."""
         now = time.monotonic()
         rate = self.cfg.max_command_hz
-        self.tokens = min(rate, self.tokens + (now - self.t_fill) * rate)
+        self.tokens = min(rate, self.tokens + max(0.0, now - self.t_fill) * rate)
         self.t_fill = now
         if self.tokens < 1.0:
             return False
@@ -158,10 +160,9 @@ class Inputs:
             )
         self.counters["commands_accepted"] += 1
         now = time.monotonic()
-        if self.last_cmd is not None and not self.landed:
-            self.interval += 0.2 * (now - self.last_cmd[0] - self.interval)
-        elif self.last_cmd is None or self.landed:
-            self.interval = 0.0
+        if self.last_cmd is not None and not self.landed:  # (a gap after a landing is a silence)
+            gap = now - self.last_cmd[0]  # the first gap as it is, then smoothed (0.2)
+            self.interval = gap if self.interval == 0.0 else self.interval + 0.2 * (gap - self.interval)
         self.last_cmd, self.landed = (now, q), False
 
     def land(self) -> None:
@@ -169,7 +170,8 @@ class Inputs:
         if self.landed or self.last_cmd is None:
             return
         t, q = self.last_cmd
-        if time.monotonic() - t < max(LAND_MIN_S, LAND_INTERVALS * self.interval):
+        wait = LAND_UNKNOWN_S if self.interval == 0.0 else max(LAND_MIN_S, LAND_INTERVALS * self.interval)
+        if time.monotonic() - t < wait:
             return
         self.landed = True
         if not self._mine():
