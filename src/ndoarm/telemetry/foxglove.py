@@ -14,20 +14,19 @@ The server's own threads are the SDK's (Rust); this module's thread builds the m
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import threading
 import time
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from ndoarm.config import FieldError, Key, load
+from ndoarm.config import Key, load
 from ndoarm.control.kinematics import ROD_RADIUS, transforms, urdf
 from ndoarm.control.model import ArmParams
+from ndoarm.telemetry.live import LOOP_RATE_HZ, check_host
 from ndoarm.telemetry.mcapfile import SCHEMA
 from ndoarm.telemetry.ring import COLUMNS, Ring
 
-LOOP_RATE_HZ = 1000.0
 _I = {c: i for i, c in enumerate(COLUMNS)}
 Q = [_I[f"q{j}"] for j in (1, 2, 3)]
 STRING_SCHEMA = {"type": "object", "properties": {"data": {"type": "string"}}}
@@ -48,12 +47,7 @@ class FoxgloveConfig:
     allow_remote: Annotated[bool, Key("listen on an address that is not loopback")] = False
 
     def __post_init__(self) -> None:
-        try:
-            addr = ipaddress.ip_address(self.host)
-        except ValueError:
-            raise FieldError("host", f"expected an IP address (not a name), got {self.host!r}") from None
-        if not addr.is_loopback and not self.allow_remote:
-            raise FieldError("host", f"{self.host} is not loopback: set allow_remote: true to listen there")
+        check_host(self.host, self.allow_remote, "to listen there")
 
 
 def parse_foxglove(d: Any, path: str = "foxglove") -> FoxgloveConfig | None:

@@ -49,14 +49,17 @@ class PlotJugglerConfig:
     allow_remote: Annotated[bool, Key("send telemetry off this host (a host that is not loopback)")] = False
 
     def __post_init__(self) -> None:
-        try:
-            addr = ipaddress.ip_address(self.host)
-        except ValueError:
-            raise FieldError("host", f"expected an IP address (not a name), got {self.host!r}") from None
-        if not addr.is_loopback and not self.allow_remote:
-            raise FieldError(
-                "host", f"{self.host} is not loopback: set allow_remote: true to send telemetry off this host"
-            )
+        check_host(self.host, self.allow_remote, "to send telemetry off this host")
+
+
+def check_host(host: str, allow_remote: bool, what: str) -> None:
+    """A section's ``host``: an IP address, loopback unless ``allow_remote`` (``what`` it would do)."""
+    try:
+        addr = ipaddress.ip_address(host)
+    except ValueError:
+        raise FieldError("host", f"expected an IP address (not a name), got {host!r}") from None
+    if not addr.is_loopback and not allow_remote:
+        raise FieldError("host", f"{host} is not loopback: set allow_remote: true {what}")
 
 
 @dataclass(frozen=True, slots=True)
